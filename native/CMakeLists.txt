@@ -1,0 +1,40 @@
+# The native core: one static library per the pipeline, the CLI, and the Python module.
+set(SUNSHIFT_LIB_SOURCES
+  src/geometry/camera.cc
+  src/geometry/mesh.cc
+  src/geometry/raytracer.cc
+  src/geometry/view_maps.cc
+  src/io/atomic_file.cc
+  src/io/colmap.cc
+  src/io/image_io.cc
+  src/io/mesh_io.cc
+  src/io/scene.cc
+  src/pipeline/info.cc
+)
+
+add_library(sunshift_core STATIC ${SUNSHIFT_LIB_SOURCES})
+target_include_directories(sunshift_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_compile_definitions(sunshift_core PUBLIC SUNSHIFT_VERSION="${PROJECT_VERSION}")
+target_link_libraries(sunshift_core
+  PUBLIC Eigen3::Eigen
+  PRIVATE embree TBB::tbb PkgConfig::OIIO OpenEXR::OpenEXR assimp::assimp nlohmann_json::nlohmann_json
+          Threads::Threads)
+
+add_executable(sunshift src/cli/main.cc)
+target_link_libraries(sunshift PRIVATE sunshift_core CLI11::CLI11)
+set_target_properties(sunshift PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
+
+# The module goes inside the add-on package so blender_addon/sunshift/ is self-contained.
+pybind11_add_module(_native NO_EXTRAS src/python/module.cc)
+target_link_libraries(_native PRIVATE sunshift_core)
+set(SUNSHIFT_ADDON_DIR ${PROJECT_SOURCE_DIR}/blender_addon/sunshift)
+set_target_properties(_native PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${SUNSHIFT_ADDON_DIR})
+
+if(SUNSHIFT_BUILD_TESTS)
+  file(GLOB_RECURSE SUNSHIFT_TEST_SOURCES CONFIGURE_DEPENDS src/*_test.cc)
+  add_executable(sunshift_tests ${SUNSHIFT_TEST_SOURCES})
+  target_link_libraries(sunshift_tests PRIVATE sunshift_core GTest::gtest_main embree TBB::tbb
+                        nlohmann_json::nlohmann_json)
+  target_compile_definitions(sunshift_tests PRIVATE SUNSHIFT_TEST_DATA="${PROJECT_SOURCE_DIR}/tests/data")
+  gtest_discover_tests(sunshift_tests PROPERTIES LABELS cpp DISCOVERY_TIMEOUT 60)
+endif()

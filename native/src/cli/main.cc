@@ -1,0 +1,94 @@
+// The `sunshift` command line: the same pipeline the Python module and the Blender add-on call.
+// Exit codes: 0 success, 1 bad input (one-line reason on stderr), 2 not implemented yet,
+// 3 internal error (a bug: please report it), 130 interrupted.
+#include <CLI/CLI.hpp>
+
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include "core/error.h"
+#include "io/scene.h"
+#include "pipeline/info.h"
+
+namespace {
+
+constexpr int kExitBadInput = 1;
+constexpr int kExitNotImplemented = 2;
+constexpr int kExitInternal = 3;
+
+int NotImplemented(const std::string& command, const std::string& issue) {
+  std::cerr << "sunshift " << command << ": not implemented yet (" << issue << ")\n";
+  return kExitNotImplemented;
+}
+
+// Progress on stderr, one line per stage and tenth, so logs stay readable in CI and pipelines.
+sunshift::Progress StderrProgress(bool quiet) {
+  if (quiet) return sunshift::Progress();
+  auto last = std::make_shared<std::pair<std::string, int>>("", -1);
+  return sunshift::Progress([last](const std::string& stage, double fraction) {
+    const int tenth = static_cast<int>(fraction * 10.0);
+    if (stage != last->first || tenth != last->second) {
+      std::cerr << "[sunshift] " << stage << " " << tenth * 10 << " %\n";
+      *last = {stage, tenth};
+    }
+    return true;
+  });
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"Sunshift: multi-view intrinsic decomposition and relighting of photographed scenes"};
+  app.require_subcommand(1);
+  bool quiet = false;
+  app.add_flag("-q,--quiet", quiet, "no progress on stderr");
+
+  std::string scene_dir, out_dir, report_path, time, tag;
+  bool json = false;
+  std::vector<double> sun_dir;
+
+  CLI::App* info = app.add_subcommand("info", "load a scene and describe its views, proxy and sun");
+  info->add_option("SCENE", scene_dir, "scene folder (with scene.json)")->required();
+  info->add_flag("--json", json, "print JSON instead of text");
+
+  CLI::App* decompose = app.add_subcommand("decompose", "split every photo into intrinsic layers");
+  decompose->add_option("SCENE", scene_dir, "scene folder")->required();
+  decompose->add_option("-o,--out", out_dir, "output folder")->required();
+
+  CLI::App* relight = app.add_subcommand("relight", "re-render the decomposed views for a new sun");
+  relight->add_option("OUT", out_dir, "folder written by decompose")->required();
+  auto* dir_option = relight->add_option("--sun-dir", sun_dir, "unit vector towards the new sun")->expected(3);
+  relight->add_option("--time", time, "ISO-8601 time with offset (uses the scene's latitude/longitude)")
+      ->excludes(dir_option);
+  relight->add_option("--tag", tag, "name of the output folder out/relit/<tag>");
+
+  CLI::App* eval = app.add_subcommand("eval", "score a decomposition against ground truth");
+  eval->add_option("SCENE", scene_dir, "scene folder with gt/")->required();
+  eval->add_option("OUT", out_dir, "folder written by decompose")->required();
+  eval->add_option("--json", report_path, "write the report here");
+
+  CLI11_PARSE(app, argc, argv);
+
+  try {
+    if (*info) {
+      sunshift::SceneLoadOptions options;
+      const sunshift::Scene scene = sunshift::LoadScene(scene_dir, options, StderrProgress(quiet));
+      std::cout << (json ? sunshift::DescribeSceneJson(scene) + "\n" : sunshift::DescribeSceneText(scene));
+      return 0;
+    }
+    if (*decompose) return NotImplemented("decompose", "lighting and layers, issues 4-5");
+    if (*relight) return NotImplemented("relight", "casters and relighting, issue 6");
+    if (*eval) return NotImplemented("eval", "metrics and baselines, issue 3");
+  } catch (const sunshift::Cancelled&) {
+    std::cerr << "sunshift: interrupted\n";
+    return 130;
+  } catch (const sunshift::Error& e) {
+    std::cerr << "sunshift: error: " << e.what() << "\n";
+    return kExitBadInput;
+  } catch (const std::exception& e) {
+    std::cerr << "sunshift: internal error (please report): " << e.what() << "\n";
+    return kExitInternal;
+  }
+  return kExitInternal;
+}

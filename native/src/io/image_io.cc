@@ -1,0 +1,147 @@
+#include "io/image_io.h"
+
+#include <OpenImageIO/imageio.h>
+
+#include <cmath>
+#include <filesystem>
+#include <memory>
+
+#include "core/color.h"
+#include "core/error.h"
+#include "io/atomic_file.h"
+
+namespace sunshift {
+namespace {
+
+// Refuse absurd headers before allocating: a corrupt or hostile file claiming 100000 x 100000
+// pixels must give an error, not a 120 GB allocation.
+constexpr long long kMaxPixels = 1LL << 28;  // 268 Mpixel
+constexpr int kMaxChannels = 64;
+
+std::unique_ptr<OIIO::ImageInput> Open(const std::string& path) {
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) throw Error(Format(path, ": image file not found"));
+  auto input = OIIO::ImageInput::open(path);
+  if (!input) throw Error(Format(path, ": cannot read image: ", OIIO::geterror()));
+  const OIIO::ImageSpec& spec = input->spec();
+  if (spec.width <= 0 || spec.height <= 0 || spec.nchannels <= 0 || spec.nchannels > kMaxChannels ||
+      static_cast<long long>(spec.width) * spec.height > kMaxPixels)
+    throw Error(Format(path, ": implausible image header (", spec.width, "x", spec.height, "x",
+                       spec.nchannels, ")"));
+  return input;
+}
+
+Image ReadPixels(OIIO::ImageInput& input, const std::string& path) {
+  const OIIO::ImageSpec& spec = input.spec();
+  Image image(spec.width, spec.height, spec.nchannels);
+  if (!input.read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, image.data()))
+    throw Error(Format(path, ": cannot decode image: ", input.geterror()));
+  return image;
+}
+
+bool IsFloatFormat(const OIIO::TypeDesc& format) {
+  return format.basetype == OIIO::TypeDesc::HALF || format.basetype == OIIO::TypeDesc::FLOAT ||
+         format.basetype == OIIO::TypeDesc::DOUBLE;
+}
+
+}  // namespace
+
+ImageHeader ReadImageHeader(const std::string& path) {
+  auto input = Open(path);
+  const OIIO::ImageSpec& spec = input->spec();
+  ImageHeader header;
+  header.width = spec.width;
+  header.height = spec.height;
+  header.channels = spec.nchannels;
+  header.is_float = IsFloatFormat(spec.format);
+  header.channel_names = spec.channelnames;
+  return header;
+}
+
+LoadedImage ReadImageRgb(const std::string& path, ColorSpace integer_space, int expected_width,
+                         int expected_height) {
+  auto input = Open(path);
+  const OIIO::ImageSpec& spec = input->spec();
+  if (expected_width > 0 && expected_height > 0 &&
+      (spec.width != expected_width || spec.height != expected_height))
+    throw Error(Format(path, ": image is ", spec.width, "x", spec.height, " but its camera is ",
+                       expected_width, "x", expected_height));
+  const bool is_float = IsFloatFormat(spec.format);
+  const Image raw = ReadPixels(*input, path);
+  input->close();
+
+  // Colour channels: R, G, B if present, else the first one replicated (grey, grey + alpha).
+  const int source_channels = spec.nchannels >= 3 ? 3 : 1;
+  LoadedImage out;
+  out.rgb.Resize(spec.width, spec.height, 3);
+  out.valid.Resize(spec.width, spec.height, 1, 1);
+  for (int y = 0; y < spec.height; ++y)
+    for (int x = 0; x < spec.width; ++x) {
+      const float* p = raw.pixel(x, y);
+      bool clipped = false, invalid = false;
+      float rgb[3];
+      for (int c = 0; c < 3; ++c) {
+        float v = p[source_channels == 3 ? c : 0];
+        if (!is_float) {
+          // OIIO maps the integer range to [0, 1]: 1 is the format's maximum, i.e. clipped.
+          clipped = clipped || v >= 1.0f;
+          if (integer_space == ColorSpace::kSrgb) v = SrgbToLinear(v);
+        }
+        if (!std::isfinite(v) || v < 0.0f) {
+          invalid = true;
+          v = 0.0f;
+        }
+        rgb[c] = v;
+      }
+      for (int c = 0; c < 3; ++c) out.rgb.at(x, y, c) = rgb[c];
+      if (clipped || invalid) out.valid.at(x, y) = 0;
+      out.clipped += clipped ? 1 : 0;
+      out.invalid += invalid ? 1 : 0;
+    }
+  return out;
+}
+
+Image ReadImageChannels(const std::string& path, std::vector<std::string>* channel_names) {
+  auto input = Open(path);
+  if (channel_names) *channel_names = input->spec().channelnames;
+  Image image = ReadPixels(*input, path);
+  input->close();
+  return image;
+}
+
+void WriteImage(const std::string& path, const Image& image,
+                const std::vector<std::string>& channel_names, bool half) {
+  if (image.empty()) throw Error(Format(path, ": refusing to write an empty image"));
+  if (!channel_names.empty() && static_cast<int>(channel_names.size()) != image.channels())
+    throw InternalError(Format(path, ": ", channel_names.size(), " channel names for ",
+                               image.channels(), " channels"));
+  WriteAtomically(path, [&](const std::string& temporary) {
+    auto output = OIIO::ImageOutput::create(temporary);
+    if (!output) throw Error(Format(path, ": no image writer for this extension: ", OIIO::geterror()));
+    OIIO::ImageSpec spec(image.width(), image.height(), image.channels(),
+                         half ? OIIO::TypeDesc::HALF : OIIO::TypeDesc::FLOAT);
+    if (!channel_names.empty()) spec.channelnames = channel_names;
+    spec.attribute("compression", "zip");
+    if (!output->open(temporary, spec))
+      throw Error(Format(path, ": cannot open for writing: ", output->geterror()));
+    if (!output->write_image(OIIO::TypeDesc::FLOAT, image.data()) || !output->close())
+      throw Error(Format(path, ": write failed: ", output->geterror()));
+  });
+}
+
+void WritePreviewPng(const std::string& path, const Image& linear_rgb) {
+  if (linear_rgb.channels() != 3) throw InternalError("preview needs an RGB image");
+  std::vector<uint8_t> bytes(linear_rgb.values().size());
+  for (size_t i = 0; i < bytes.size(); ++i)
+    bytes[i] = static_cast<uint8_t>(std::lround(LinearToSrgb(linear_rgb.values()[i]) * 255.0f));
+  WriteAtomically(path, [&](const std::string& temporary) {
+    auto output = OIIO::ImageOutput::create(temporary);
+    if (!output) throw Error(Format(path, ": no PNG writer: ", OIIO::geterror()));
+    OIIO::ImageSpec spec(linear_rgb.width(), linear_rgb.height(), 3, OIIO::TypeDesc::UINT8);
+    if (!output->open(temporary, spec) || !output->write_image(OIIO::TypeDesc::UINT8, bytes.data()) ||
+        !output->close())
+      throw Error(Format(path, ": write failed: ", output->geterror()));
+  });
+}
+
+}  // namespace sunshift

@@ -1,0 +1,115 @@
+#include "io/mesh_io.h"
+
+#include <assimp/Importer.hpp>
+#include <assimp/postprocess.h>
+#include <assimp/scene.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <filesystem>
+#include <fstream>
+#include <vector>
+
+#include "core/error.h"
+#include "io/atomic_file.h"
+
+namespace sunshift {
+namespace {
+
+std::string Lower(std::string s) {
+  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::tolower(c); });
+  return s;
+}
+
+}  // namespace
+
+Mesh ReadMesh(const std::string& path) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec)) throw Error(Format(path, ": mesh file not found"));
+  const std::string ext = Lower(fs::path(path).extension().string());
+  if (ext != ".ply" && ext != ".obj")
+    throw Error(Format(path, ": unsupported mesh format '", ext, "' (expected .ply or .obj)"));
+
+  Assimp::Importer importer;
+  // No vertex joining for PLY, so vertex i of the file stays vertex i. OBJ stores separate
+  // position / uv / normal indices and Assimp unrolls them per corner: joining restores sharing.
+  unsigned flags = aiProcess_Triangulate | aiProcess_ValidateDataStructure | aiProcess_SortByPType;
+  if (ext == ".obj") flags |= aiProcess_JoinIdenticalVertices;
+  importer.SetPropertyInteger(AI_CONFIG_PP_SBP_REMOVE, aiPrimitiveType_POINT | aiPrimitiveType_LINE);
+  const aiScene* scene = importer.ReadFile(path, flags);
+  if (scene == nullptr)
+    throw Error(Format(path, ": cannot read mesh: ", importer.GetErrorString()));
+
+  size_t vertex_total = 0, triangle_total = 0;
+  bool all_colored = scene->mNumMeshes > 0;
+  for (unsigned m = 0; m < scene->mNumMeshes; ++m) {
+    const aiMesh* mesh = scene->mMeshes[m];
+    vertex_total += mesh->mNumVertices;
+    for (unsigned f = 0; f < mesh->mNumFaces; ++f) triangle_total += mesh->mFaces[f].mNumIndices == 3;
+    all_colored = all_colored && mesh->HasVertexColors(0);
+  }
+
+  Mesh out;
+  out.vertices.resize(static_cast<Eigen::Index>(vertex_total), 3);
+  out.triangles.resize(static_cast<Eigen::Index>(triangle_total), 3);
+  if (all_colored) out.colors.resize(static_cast<Eigen::Index>(vertex_total), 3);
+  Eigen::Index v_offset = 0, t = 0;
+  for (unsigned m = 0; m < scene->mNumMeshes; ++m) {
+    const aiMesh* mesh = scene->mMeshes[m];
+    for (unsigned v = 0; v < mesh->mNumVertices; ++v) {
+      const aiVector3D& p = mesh->mVertices[v];
+      out.vertices.row(v_offset + v) << p.x, p.y, p.z;
+      if (all_colored) {
+        const aiColor4D& c = mesh->mColors[0][v];
+        out.colors.row(v_offset + v) << c.r, c.g, c.b;
+      }
+    }
+    for (unsigned f = 0; f < mesh->mNumFaces; ++f) {
+      const aiFace& face = mesh->mFaces[f];
+      if (face.mNumIndices != 3) continue;
+      for (int k = 0; k < 3; ++k)
+        out.triangles(t, k) = static_cast<int32_t>(v_offset + face.mIndices[k]);
+      ++t;
+    }
+    v_offset += mesh->mNumVertices;
+  }
+  ValidateMesh(out, path);
+  return out;
+}
+
+void WritePly(const std::string& path, const Mesh& mesh) {
+  ValidateMesh(mesh, path);
+  const bool colored = mesh.colors.rows() == mesh.vertices.rows();
+  WriteAtomically(path, [&](const std::string& temporary) {
+    std::ofstream file(temporary, std::ios::binary);
+    if (!file) throw Error(Format(path, ": cannot open for writing"));
+    file << "ply\nformat binary_little_endian 1.0\ncomment written by sunshift\n"
+         << "element vertex " << mesh.vertex_count() << "\n"
+         << "property float x\nproperty float y\nproperty float z\n";
+    if (colored) file << "property uchar red\nproperty uchar green\nproperty uchar blue\n";
+    file << "element face " << mesh.triangle_count() << "\n"
+         << "property list uchar int vertex_indices\nend_header\n";
+    static_assert(sizeof(float) == 4 && sizeof(int32_t) == 4, "PLY float/int are 32-bit");
+    for (Eigen::Index i = 0; i < mesh.vertices.rows(); ++i) {
+      file.write(reinterpret_cast<const char*>(mesh.vertices.row(i).data()), 12);
+      if (colored) {
+        uint8_t rgb[3];
+        for (int c = 0; c < 3; ++c) {
+          const float value = std::clamp(mesh.colors(i, c), 0.0f, 1.0f);  // also maps NaN to 0
+          rgb[c] = static_cast<uint8_t>(std::lround((std::isnan(value) ? 0.0f : value) * 255.0f));
+        }
+        file.write(reinterpret_cast<const char*>(rgb), 3);
+      }
+    }
+    for (Eigen::Index f = 0; f < mesh.triangles.rows(); ++f) {
+      const uint8_t three = 3;
+      file.write(reinterpret_cast<const char*>(&three), 1);
+      file.write(reinterpret_cast<const char*>(mesh.triangles.row(f).data()), 12);
+    }
+    if (!file.flush()) throw Error(Format(path, ": write failed"));
+  });
+}
+
+}  // namespace sunshift

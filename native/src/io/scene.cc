@@ -1,0 +1,174 @@
+#include "io/scene.h"
+
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <filesystem>
+#include <algorithm>
+#include <fstream>
+#include <set>
+
+#include "core/error.h"
+#include "io/colmap.h"
+#include "io/mesh_io.h"
+
+namespace sunshift {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+constexpr const char* kFormat = "sunshift-scene/1";
+
+const json& Field(const json& object, const char* key, const std::string& where) {
+  const auto it = object.find(key);
+  if (it == object.end()) throw Error(Format(where, ": missing field '", key, "'"));
+  return *it;
+}
+
+std::string StringField(const json& object, const char* key, const std::string& where,
+                        const std::optional<std::string>& fallback = std::nullopt) {
+  if (!object.contains(key) && fallback) return *fallback;
+  const json& value = Field(object, key, where);
+  if (!value.is_string()) throw Error(Format(where, ": field '", key, "' must be a string"));
+  return value.get<std::string>();
+}
+
+double NumberField(const json& object, const char* key, const std::string& where) {
+  const json& value = Field(object, key, where);
+  if (!value.is_number() || !std::isfinite(value.get<double>()))
+    throw Error(Format(where, ": field '", key, "' must be a finite number"));
+  return value.get<double>();
+}
+
+Eigen::Vector3d Vector3Field(const json& object, const char* key, const std::string& where) {
+  const json& value = Field(object, key, where);
+  if (!value.is_array() || value.size() != 3)
+    throw Error(Format(where, ": field '", key, "' must be an array of 3 numbers"));
+  Eigen::Vector3d v;
+  for (int i = 0; i < 3; ++i) {
+    if (!value[i].is_number() || !std::isfinite(value[i].get<double>()))
+      throw Error(Format(where, ": field '", key, "' must be an array of 3 finite numbers"));
+    v[i] = value[i].get<double>();
+  }
+  return v;
+}
+
+SunSpec ParseSun(const json& sun, const std::string& where) {
+  if (!sun.is_object()) throw Error(Format(where, ": field 'sun' must be an object"));
+  SunSpec spec;
+  if (sun.contains("direction")) {
+    spec.kind = SunSpec::Kind::kDirection;
+    spec.direction = Vector3Field(sun, "direction", where + " sun");
+  } else if (sun.contains("shadow_point") || sun.contains("caster_point")) {
+    spec.kind = SunSpec::Kind::kTwoPoints;
+    spec.shadow_point = Vector3Field(sun, "shadow_point", where + " sun");
+    spec.caster_point = Vector3Field(sun, "caster_point", where + " sun");
+  } else if (sun.contains("latitude") || sun.contains("longitude") || sun.contains("time")) {
+    spec.kind = SunSpec::Kind::kSolarPosition;
+    spec.latitude_deg = NumberField(sun, "latitude", where + " sun");
+    spec.longitude_deg = NumberField(sun, "longitude", where + " sun");
+    spec.time = StringField(sun, "time", where + " sun");
+  } else {
+    throw Error(Format(where, ": field 'sun' needs 'direction', 'shadow_point' + 'caster_point', or "
+                              "'latitude' + 'longitude' + 'time'"));
+  }
+  return spec;
+}
+
+std::string ViewName(const std::string& image_name) { return fs::path(image_name).stem().string(); }
+
+}  // namespace
+
+Eigen::Vector3d ResolveSunDirection(const SunSpec& sun, const Eigen::Vector3d& up,
+                                    const std::string& context) {
+  Eigen::Vector3d direction;
+  switch (sun.kind) {
+    case SunSpec::Kind::kDirection:
+      direction = sun.direction;
+      break;
+    case SunSpec::Kind::kTwoPoints:
+      // ω_sun = normalize(caster − shadow): the sun lies beyond the caster, seen from the shadow.
+      direction = sun.caster_point - sun.shadow_point;
+      break;
+    case SunSpec::Kind::kSolarPosition:
+      throw Error(Format(context, ": sun from latitude/longitude/time is not implemented yet "
+                                  "(the solar-position code lands with the lighting stage); "
+                                  "give 'direction' or 'shadow_point' + 'caster_point'"));
+  }
+  const double length = direction.norm();
+  if (!std::isfinite(length) || length < 1e-9)
+    throw Error(Format(context, ": sun direction is zero or not finite"));
+  direction /= length;
+  const double elevation_sin = direction.dot(up.normalized());
+  if (!(elevation_sin > 1e-6))
+    throw Error(Format(context, ": sun is at or below the horizon (elevation ",
+                       std::asin(std::clamp(elevation_sin, -1.0, 1.0)) * 180.0 / M_PI, " deg)"));
+  return direction;
+}
+
+Scene LoadScene(const std::string& folder, const SceneLoadOptions& options, const Progress& progress) {
+  std::error_code ec;
+  if (!fs::is_directory(folder, ec)) throw Error(Format(folder, ": scene folder not found"));
+  const std::string json_path = (fs::path(folder) / "scene.json").string();
+  std::ifstream file(json_path);
+  if (!file) throw Error(Format(json_path, ": file not found or unreadable"));
+  json doc;
+  try {
+    doc = json::parse(file);
+  } catch (const json::parse_error& e) {
+    throw Error(Format(json_path, ": invalid JSON: ", e.what()));
+  }
+  if (!doc.is_object()) throw Error(Format(json_path, ": top level must be an object"));
+  const std::string format = StringField(doc, "format", json_path);
+  if (format != kFormat)
+    throw Error(Format(json_path, ": format is '", format, "', expected '", kFormat, "'"));
+
+  Scene scene;
+  scene.root = folder;
+  const fs::path root(folder);
+  const fs::path images_dir = root / StringField(doc, "images", json_path, std::string("images"));
+  const fs::path colmap_dir = root / StringField(doc, "colmap", json_path, std::string("sparse"));
+  scene.proxy_path = (root / StringField(doc, "proxy", json_path)).string();
+  if (doc.contains("up")) scene.up = Vector3Field(doc, "up", json_path);
+  if (!(scene.up.norm() > 1e-9)) throw Error(Format(json_path, ": 'up' must be a non-zero vector"));
+  scene.up.normalize();
+  const std::string space = StringField(doc, "color_space", json_path, std::string("srgb"));
+  if (space == "srgb")
+    scene.integer_color_space = ColorSpace::kSrgb;
+  else if (space == "linear")
+    scene.integer_color_space = ColorSpace::kLinear;
+  else
+    throw Error(Format(json_path, ": color_space is '", space, "', expected 'linear' or 'srgb'"));
+  scene.sun = ParseSun(Field(doc, "sun", json_path), json_path);
+  scene.sun_direction = ResolveSunDirection(scene.sun, scene.up, json_path);
+  if (doc.contains("gt") && !doc["gt"].is_null())
+    scene.gt_path = (root / StringField(doc, "gt", json_path)).string();
+
+  progress.Report("load scene", 0.0);
+  scene.proxy = ReadMesh(scene.proxy_path);
+  const std::vector<ColmapImage> images = ReadColmapText(colmap_dir.string());
+  std::set<std::string> view_names;
+  for (size_t i = 0; i < images.size(); ++i) {
+    progress.Report("load scene", static_cast<double>(i + 1) / (images.size() + 1));
+    const ColmapImage& image = images[i];
+    View view{ViewName(image.name), (images_dir / image.name).string(), image.camera, {}};
+    if (!view_names.insert(view.name).second)
+      throw Error(Format((colmap_dir / "images.txt").string(), ": two images share the view name '",
+                         view.name, "' (names must differ in more than their extension)"));
+    if (options.load_images) {
+      view.image = ReadImageRgb(view.image_path, scene.integer_color_space, image.camera.width(),
+                                image.camera.height());
+    } else {
+      const ImageHeader header = ReadImageHeader(view.image_path);
+      if (header.width != image.camera.width() || header.height != image.camera.height())
+        throw Error(Format(view.image_path, ": image is ", header.width, "x", header.height,
+                           " but its camera is ", image.camera.width(), "x", image.camera.height()));
+    }
+    scene.views.push_back(std::move(view));
+  }
+  progress.Report("load scene", 1.0);
+  return scene;
+}
+
+}  // namespace sunshift

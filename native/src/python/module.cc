@@ -1,0 +1,275 @@
+// sunshift._native: the pipeline on numpy arrays, for the Blender add-on and Python scripts.
+// Long calls release the GIL; a progress callable (stage: str, fraction: float) -> bool | None may
+// return False to cancel, which raises sunshift._native.Cancelled.
+#include <pybind11/eigen.h>
+#include <pybind11/functional.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include "core/error.h"
+#include "core/image.h"
+#include "core/progress.h"
+#include "geometry/camera.h"
+#include "geometry/mesh.h"
+#include "geometry/raytracer.h"
+#include "geometry/view_maps.h"
+#include "io/image_io.h"
+#include "io/mesh_io.h"
+#include "io/scene.h"
+#include "pipeline/info.h"
+
+namespace py = pybind11;
+using namespace sunshift;
+
+namespace {
+
+using Points2d = Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>;
+using Points3d = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;
+
+// A Python progress callable usable from C++ without the GIL held: the call and the final
+// reference drop both take the GIL.
+Progress ProgressFrom(const py::object& callback) {
+  if (callback.is_none()) return Progress();
+  auto holder = std::shared_ptr<py::object>(new py::object(callback), [](py::object* o) {
+    py::gil_scoped_acquire gil;
+    delete o;
+  });
+  return Progress([holder](const std::string& stage, double fraction) {
+    py::gil_scoped_acquire gil;
+    const py::object result = (*holder)(stage, fraction);
+    return result.is_none() || result.cast<bool>();
+  });
+}
+
+// Image (H, W, C) -> numpy; `squeeze` drops a single channel to (H, W).
+template <typename T>
+py::array_t<T> ToNumpy(const ImageT<T>& image, bool squeeze = false) {
+  std::vector<py::ssize_t> shape = {image.height(), image.width()};
+  if (!(squeeze && image.channels() == 1)) shape.push_back(image.channels());
+  py::array_t<T> out(shape);
+  std::copy(image.values().begin(), image.values().end(), out.mutable_data());
+  return out;
+}
+
+Image FromNumpy(const py::array_t<float, py::array::c_style | py::array::forcecast>& array) {
+  if (array.ndim() != 2 && array.ndim() != 3)
+    throw Error(Format("expected an array of shape (H, W) or (H, W, C), got ", array.ndim(), " dimensions"));
+  const int h = static_cast<int>(array.shape(0)), w = static_cast<int>(array.shape(1));
+  const int c = array.ndim() == 3 ? static_cast<int>(array.shape(2)) : 1;
+  Image image(w, h, c);
+  std::copy(array.data(), array.data() + array.size(), image.data());
+  return image;
+}
+
+py::array_t<bool> ToBool(const std::vector<uint8_t>& flags) {
+  py::array_t<bool> out(static_cast<py::ssize_t>(flags.size()));
+  for (size_t i = 0; i < flags.size(); ++i) out.mutable_data()[i] = flags[i] != 0;
+  return out;
+}
+
+ColorSpace ParseColorSpace(const std::string& name) {
+  if (name == "srgb") return ColorSpace::kSrgb;
+  if (name == "linear") return ColorSpace::kLinear;
+  throw Error(Format("color_space must be 'srgb' or 'linear', got '", name, "'"));
+}
+
+Camera MakeCamera(const std::string& model, int width, int height, const std::vector<double>& params,
+                  const Eigen::Vector4d& qvec, const Eigen::Vector3d& tvec) {
+  return Camera(CameraModelFromName(model), width, height, params,
+                Eigen::Quaterniond(qvec[0], qvec[1], qvec[2], qvec[3]), tvec);
+}
+
+RayBatch MakeBatch(const Points3f& origins, const Points3f& directions, float t_near, float t_far) {
+  RayBatch rays;
+  rays.origins = origins;
+  rays.directions = directions;
+  rays.t_near = t_near;
+  rays.t_far = t_far;
+  return rays;
+}
+
+py::dict MeshStatsDict(const Mesh& mesh) {
+  const MeshStats s = ComputeMeshStats(mesh);
+  py::dict d;
+  d["vertices"] = s.vertices;
+  d["triangles"] = s.triangles;
+  d["degenerate_triangles"] = s.degenerate_triangles;
+  d["unreferenced_vertices"] = s.unreferenced_vertices;
+  d["surface_area_m2"] = s.surface_area;
+  d["bbox_min"] = s.bbox_min;
+  d["bbox_max"] = s.bbox_max;
+  return d;
+}
+
+}  // namespace
+
+PYBIND11_MODULE(_native, m) {
+  m.doc() = "Sunshift native core: scenes, cameras, proxy ray casting, images.";
+  m.attr("__version__") = SUNSHIFT_VERSION;
+  py::register_exception<Cancelled>(m, "Cancelled", PyExc_RuntimeError);
+
+  // --- cameras -------------------------------------------------------------------------------
+  py::class_<Camera>(m, "Camera", "COLMAP camera: x_cam = R(qvec) x_world + tvec; +z forward, y down.")
+      .def(py::init(&MakeCamera), py::arg("model"), py::arg("width"), py::arg("height"),
+           py::arg("params"), py::arg("qvec") = Eigen::Vector4d(1, 0, 0, 0),
+           py::arg("tvec") = Eigen::Vector3d::Zero())
+      .def_property_readonly("model", [](const Camera& c) { return CameraModelName(c.model()); })
+      .def_property_readonly("width", &Camera::width)
+      .def_property_readonly("height", &Camera::height)
+      .def_property_readonly("params", &Camera::params)
+      .def_property_readonly("qvec", [](const Camera& c) {
+        const Eigen::Quaterniond q = c.camera_from_world_quaternion();
+        return Eigen::Vector4d(q.w(), q.x(), q.y(), q.z());
+      })
+      .def_property_readonly("tvec", &Camera::camera_from_world_translation)
+      .def_property_readonly("rotation", &Camera::camera_from_world_rotation)
+      .def_property_readonly("center", &Camera::center_world)
+      .def("project", [](const Camera& c, const Points3d& points) {
+             Points2d pixels = Points2d::Zero(points.rows(), 2);
+             std::vector<uint8_t> valid(points.rows(), 0);
+             for (Eigen::Index i = 0; i < points.rows(); ++i)
+               if (const auto p = c.ImageFromWorld(points.row(i).transpose())) {
+                 pixels.row(i) = p->transpose();
+                 valid[i] = 1;
+               }
+             return py::make_tuple(pixels, ToBool(valid));
+           }, py::arg("points_world"), "(N,3) world points -> ((N,2) pixels, (N,) in-front flags)")
+      .def("unproject", [](const Camera& c, const Points2d& pixels) {
+             Points3d rays = Points3d::Zero(pixels.rows(), 3);
+             std::vector<uint8_t> valid(pixels.rows(), 0);
+             for (Eigen::Index i = 0; i < pixels.rows(); ++i)
+               if (const auto r = c.WorldRayFromImage(pixels.row(i).transpose())) {
+                 rays.row(i) = r->transpose();
+                 valid[i] = 1;
+               }
+             return py::make_tuple(rays, ToBool(valid));
+           }, py::arg("pixels"), "(N,2) pixels -> ((N,3) unit world ray directions, (N,) flags)")
+      .def("distort", [](const Camera& c, const Points2d& p) {
+             Points2d out(p.rows(), 2);
+             for (Eigen::Index i = 0; i < p.rows(); ++i) out.row(i) = c.Distort(p.row(i).transpose()).transpose();
+             return out;
+           }, py::arg("normalized"))
+      .def("undistort", [](const Camera& c, const Points2d& p) {
+             Points2d out = Points2d::Zero(p.rows(), 2);
+             std::vector<uint8_t> valid(p.rows(), 0);
+             for (Eigen::Index i = 0; i < p.rows(); ++i)
+               if (const auto u = c.Undistort(p.row(i).transpose())) {
+                 out.row(i) = u->transpose();
+                 valid[i] = 1;
+               }
+             return py::make_tuple(out, ToBool(valid));
+           }, py::arg("normalized"));
+
+  // --- meshes and ray casting ----------------------------------------------------------------
+  py::class_<Mesh>(m, "Mesh")
+      .def(py::init([](const Points3f& vertices, const Triangles& triangles, const std::optional<Points3f>& colors) {
+             Mesh mesh{vertices, triangles, colors ? *colors : Points3f(0, 3)};
+             ValidateMesh(mesh, "Mesh()");
+             return mesh;
+           }), py::arg("vertices"), py::arg("triangles"), py::arg("colors") = py::none())
+      .def_readonly("vertices", &Mesh::vertices)
+      .def_readonly("triangles", &Mesh::triangles)
+      .def_readonly("colors", &Mesh::colors)
+      .def("stats", &MeshStatsDict);
+  m.def("read_mesh", &ReadMesh, py::arg("path"), py::call_guard<py::gil_scoped_release>());
+  m.def("write_ply", &WritePly, py::arg("path"), py::arg("mesh"), py::call_guard<py::gil_scoped_release>());
+
+  py::class_<RayTracer>(m, "RayTracer", "Embree BVH over a mesh; batched, multi-threaded queries.")
+      .def(py::init<const Mesh&>(), py::arg("mesh"), py::call_guard<py::gil_scoped_release>())
+      .def("intersect", [](const RayTracer& tracer, const Points3f& origins, const Points3f& directions,
+                           float t_near, float t_far) {
+             HitBatch hits;
+             {
+               py::gil_scoped_release release;
+               hits = tracer.Intersect(MakeBatch(origins, directions, t_near, t_far));
+             }
+             py::dict d;
+             d["t"] = py::array_t<float>(hits.t.size(), hits.t.data());
+             d["triangle"] = py::array_t<int32_t>(hits.triangle.size(), hits.triangle.data());
+             d["barycentric"] = hits.barycentric;
+             return d;
+           }, py::arg("origins"), py::arg("directions"), py::arg("t_near") = 0.0f,
+           py::arg("t_far") = std::numeric_limits<float>::infinity(),
+           "closest hits: dict(t=+inf on miss, triangle=-1 on miss, barycentric)")
+      .def("occluded", [](const RayTracer& tracer, const Points3f& origins, const Points3f& directions,
+                          float t_near, float t_far) {
+             std::vector<uint8_t> flags;
+             {
+               py::gil_scoped_release release;
+               flags = tracer.Occluded(MakeBatch(origins, directions, t_near, t_far));
+             }
+             return ToBool(flags);
+           }, py::arg("origins"), py::arg("directions"), py::arg("t_near") = 0.0f,
+           py::arg("t_far") = std::numeric_limits<float>::infinity());
+
+  m.def("render_view_maps", [](const RayTracer& tracer, const Camera& camera, const py::object& progress) {
+          ViewMaps maps;
+          {
+            py::gil_scoped_release release;
+            maps = RenderViewMaps(tracer, camera, ProgressFrom(progress));
+          }
+          py::dict d;
+          d["depth_m"] = ToNumpy(maps.depth_m, true);
+          d["normal_world"] = ToNumpy(maps.normal_world);
+          d["triangle_id"] = ToNumpy(maps.triangle_id, true);
+          d["barycentric"] = ToNumpy(maps.barycentric);
+          return d;
+        }, py::arg("tracer"), py::arg("camera"), py::arg("progress") = py::none(),
+        "per-pixel proxy depth (camera z, 0 on miss), world normal, triangle id (-1), barycentrics");
+
+  // --- images --------------------------------------------------------------------------------
+  m.def("read_image", [](const std::string& path, const std::string& color_space) {
+          LoadedImage image;
+          {
+            py::gil_scoped_release release;
+            image = ReadImageRgb(path, ParseColorSpace(color_space));
+          }
+          return py::make_tuple(ToNumpy(image.rgb), ToNumpy(image.valid, true).attr("astype")("bool"));
+        }, py::arg("path"), py::arg("color_space") = "srgb",
+        "linear RGB (H,W,3) float32 and valid mask (H,W); integer formats decoded with color_space");
+  m.def("read_channels", [](const std::string& path) {
+          std::vector<std::string> names;
+          Image image;
+          {
+            py::gil_scoped_release release;
+            image = ReadImageChannels(path, &names);
+          }
+          return py::make_tuple(ToNumpy(image), names);
+        }, py::arg("path"), "all channels (H,W,C) float32 and their names");
+  m.def("write_image", [](const std::string& path, const py::array_t<float, py::array::c_style | py::array::forcecast>& a,
+                          const std::vector<std::string>& channel_names, bool half) {
+          const Image image = FromNumpy(a);
+          py::gil_scoped_release release;
+          WriteImage(path, image, channel_names, half);
+        }, py::arg("path"), py::arg("array"), py::arg("channel_names") = std::vector<std::string>{},
+        py::arg("half") = true);
+
+  // --- scenes --------------------------------------------------------------------------------
+  py::class_<View>(m, "View")
+      .def_readonly("name", &View::name)
+      .def_readonly("image_path", &View::image_path)
+      .def_readonly("camera", &View::camera)
+      .def_property_readonly("image", [](const View& v) { return ToNumpy(v.image.rgb); })
+      .def_property_readonly("valid", [](const View& v) { return ToNumpy(v.image.valid, true).attr("astype")("bool"); });
+  py::class_<Scene>(m, "Scene")
+      .def_readonly("root", &Scene::root)
+      .def_readonly("views", &Scene::views)
+      .def_readonly("proxy", &Scene::proxy)
+      .def_readonly("proxy_path", &Scene::proxy_path)
+      .def_readonly("up", &Scene::up)
+      .def_readonly("sun_direction", &Scene::sun_direction)
+      .def_readonly("gt_path", &Scene::gt_path);
+  m.def("load_scene", [](const std::string& folder, bool load_images, const py::object& progress) {
+          SceneLoadOptions options;
+          options.load_images = load_images;
+          const Progress p = ProgressFrom(progress);
+          py::gil_scoped_release release;
+          return LoadScene(folder, options, p);
+        }, py::arg("folder"), py::arg("load_images") = true, py::arg("progress") = py::none());
+  m.def("describe_scene", [](const Scene& scene, bool json, const py::object& progress) {
+          const Progress p = ProgressFrom(progress);
+          py::gil_scoped_release release;
+          return json ? DescribeSceneJson(scene, p) : DescribeSceneText(scene, p);
+        }, py::arg("scene"), py::arg("json") = false, py::arg("progress") = py::none());
+}

@@ -41,6 +41,7 @@ sunshift::Progress StderrProgress(bool quiet) {
 int main(int argc, char** argv) {
   CLI::App app{"Sunshift: multi-view intrinsic decomposition and relighting of photographed scenes"};
   app.require_subcommand(1);
+  app.fallthrough();  // -q may follow the subcommand
   bool quiet = false;
   app.add_flag("-q,--quiet", quiet, "no progress on stderr");
 

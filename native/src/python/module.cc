@@ -161,6 +161,14 @@ PYBIND11_MODULE(_native, m) {
              return py::make_tuple(out, ToBool(valid));
            }, py::arg("normalized"));
 
+  m.def("qvec_from_rotation", [](const Eigen::Matrix3d& r) {
+          if (!r.allFinite() || std::abs(r.determinant() - 1.0) > 1e-6 ||
+              (r * r.transpose() - Eigen::Matrix3d::Identity()).norm() > 1e-6)
+            throw Error("qvec_from_rotation: the matrix is not a rotation (orthonormal, det +1)");
+          const Eigen::Quaterniond q(r);
+          return Eigen::Vector4d(q.w(), q.x(), q.y(), q.z());
+        }, py::arg("rotation"), "3x3 rotation -> COLMAP (QW, QX, QY, QZ), robust for any angle");
+
   // --- meshes and ray casting ----------------------------------------------------------------
   py::class_<Mesh>(m, "Mesh")
       .def(py::init([](const Points3f& vertices, const Triangles& triangles, const std::optional<Points3f>& colors) {

@@ -1,5 +1,6 @@
 # The native core: one static library per the pipeline, the CLI, and the Python module.
 set(SUNSHIFT_LIB_SOURCES
+  src/core/metrics.cc
   src/geometry/camera.cc
   src/geometry/mesh.cc
   src/geometry/raytracer.cc
@@ -9,6 +10,7 @@ set(SUNSHIFT_LIB_SOURCES
   src/io/image_io.cc
   src/io/mesh_io.cc
   src/io/scene.cc
+  src/pipeline/evaluate.cc
   src/pipeline/info.cc
 )
 
@@ -16,8 +18,8 @@ add_library(sunshift_core STATIC ${SUNSHIFT_LIB_SOURCES})
 target_include_directories(sunshift_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_compile_definitions(sunshift_core PUBLIC SUNSHIFT_VERSION="${PROJECT_VERSION}")
 target_link_libraries(sunshift_core
-  PUBLIC Eigen3::Eigen
-  PRIVATE embree TBB::tbb PkgConfig::OIIO OpenEXR::OpenEXR assimp::assimp nlohmann_json::nlohmann_json
+  PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json
+  PRIVATE embree TBB::tbb PkgConfig::OIIO OpenEXR::OpenEXR assimp::assimp
           Threads::Threads)
 
 add_executable(sunshift src/cli/main.cc)

@@ -1,7 +1,9 @@
 """Writes tests/data/fixture_scene: a 10 m ground plane with a 2 m box, three small views.
 
 The images are shaded by ray casting the mesh itself (Lambert sun + constant sky, cast shadows by
-the native RayTracer), so they are consistent with the proxy and the sun. One view is an sRGB PNG
+the native RayTracer), so they are consistent with the proxy and the sun, and the ground truth is
+exact: gt/<view>/ layers (reflectance, unshadowed sun shading, visibility, sky shading, zero
+indirect, sky mask), gt/lighting.json, and gt/relit/alt/ for another sun. One view is an sRGB PNG
 with an OPENCV lens, to exercise the integer-format and distortion paths.
 
     PYTHONPATH=blender_addon /usr/bin/python3 tests/data/make_fixture_scene.py
@@ -18,6 +20,11 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 OUT = os.path.join(HERE, "fixture_scene")
 SUN = np.array([0.4, -0.3, 0.866])
 SUN /= np.linalg.norm(SUN)
+ALT_SUN = np.array([-0.5, -0.2, 0.6])
+ALT_SUN /= np.linalg.norm(ALT_SUN)
+SUN_COLOR = np.array([1.0, 0.95, 0.85])
+SKY_SHADING = np.array([0.15, 0.18, 0.25])
+SKY_RADIANCE = np.array([0.3, 0.45, 0.8])
 
 
 def box_and_ground():
@@ -43,7 +50,8 @@ def look_at(center, target):
     return r, -r @ center
 
 
-def shade(tracer, mesh, camera):
+def shade(tracer, mesh, camera, sun):
+    """Returns the image and its exact layers for one camera and sun, each (H, W, C)."""
     h, w = camera.height, camera.width
     ys, xs = np.mgrid[0:h, 0:w]
     pixels = np.stack([xs.ravel() + 0.5, ys.ravel() + 0.5], 1).astype(np.float64)
@@ -51,20 +59,39 @@ def shade(tracer, mesh, camera):
     origins = np.tile(camera.center, (len(dirs), 1)).astype(np.float32)
     hits = tracer.intersect(origins, dirs.astype(np.float32))
     tri = hits["triangle"]
-    hit = tri >= 0
+    hit = (tri >= 0) & ok
     points = origins + dirs.astype(np.float32) * np.where(hit, hits["t"], 0)[:, None]
     v = mesh.vertices
     f = mesh.triangles[np.maximum(tri, 0)]
     n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
-    cos = np.clip(n @ SUN, 0, None)
+    cos = np.clip(n @ sun, 0, None)
     shadow_origin = (points + 1e-3 * n).astype(np.float32)
-    lit = ~tracer.occluded(shadow_origin, np.tile(SUN, (len(points), 1)).astype(np.float32))
+    lit = ~tracer.occluded(shadow_origin, np.tile(sun, (len(points), 1)).astype(np.float32))
+    visibility = np.where(cos > 0, lit, 0).astype(np.float64)
     albedo = np.where(points[:, 2:3] > 1e-3, [0.6, 0.5, 0.4], [0.3, 0.35, 0.3])
-    radiance = albedo * (np.array([1.0, 0.95, 0.85]) * (cos * lit)[:, None] + np.array([0.15, 0.18, 0.25]))
-    sky = np.array([0.3, 0.45, 0.8])
-    image = np.where((hit & ok)[:, None], radiance, sky).reshape(h, w, 3)
-    return image.astype(np.float32)
+    sun_shading = SUN_COLOR * cos[:, None]
+    radiance = albedo * (sun_shading * visibility[:, None] + SKY_SHADING)
+    sky = ~hit
+    image = np.where(sky[:, None], SKY_RADIANCE, radiance)
+    zero = np.zeros_like(image)
+
+    def img(a):
+        return np.asarray(a, np.float32).reshape(h, w, -1)
+    return {
+        "image": img(image),
+        "reflectance": img(np.where(sky[:, None], 0, albedo)),
+        "sun_shading": img(np.where(sky[:, None], 0, sun_shading)),
+        "visibility": img(np.where(sky, 1, visibility)),
+        "sky_shading": img(np.where(sky[:, None], 0, np.broadcast_to(SKY_SHADING, image.shape))),
+        "indirect_shading": img(zero),
+        "sky_mask": img(sky),
+    }
+
+
+def to_srgb(image):
+    image = np.clip(image, 0, 1)
+    return np.where(image <= 0.0031308, image * 12.92, 1.055 * np.power(image, 1 / 2.4) - 0.055)
 
 
 def main():
@@ -84,13 +111,20 @@ def main():
         r, t = look_at(np.array(center), np.array([0.0, 0.0, 0.5]))
         q = _native.qvec_from_rotation(r)
         camera = _native.Camera(model, 64, 48, params, q, t)
-        image = shade(tracer, mesh, camera)
+        layers = shade(tracer, mesh, camera, SUN)
         path = os.path.join(OUT, "images", name)
         if name.endswith(".png"):
-            srgb = np.where(image <= 0.0031308, image * 12.92, 1.055 * np.power(np.clip(image, 0, 1), 1 / 2.4) - 0.055)
-            _native.write_image(path, np.clip(srgb, 0, 1), half=False)  # written as 8-bit by extension
+            _native.write_image(path, to_srgb(layers["image"]), half=False)  # 8-bit by extension
         else:
-            _native.write_image(path, image)
+            _native.write_image(path, layers["image"])
+        stem = os.path.splitext(name)[0]
+        gt = os.path.join(OUT, "gt", stem)
+        for layer in ("reflectance", "sun_shading", "sky_shading", "indirect_shading"):
+            _native.write_image(os.path.join(gt, layer + ".exr"), layers[layer], half=False)
+        _native.write_image(os.path.join(gt, "visibility.exr"), layers["visibility"], ["V"], half=False)
+        _native.write_image(os.path.join(gt, "sky_mask.exr"), layers["sky_mask"], ["V"], half=False)
+        relit = shade(tracer, mesh, camera, ALT_SUN)["image"]
+        _native.write_image(os.path.join(OUT, "gt", "relit", "alt", stem + ".exr"), relit, half=False)
         cameras.append(f"{i} {model} 64 48 " + " ".join(repr(p) for p in params))
         images.append(f"{i} " + " ".join(repr(float(x)) for x in q) + " " +
                       " ".join(repr(float(x)) for x in t) + f" {i} {name}\n")
@@ -99,7 +133,11 @@ def main():
     with open(os.path.join(OUT, "sparse", "images.txt"), "w") as fh:
         fh.write("# IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME\n" + "\n".join(images))
     scene = {"format": "sunshift-scene/1", "images": "images", "colmap": "sparse", "proxy": "proxy.ply",
-             "up": [0, 0, 1], "color_space": "srgb", "sun": {"direction": SUN.round(6).tolist()}}
+             "up": [0, 0, 1], "color_space": "srgb", "sun": {"direction": SUN.tolist()}, "gt": "gt"}
+    with open(os.path.join(OUT, "gt", "lighting.json"), "w") as fh:
+        json.dump({"sun_direction": SUN.tolist(), "sun_color": SUN_COLOR.tolist(), "turbidity": None}, fh, indent=2)
+    with open(os.path.join(OUT, "gt", "relit", "alt", "sun.json"), "w") as fh:
+        json.dump({"sun_direction": ALT_SUN.tolist(), "sun_color": SUN_COLOR.tolist(), "tag": "alt"}, fh, indent=2)
     with open(os.path.join(OUT, "scene.json"), "w") as fh:
         json.dump(scene, fh, indent=2)
     print("wrote", OUT)

@@ -9,7 +9,11 @@
 
 #include "core/error.h"
 #include "io/scene.h"
+#include "io/atomic_file.h"
+#include "pipeline/evaluate.h"
 #include "pipeline/info.h"
+
+#include <fstream>
 
 namespace {
 
@@ -80,7 +84,18 @@ int main(int argc, char** argv) {
     }
     if (*decompose) return NotImplemented("decompose", "lighting and layers, issues 4-5");
     if (*relight) return NotImplemented("relight", "casters and relighting, issue 6");
-    if (*eval) return NotImplemented("eval", "metrics and baselines, issue 3");
+    if (*eval) {
+      const sunshift::Scene scene = sunshift::LoadScene(scene_dir, {}, StderrProgress(quiet));
+      const nlohmann::json report = sunshift::Evaluate(scene, {out_dir}, StderrProgress(quiet));
+      if (!report_path.empty())
+        sunshift::WriteAtomically(report_path, [&](const std::string& temporary) {
+          std::ofstream file(temporary);
+          file << report.dump(2) << "\n";
+          if (!file.flush()) throw sunshift::Error(report_path + ": write failed");
+        });
+      std::cout << sunshift::FormatEvaluationTable(report);
+      return 0;
+    }
   } catch (const sunshift::Cancelled&) {
     std::cerr << "sunshift: interrupted\n";
     return 130;

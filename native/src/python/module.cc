@@ -17,6 +17,7 @@
 #include "io/image_io.h"
 #include "io/mesh_io.h"
 #include "io/scene.h"
+#include "pipeline/evaluate.h"
 #include "pipeline/info.h"
 
 namespace py = pybind11;
@@ -275,6 +276,16 @@ PYBIND11_MODULE(_native, m) {
           py::gil_scoped_release release;
           return LoadScene(folder, options, p);
         }, py::arg("folder"), py::arg("load_images") = true, py::arg("progress") = py::none());
+  m.def("evaluate", [](const Scene& scene, const std::string& out_dir, const py::object& progress) {
+          const Progress p = ProgressFrom(progress);
+          std::string text;
+          {
+            py::gil_scoped_release release;
+            text = Evaluate(scene, {out_dir}, p).dump();
+          }
+          return py::module_::import("json").attr("loads")(text);
+        }, py::arg("scene"), py::arg("out_dir"), py::arg("progress") = py::none(),
+        "the `sunshift eval` report as a dict (scene loaded with images)");
   m.def("describe_scene", [](const Scene& scene, bool json, const py::object& progress) {
           const Progress p = ProgressFrom(progress);
           py::gil_scoped_release release;

@@ -1,0 +1,29 @@
+// `sunshift eval`: scores a decomposition (out/) against the scene's ground truth (gt/), per view
+// and summarised, with the baselines of DESIGN.md beside every figure.
+#pragma once
+
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "core/progress.h"
+#include "io/scene.h"
+
+namespace sunshift {
+
+// Methods scored beside each other. "sunshift" is out/ (missing where decompose/relight did not
+// write the file); "identity" is the input image unchanged (as reflectance with flat shading,
+// as a shadow-free visibility, and as the relit image); "proxy_only" and "gt_layers" are
+// reported as "pending" until the stages that produce them exist.
+struct EvaluateOptions {
+  std::string out_dir;
+};
+
+// The report (format "sunshift-eval/1"); throws Error if the scene has no ground truth or a GT
+// file is missing or of the wrong size.
+nlohmann::json Evaluate(const Scene& scene, const EvaluateOptions& options,
+                        const Progress& progress = Progress());
+
+// A fixed-width table of the report's summary for people.
+std::string FormatEvaluationTable(const nlohmann::json& report);
+
+}  // namespace sunshift

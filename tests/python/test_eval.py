@@ -1,0 +1,82 @@
+"""sunshift eval on the fixture scene, whose ground truth is exact: a perfect estimate must score
+perfectly, the identity baseline must match numbers computed here with numpy."""
+import json
+import os
+
+import numpy as np
+import pytest
+
+from conftest import FIXTURE_SCENE
+
+GT = os.path.join(FIXTURE_SCENE, "gt")
+VIEWS = ["front", "side", "back"]
+
+
+def write_perfect_layers(native, out):
+    for name in VIEWS:
+        layers, names = [], []
+        for layer in ("reflectance", "sun_shading", "sky_shading", "indirect_shading"):
+            a, _ = native.read_channels(os.path.join(GT, name, layer + ".exr"))
+            layers.append(a)
+            names += [f"{layer}.{c}" for c in "RGB"]
+        v, _ = native.read_channels(os.path.join(GT, name, "visibility.exr"))
+        layers += [v, (v > 0.5).astype(np.float32)]
+        names += ["visibility.V", "shadow_label.V"]
+        native.write_image(str(out / "layers" / f"{name}.exr"), np.concatenate(layers, axis=2), names, half=False)
+        relit, _ = native.read_channels(os.path.join(GT, "relit", "alt", f"{name}.exr"))
+        native.write_image(str(out / "relit" / "alt" / f"{name}.exr"), relit, half=False)
+    with open(out / "lighting.json", "w") as fh:
+        json.dump({"sun": {"color": [1.0, 0.95, 0.85]}}, fh)
+
+
+def test_perfect_estimate_scores_perfectly(native, tmp_path):
+    write_perfect_layers(native, tmp_path)
+    scene = native.load_scene(FIXTURE_SCENE)
+    report = native.evaluate(scene, str(tmp_path))
+    s = report["summary"]
+    assert s["reflectance"]["lmse"]["sunshift"] == pytest.approx(0, abs=1e-12)
+    assert s["shading"]["lmse"]["sunshift"] == pytest.approx(0, abs=1e-12)
+    assert s["shadow"]["f1"]["sunshift"] == 1.0
+    assert s["relit"]["alt"]["psnr_linear"]["sunshift"] == 100.0
+    assert report["sun_color"]["relative_error"]["sunshift"] == pytest.approx(0, abs=1e-12)
+    assert s["reflectance"]["lmse"]["proxy_only"].startswith("pending")
+
+
+def test_identity_baseline_matches_numpy(native, tmp_path):
+    scene = native.load_scene(FIXTURE_SCENE)
+    report = native.evaluate(scene, str(tmp_path))
+    tracer = native.RayTracer(scene.proxy)
+    for view, entry in zip(scene.views, report["views"]):
+        assert entry["name"] == view.name
+        sky, _ = native.read_channels(os.path.join(GT, view.name, "sky_mask.exr"))
+        tri = native.render_view_maps(tracer, view.camera)["triangle_id"]
+        valid = (tri >= 0) & (sky[..., 0] < 0.5) & view.valid
+        assert entry["valid_pixels"] == int(valid.sum())
+        truth, _ = native.read_channels(os.path.join(GT, "relit", "alt", f"{view.name}.exr"))
+        mse = np.mean((view.image[valid].astype(np.float64) - truth[valid]) ** 2)
+        assert entry["relit"]["alt"]["psnr_linear"]["identity"] == pytest.approx(10 * np.log10(1 / mse), rel=1e-6)
+        v, _ = native.read_channels(os.path.join(GT, view.name, "visibility.exr"))
+        has_shadow = bool((v[..., 0][valid] < 0.5).any())
+        assert entry["shadow"]["f1"]["identity"] == (0.0 if has_shadow else 1.0)
+        assert entry["reflectance"]["lmse"]["sunshift"] == "missing"
+
+
+def test_cli_eval_writes_report_and_table(cli, tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    r = cli("-q", "eval", FIXTURE_SCENE, out, "--json", tmp_path / "report.json")
+    assert r.returncode == 0, r.stderr
+    assert "reflectance lmse" in r.stdout and "identity" in r.stdout
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["format"] == "sunshift-eval/1" and report["relit_tags"] == ["alt"]
+    assert len(report["views"]) == 3
+
+
+def test_eval_needs_ground_truth(cli, fixture_scene, tmp_path):
+    doc = json.loads((fixture_scene / "scene.json").read_text())
+    del doc["gt"]
+    (fixture_scene / "scene.json").write_text(json.dumps(doc))
+    r = cli("-q", "eval", fixture_scene, tmp_path)
+    assert r.returncode == 1 and "no 'gt' folder" in r.stderr
+    r = cli("-q", "eval", FIXTURE_SCENE, tmp_path / "missing")
+    assert r.returncode == 1 and "output folder not found" in r.stderr

@@ -1,18 +1,9 @@
 # The native core: one static library per the pipeline, the CLI, and the Python module.
-set(SUNSHIFT_LIB_SOURCES
-  src/core/metrics.cc
-  src/geometry/camera.cc
-  src/geometry/mesh.cc
-  src/geometry/raytracer.cc
-  src/geometry/view_maps.cc
-  src/io/atomic_file.cc
-  src/io/colmap.cc
-  src/io/image_io.cc
-  src/io/mesh_io.cc
-  src/io/scene.cc
-  src/pipeline/evaluate.cc
-  src/pipeline/info.cc
-)
+# Every .cc under the stage folders is part of the library; *_test.cc files are the unit tests.
+file(GLOB_RECURSE SUNSHIFT_LIB_SOURCES CONFIGURE_DEPENDS
+  src/core/*.cc src/geometry/*.cc src/io/*.cc src/lighting/*.cc src/intrinsic/*.cc
+  src/relight/*.cc src/materials/*.cc src/pipeline/*.cc)
+list(FILTER SUNSHIFT_LIB_SOURCES EXCLUDE REGEX "_test\\.cc$")
 
 add_library(sunshift_core STATIC ${SUNSHIFT_LIB_SOURCES})
 target_include_directories(sunshift_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)

@@ -1,0 +1,160 @@
+"""Minimal OpenEXR reader/writer (single-part scanline files) on numpy arrays.
+
+Owns every EXR byte the generator reads or writes, so that channel names, pixel type, compression
+and row order are exactly what the scene-folder contract says, independent of Blender's image
+writer (which can only name a single channel 'Y'/'V' by colour mode and always goes through
+colour management). Pure Python + numpy + zlib: runs inside Blender's Python and in /usr/bin/python3.
+
+Files are written to a temporary name and renamed. Supported: scanline images, line order INCREASING_Y, channels HALF or FLOAT, compression NONE, ZIPS
+or ZIP (reading and writing). That covers the Cycles multilayer renders (written with ZIP here) and
+all files of the scene folder. Arrays are (height, width) per channel, row 0 = top row of the image
+(the EXR and OIIO convention; Blender's pixel buffers are bottom-up, which is why we avoid them).
+"""
+
+import os
+import struct
+import zlib
+
+import numpy as np
+
+_MAGIC = 20000630
+_COMPRESSION = {"NONE": 0, "ZIPS": 2, "ZIP": 3}
+_LINES_PER_CHUNK = {0: 1, 2: 1, 3: 16}
+_PIXEL_TYPE = {"HALF": 1, "FLOAT": 2}
+_DTYPE = {1: np.dtype("<f2"), 2: np.dtype("<f4")}
+
+
+# ---------------------------------------------------------------- ZIP codec (OpenEXR ImfZip.cpp)
+def _zip_encode(raw: bytes) -> bytes:
+    """Byte-split the block into even/odd halves, delta-predict, then deflate (as OpenEXR does)."""
+    a = np.frombuffer(raw, dtype=np.uint8)
+    t = np.concatenate([a[0::2], a[1::2]])
+    d = t.copy()
+    d[1:] = (t[1:].astype(np.int16) - t[:-1].astype(np.int16) + 128) & 0xFF
+    return zlib.compress(d.tobytes(), 6)
+
+
+def _zip_decode(data: bytes, expected_size: int) -> bytes:
+    t = np.frombuffer(zlib.decompress(data), dtype=np.uint8)
+    if t.size != expected_size:
+        raise ValueError(f"EXR ZIP block inflates to {t.size} bytes, expected {expected_size}")
+    # Undo the predictor: u[0] = t[0], u[i] = u[i-1] + t[i] - 128 (mod 256).
+    steps = t.astype(np.int64) - 128
+    steps[0] = t[0]
+    u = (np.cumsum(steps) & 0xFF).astype(np.uint8)
+    half = (t.size + 1) // 2
+    out = np.empty(t.size, dtype=np.uint8)
+    out[0::2] = u[:half]
+    out[1::2] = u[half:]
+    return out.tobytes()
+
+
+# ---------------------------------------------------------------- header
+def _attr(name: str, type_name: str, value: bytes) -> bytes:
+    return name.encode() + b"\0" + type_name.encode() + b"\0" + struct.pack("<i", len(value)) + value
+
+
+def _header(names, pixel_type: int, width: int, height: int, compression: int) -> bytes:
+    chlist = b"".join(n.encode() + b"\0" + struct.pack("<iB3xii", pixel_type, 0, 1, 1) for n in names) + b"\0"
+    box = struct.pack("<iiii", 0, 0, width - 1, height - 1)
+    return b"".join([
+        _attr("channels", "chlist", chlist),
+        _attr("compression", "compression", struct.pack("<B", compression)),
+        _attr("dataWindow", "box2i", box),
+        _attr("displayWindow", "box2i", box),
+        _attr("lineOrder", "lineOrder", struct.pack("<B", 0)),
+        _attr("pixelAspectRatio", "float", struct.pack("<f", 1.0)),
+        _attr("screenWindowCenter", "v2f", struct.pack("<ff", 0.0, 0.0)),
+        _attr("screenWindowWidth", "float", struct.pack("<f", 1.0)),
+    ]) + b"\0"
+
+
+def _parse_header(buf: bytes):
+    magic, version = struct.unpack_from("<ii", buf, 0)
+    if magic != _MAGIC:
+        raise ValueError("not an OpenEXR file")
+    if version & 0x1200:  # tiled (0x200) or multi-part (0x1000)
+        raise ValueError("only single-part scanline EXR files are supported")
+    pos, attrs = 8, {}
+    while buf[pos] != 0:
+        end = buf.index(b"\0", pos)
+        name = buf[pos:end].decode()
+        tend = buf.index(b"\0", end + 1)
+        type_name = buf[end + 1:tend].decode()
+        (size,) = struct.unpack_from("<i", buf, tend + 1)
+        attrs[name] = (type_name, buf[tend + 5:tend + 5 + size])
+        pos = tend + 5 + size
+    channels, raw, p = [], attrs["channels"][1], 0
+    while raw[p] != 0:
+        end = raw.index(b"\0", p)
+        ptype, _, xs, ys = struct.unpack_from("<iB3xii", raw, end + 1)
+        if (xs, ys) != (1, 1):
+            raise ValueError("sub-sampled EXR channels are not supported")
+        channels.append((raw[p:end].decode(), ptype))
+        p = end + 17
+    x0, y0, x1, y1 = struct.unpack("<iiii", attrs["dataWindow"][1])
+    (compression,) = struct.unpack("<B", attrs["compression"][1])
+    return channels, (x1 - x0 + 1, y1 - y0 + 1), compression, pos + 1
+
+
+# ---------------------------------------------------------------- public API
+def write_exr(path: str, channels: dict, pixel_type: str = "HALF", compression: str = "ZIP") -> None:
+    """Write {channel_name: (H, W) array} to a scanline EXR; channels are stored sorted by name."""
+    names = sorted(channels)
+    arrays = [np.asarray(channels[n]) for n in names]
+    height, width = arrays[0].shape
+    if any(a.shape != (height, width) for a in arrays):
+        raise ValueError("all EXR channels must have the same (height, width)")
+    if not all(np.isfinite(a).all() for a in arrays):
+        raise ValueError(f"{path}: refusing to write NaN/Inf")
+    ptype, comp = _PIXEL_TYPE[pixel_type], _COMPRESSION[compression]
+    data = np.stack([a.astype(_DTYPE[ptype]) for a in arrays], axis=1)  # (H, C, W): EXR line layout
+    lines = _LINES_PER_CHUNK[comp]
+    chunks = []
+    for y in range(0, height, lines):
+        raw = data[y:y + lines].tobytes()
+        packed = _zip_encode(raw) if comp != 0 else raw
+        if len(packed) >= len(raw):  # OpenEXR stores a block raw when compression does not help
+            packed = raw
+        chunks.append(struct.pack("<ii", y, len(packed)) + packed)
+    head = struct.pack("<ii", _MAGIC, 2) + _header(names, ptype, width, height, comp)
+    offset = len(head) + 8 * len(chunks)
+    table = []
+    for c in chunks:
+        table.append(struct.pack("<Q", offset))
+        offset += len(c)
+    tmp = path + ".tmp"  # write then rename: an interrupted run never leaves a truncated file
+    with open(tmp, "wb") as f:
+        f.write(head + b"".join(table) + b"".join(chunks))
+    os.replace(tmp, path)
+
+
+def read_exr(path: str) -> dict:
+    """Read a scanline EXR into {channel_name: (H, W) float32 array}, rows top to bottom."""
+    with open(path, "rb") as f:
+        buf = f.read()
+    channels, (width, height), comp, pos = _parse_header(buf)
+    if comp not in _LINES_PER_CHUNK:
+        raise ValueError(f"{path}: EXR compression {comp} not supported (use NONE, ZIPS or ZIP)")
+    lines = _LINES_PER_CHUNK[comp]
+    nchunks = (height + lines - 1) // lines
+    offsets = struct.unpack_from(f"<{nchunks}Q", buf, pos)
+    line_dtype = np.dtype([(n, _DTYPE[t], (width,)) for n, t in channels])
+    out = {n: np.empty((height, width), np.float32) for n, _ in channels}
+    for off in offsets:
+        y, size = struct.unpack_from("<ii", buf, off)
+        nlines = min(lines, height - y)
+        expected = nlines * line_dtype.itemsize
+        data = buf[off + 8:off + 8 + size]
+        if size < expected:
+            data = _zip_decode(data, expected)
+        rows = np.frombuffer(data, dtype=line_dtype, count=nlines)
+        for n, _ in channels:
+            out[n][y:y + nlines] = rows[n]
+    return out
+
+
+def channel_names(path: str) -> list:
+    """Channel names exactly as stored in the file header (for reports and tests)."""
+    with open(path, "rb") as f:
+        return [n for n, _ in _parse_header(f.read(1 << 16))[0]]

@@ -1,0 +1,56 @@
+"""Ground-truth layers from Cycles passes: pure numpy, no Blender (so it can be tested anywhere).
+
+Inputs are the passes of render A (full lighting) and B (sun only, direct only) of one view, as
+{pass: (H, W[, C]) float32} with rows top to bottom; see render_gt.py for how they are rendered and
+README.md for the derivation of every layer.
+"""
+
+import numpy as np
+
+SKY_DEPTH_M = 1e9  # Cycles writes 1e10 to Depth.Z where a camera ray escapes
+COS_MIN = 1e-3  # below this the sun grazes the surface: v is undefined, DESIGN says v = 0
+
+
+def layers_from_passes(a, b, sun_dir, sun_color):
+    """The GT layers of one view from render A (full) and B (sun only); see module doc."""
+    sky = a["Depth"] >= SKY_DEPTH_M
+    n = a["Normal"]
+    cos = n @ np.asarray(sun_dir, np.float32)
+    # The Normal pass is pixel-filtered: renormalise so the cosine is that of a unit normal.
+    cos = cos / np.maximum(np.linalg.norm(n, axis=-1), 1e-6)
+    cos = np.where(sky, 0.0, np.maximum(cos, 0.0))
+    sun_shading = cos[..., None] * np.asarray(sun_color, np.float32)
+    direct_sun = b["DiffDir"]
+    lum = sun_shading.sum(-1)
+    ratio = direct_sun.sum(-1) / np.maximum(lum, 1e-12)
+    visibility = np.where(cos > COS_MIN, np.clip(ratio, 0.0, 1.0), 0.0)
+    layers = {
+        "reflectance": a["DiffCol"],
+        "sun_shading": sun_shading,
+        "sky_shading": a["DiffDir"] - direct_sun,
+        "indirect_shading": a["DiffInd"],
+        "visibility": visibility,
+    }
+    for k in layers:
+        fill = 1.0 if k == "visibility" else 0.0
+        mask = sky if layers[k].ndim == 2 else sky[..., None]
+        layers[k] = np.where(mask, fill, layers[k]).astype(np.float32)
+    layers["sky_mask"] = sky.astype(np.float32)
+    return layers
+
+
+def measured_sun_scale(b, a, sun_dir, lamp_color, lamp_strength):
+    """median over well-lit pixels of DiffDir(B) / (cos · colour · strength), per channel.
+
+    Equals 1/π if Cycles' sun lamp convention is E·cos/π in DiffDir (what lighting.py assumes).
+    'Well lit' = cosine > 0.3, not sky, and B within 0.1 % of the brightest ratio (fully unshadowed).
+    """
+    sky = a["Depth"] >= SKY_DEPTH_M
+    n = a["Normal"]
+    cos = (n @ np.asarray(sun_dir, np.float32)) / np.maximum(np.linalg.norm(n, axis=-1), 1e-6)
+    ok = (~sky) & (cos > 0.3)
+    if ok.sum() < 10:
+        return None
+    ratios = b["DiffDir"][ok] / (cos[ok, None] * np.asarray(lamp_color, np.float32) * lamp_strength)
+    lit = ratios.sum(-1) > 0.999 * np.percentile(ratios.sum(-1), 90)
+    return [float(np.median(ratios[lit, c])) for c in range(3)]

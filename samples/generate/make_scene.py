@@ -1,0 +1,200 @@
+"""Entry point: build, render and write one ground-truth scene folder (DESIGN.md "Scene folder").
+
+    blender -b --factory-startup --python-exit-code 1 --python samples/generate/make_scene.py -- \
+        --seed 1 --views 12 --width 320 --height 240 --degradation 2 --out samples/courtyard
+
+Owns the order of the steps and the command line; the work is in scene_builder (geometry),
+lighting (sun + sky), cameras (path + COLMAP), render_gt (layers), degrade (proxy), writers (files)
+and validation (gt/validation.json). See README.md for what every file contains.
+"""
+
+import argparse
+import json
+import math
+import os
+import random
+import shutil
+import sys
+import tempfile
+import time
+
+import bpy
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+import cameras  # noqa: E402
+import degrade  # noqa: E402
+import gt_layers  # noqa: E402
+import lighting  # noqa: E402
+import render_gt  # noqa: E402
+import scene_builder  # noqa: E402
+import validation  # noqa: E402
+import writers  # noqa: E402
+
+SCENE_FORMAT = "sunshift-scene/1"
+# Measured on this scene (README "Lighting"): shadowed ground gets ~20 % of the lit ground's shading.
+SUN_COLOR = (1.0, 0.95, 0.88)
+SUN_STRENGTH = 4.5  # W/m²; lit paving ~0.5, sunlit walls up to ~1
+SKY_STRENGTH = {"nishita": 0.1, "hosek": 0.1}
+RELIT = {"az+10": (0.0, 10.0), "az+40": (0.0, 40.0), "el-15": (-15.0, 0.0), "el+15": (15.0, 0.0)}
+
+
+def parse_args(argv):
+    p = argparse.ArgumentParser(prog="make_scene.py", description=__doc__.split("\n\n")[0])
+    p.add_argument("--out", required=True, help="scene folder to write (created; a previous generated scene is replaced)")
+    p.add_argument("--seed", type=int, default=1, help="seeds the layout, cameras, proxy damage and Cycles")
+    p.add_argument("--views", type=int, default=12)
+    p.add_argument("--width", type=int, default=320)
+    p.add_argument("--height", type=int, default=240)
+    p.add_argument("--degradation", type=int, default=2, choices=(0, 1, 2, 3), help="proxy damage level")
+    p.add_argument("--samples", type=int, default=256, help="Cycles spp of the capture renders A and B")
+    p.add_argument("--relit-samples", type=int, default=128, help="Cycles spp of the relit renders")
+    p.add_argument("--no-relit", action="store_true", help="skip gt/relit (faster tiny scenes)")
+    p.add_argument("--sun-elevation", type=float, default=40.0, help="degrees above the ground")
+    p.add_argument("--sun-azimuth", type=float, default=135.0, help="degrees clockwise from +Y")
+    p.add_argument("--sky", choices=("nishita", "hosek"), default="nishita")
+    p.add_argument("--turbidity", type=float, default=3.0, help="Hosek-Wilkie turbidity (--sky hosek)")
+    p.add_argument("--threads", type=int, default=2)
+    return p.parse_args(argv)
+
+
+def prepare_out(out):
+    """Create `out`, or clear a scene folder this generator wrote before; never touch anything else."""
+    if os.path.isdir(out) and os.listdir(out):
+        try:
+            with open(os.path.join(out, "scene.json")) as f:
+                ours = json.load(f).get("format") == SCENE_FORMAT
+        except (OSError, ValueError):
+            ours = False
+        if not ours:
+            raise SystemExit(f"make_scene: {out} is not empty and holds no generated scene.json; refusing to overwrite")
+        for sub in ("images", "sparse", "gt"):
+            shutil.rmtree(os.path.join(out, sub), ignore_errors=True)
+        for f in ("proxy.ply", "scene.json"):
+            if os.path.exists(os.path.join(out, f)):
+                os.remove(os.path.join(out, f))
+    for sub in ("images", "sparse", "gt/relit"):
+        os.makedirs(os.path.join(out, sub), exist_ok=True)
+
+
+def log(msg, t0=[time.time()]):
+    print(f"[make_scene {time.time() - t0[0]:7.1f}s] {msg}", file=sys.stderr, flush=True)
+
+
+def build(args):
+    """Fresh Blender scene with geometry, sun, sky, Cycles settings and cameras."""
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    scene = bpy.context.scene
+    rng = random.Random(args.seed)
+    objects = scene_builder.build_scene(rng, args.sun_azimuth)
+    lamp = lighting.add_sun(SUN_COLOR, SUN_STRENGTH)
+    world = lighting.add_sky(args.sky, SKY_STRENGTH[args.sky], args.turbidity)
+    sun_dir = lighting.aim(lamp, world, args.sun_elevation, args.sun_azimuth)
+    render_gt.configure_cycles(scene, args.width, args.height, args.samples, args.seed, args.threads)
+    views = cameras.make_cameras(scene, rng, args.views, sun_dir)
+    return scene, objects, lamp, world, sun_dir, views
+
+
+def write_cameras(scene, args, views):
+    """sparse/ COLMAP model; returns the worst COLMAP-vs-Blender projection difference (px)."""
+    poses = []
+    for name, cam, _ in views:
+        r, t = cameras.colmap_pose(cam)
+        q = r.to_quaternion()
+        q = q if q.w >= 0 else -q
+        poses.append((name + ".exr", (q.w, q.x, q.y, q.z), tuple(t)))
+    intr = cameras.colmap_intrinsics(views[0][1], args.width, args.height)
+    writers.write_colmap(os.path.join(args.out, "sparse"), args.width, args.height, intr, poses)
+    check_rng = random.Random(args.seed + 1000)
+    return max(cameras.projection_check(scene, cam, check_rng) for _, cam, _ in views)
+
+
+def render_capture(scene, args, views, sun_dir, sun_color, tmp):
+    """images/ and gt/<name>/ for every view; returns up-facing masks and measured L_sun scales."""
+    up_masks, scales = {}, []
+    for k, (name, cam, _) in enumerate(views):
+        image, layers, up, (a, b) = render_gt.render_view_gt(scene, cam, tmp, sun_dir, sun_color)
+        render_gt.write_rgb(os.path.join(args.out, "images", name + ".exr"), image)
+        render_gt.write_layers(os.path.join(args.out, "gt", name), layers)
+        up_masks[name] = up
+        s = gt_layers.measured_sun_scale(b, a, sun_dir, SUN_COLOR, SUN_STRENGTH)
+        if s:
+            scales.append(s)
+        log(f"view {k + 1}/{len(views)} {name}")
+    return up_masks, scales
+
+
+def render_relit(scene, args, views, lamp, world, tmp):
+    """gt/relit/<tag>/: the same cameras under other suns (sky follows); restores the capture sun."""
+    scene.cycles.samples = args.relit_samples
+    for tag, (d_el, d_az) in RELIT.items():
+        el, az = args.sun_elevation + d_el, (args.sun_azimuth + d_az) % 360.0
+        d = lighting.aim(lamp, world, el, az)
+        folder = os.path.join(args.out, "gt", "relit", tag)
+        os.makedirs(folder, exist_ok=True)
+        writers.write_json(os.path.join(folder, "sun.json"), {
+            "sun_direction": list(d), "sun_color": lighting.sun_color_shading(SUN_COLOR, SUN_STRENGTH),
+            "elevation_deg": el, "azimuth_deg": az, "tag": tag})
+        for name, cam, _ in views:
+            passes = render_gt.render_passes(scene, cam, os.path.join(tmp, name + "_relit.exr"))
+            render_gt.write_rgb(os.path.join(folder, name + ".exr"), passes["Combined"][..., :3])
+        log(f"relit {tag}")
+    lighting.aim(lamp, world, args.sun_elevation, args.sun_azimuth)
+    scene.cycles.samples = args.samples
+
+
+def main(argv):
+    args = parse_args(argv)
+    t_start = time.time()
+    prepare_out(args.out)
+    scene, objects, lamp, world, sun_dir, views = build(args)
+    sun_color = lighting.sun_color_shading(SUN_COLOR, SUN_STRENGTH)
+    log(f"scene built, {len(views)} cameras")
+    worst_px = write_cameras(scene, args, views)
+    log(f"COLMAP written; max |COLMAP - world_to_camera_view| = {worst_px:.2e} px")
+
+    tmp = tempfile.mkdtemp(prefix="sunshift_gen_")
+    try:
+        t0 = time.time()
+        up_masks, scales = render_capture(scene, args, views, sun_dir, sun_color, tmp)
+        t_capture = time.time() - t0
+        t0 = time.time()
+        if not args.no_relit:
+            render_relit(scene, args, views, lamp, world, tmp)
+        t_relit = time.time() - t0
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+    t0 = time.time()
+    verts, tris = degrade.build_proxy(objects, args.degradation, args.seed)
+    writers.write_ply(os.path.join(args.out, "proxy.ply"), verts, tris,
+                      f"sunshift proxy: degradation level {args.degradation}, seed {args.seed}, world frame, Z up, metres")
+    t_proxy = time.time() - t0
+    log(f"proxy level {args.degradation}: {len(verts)} vertices, {len(tris)} triangles")
+
+    writers.write_json(os.path.join(args.out, "gt", "lighting.json"), {
+        "sun_direction": list(sun_dir), "sun_color": sun_color,
+        "turbidity": args.turbidity if args.sky == "hosek" else None,
+        "sky": lighting.sky_record(world), "samples": args.samples, "seed": args.seed})
+    names = [name for name, _, _ in views]
+    report = validation.validate(args.out, names, up_masks)
+    report.update({
+        "projection_max_px": worst_px,
+        "sun_scale_measured_rgb": [float(sum(s[c] for s in scales) / len(scales)) for c in range(3)] if scales else None,
+        "sun_scale_expected": 1.0 / math.pi,
+        "proxy": {"level": args.degradation, "vertices": int(len(verts)), "triangles": int(len(tris))},
+        "camera_selection": {name: cov for name, _, cov in views},
+        "timing_s": {"capture": t_capture, "relit": t_relit, "proxy": t_proxy, "total": time.time() - t_start},
+        "settings": {"width": args.width, "height": args.height, "samples": args.samples,
+                     "relit_samples": args.relit_samples, "seed": args.seed, "threads": args.threads},
+    })
+    writers.write_json(os.path.join(args.out, "gt", "validation.json"), report)
+    writers.write_json(os.path.join(args.out, "scene.json"), {
+        "format": SCENE_FORMAT, "images": "images", "colmap": "sparse", "proxy": "proxy.ply",
+        "up": [0, 0, 1], "color_space": "linear", "sun": {"direction": list(sun_dir)}, "gt": "gt"})
+    r = report["reconstruction"]
+    log(f"done in {time.time() - t_start:.0f}s; reconstruction error mean {r['mean']:.2e} p95 {r['p95']:.2e}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else [])

@@ -1,8 +1,31 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Operators. Each catches native errors and reports them: an artist never sees a crash."""
+"""Operators. Each one reports errors as an operator ERROR and returns CANCELLED: an artist never
+sees an uncaught exception, and a failed operator leaves the .blend as it was."""
+import traceback
+
 import bpy
 
-from . import native
+from . import importer, native, sun
+
+
+def _report_errors(op, action):
+    """Runs action() -> set; turns exceptions into operator error reports."""
+    try:
+        return action()
+    except (ValueError, ImportError, RuntimeError, OSError) as e:
+        # Bad input: the native module and Blender name the file and the problem.
+        op.report({"ERROR"}, f"Sunshift: {e}")
+    except Exception as e:  # a bug: still no crash, but say where to look
+        traceback.print_exc()
+        op.report({"ERROR"}, f"Sunshift internal error ({type(e).__name__}: {e}); "
+                             "the traceback is in the system console")
+    return {"CANCELLED"}
+
+
+def _load_scene_header(context):
+    """The scene folder's native Scene without pixels (cameras, proxy, sun are validated)."""
+    path = bpy.path.abspath(context.scene.sunshift.scene_path)
+    return native.load().load_scene(path, load_images=False)
 
 
 class SUNSHIFT_OT_check_scene(bpy.types.Operator):
@@ -12,22 +35,157 @@ class SUNSHIFT_OT_check_scene(bpy.types.Operator):
     bl_options = {"REGISTER"}
 
     def execute(self, context):
+        def action():
+            scene = _load_scene_header(context)
+            stats = scene.proxy.stats()
+            status = (f"{len(scene.views)} views, {stats['vertices']} vertices, "
+                      f"{stats['triangles']} triangles")
+            context.scene.sunshift.status = status
+            self.report({"INFO"}, f"Sunshift: {status}")
+            return {"FINISHED"}
+        return _report_errors(self, action)
+
+
+class SUNSHIFT_OT_import_scene(bpy.types.Operator):
+    """Import the scene folder: a collection with the proxy mesh and one camera per view, the
+    photo as each camera's background. Lens distortion cannot be represented by a Blender camera:
+    distorted views get their undistorted pinhole camera"""
+    bl_idname = "sunshift.import_scene"
+    bl_label = "Import Scene"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        def action():
+            plan = importer.plan_import(context.scene.sunshift.scene_path)
+            collection = importer.create_scene(context, plan)
+            status = f"Imported '{collection.name}': {importer.summary(plan)}"
+            context.scene.sunshift.status = status
+            distorted = [v.name for v in plan.views if v.intrinsics.has_distortion]
+            if distorted:
+                self.report({"WARNING"}, "Sunshift: a Blender camera cannot represent lens "
+                            f"distortion; the cameras of {', '.join(distorted)} use the undistorted "
+                            "pinhole model (their background photos stay distorted)")
+            self.report({"INFO"}, f"Sunshift: {status}")
+            return {"FINISHED"}
+        return _report_errors(self, action)
+
+
+class SUNSHIFT_OT_use_view(bpy.types.Operator):
+    """Make an imported camera the scene camera with its photo's resolution and pixel aspect"""
+    bl_idname = "sunshift.use_view"
+    bl_label = "Use View"
+    bl_options = {"REGISTER", "UNDO"}
+
+    camera: bpy.props.StringProperty(
+        name="Camera", description="Camera object name; empty: the active object")
+
+    def execute(self, context):
+        def action():
+            obj = bpy.data.objects.get(self.camera) if self.camera else context.active_object
+            importer.use_view(context.scene, obj)
+            width, height = obj[importer.PROP_RESOLUTION]
+            context.scene.sunshift.status = f"View '{obj.name}', {width}x{height}"
+            return {"FINISHED"}
+        return _report_errors(self, action)
+
+
+class SUNSHIFT_OT_set_sun(bpy.types.Operator):
+    """Create or update the Sun lamp "Sunshift Sun" from the scene folder's sun direction"""
+    bl_idname = "sunshift.set_sun"
+    bl_label = "Set Sun from Scene"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        def action():
+            scene = _load_scene_header(context)  # validates the sun (above the horizon)
+            omega = tuple(float(c) for c in scene.sun_direction)
+            sun.set_sun_lamp(context, omega)
+            context.scene.sunshift.status = "Sun from scene: ({:.3f}, {:.3f}, {:.3f})".format(*omega)
+            return {"FINISHED"}
+        return _report_errors(self, action)
+
+
+class SUNSHIFT_OT_store_cursor(bpy.types.Operator):
+    """Store the 3D cursor as the shadow point or the caster point for "Sun from Points\""""
+    bl_idname = "sunshift.store_cursor"
+    bl_label = "Store Cursor"
+    bl_options = {"REGISTER", "UNDO"}
+
+    role: bpy.props.EnumProperty(
+        name="Role", items=(("SHADOW", "Shadow Point", "A point in cast shadow"),
+                            ("CASTER", "Caster Point", "The point that casts that shadow")))
+
+    def execute(self, context):
         settings = context.scene.sunshift
-        path = bpy.path.abspath(settings.scene_path)
-        try:
-            _native = native.load()
-            scene = _native.load_scene(path, load_images=False)
-        except (ImportError, ValueError, RuntimeError) as e:
-            self.report({"ERROR"}, f"Sunshift: {e}")
-            return {"CANCELLED"}
-        stats = scene.proxy.stats()
-        settings.last_summary = (f"{len(scene.views)} views, {stats['vertices']} vertices, "
-                                 f"{stats['triangles']} triangles")
-        self.report({"INFO"}, f"Sunshift: {settings.last_summary}")
+        location = tuple(context.scene.cursor.location)
+        if self.role == "SHADOW":
+            settings.shadow_point, settings.has_shadow_point = location, True
+        else:
+            settings.caster_point, settings.has_caster_point = location, True
+        settings.status = "{} point stored: ({:.3f}, {:.3f}, {:.3f})".format(
+            self.role.capitalize(), *location)
         return {"FINISHED"}
 
 
-classes = (SUNSHIFT_OT_check_scene,)
+class SUNSHIFT_OT_sun_from_points(bpy.types.Operator):
+    """Aim the Sun lamp from a point in shadow to the point that casts it:
+    omega = normalize(caster - shadow). In mesh edit mode: the two selected vertices, the first
+    selected being the shadow point; otherwise the two stored 3D-cursor points"""
+    bl_idname = "sunshift.sun_from_points"
+    bl_label = "Sun from Points"
+    bl_options = {"REGISTER", "UNDO"}
+
+    source: bpy.props.EnumProperty(
+        name="Points", default="AUTO",
+        items=(("AUTO", "Automatic", "Selected vertices in mesh edit mode, else the stored cursor points"),
+               ("VERTICES", "Selected Vertices", "Two vertices selected in edit mode, shadow first"),
+               ("CURSOR", "Stored Cursor Points", "The stored shadow and caster 3D-cursor points")))
+
+    def execute(self, context):
+        def action():
+            settings = context.scene.sunshift
+            source = self.source
+            if source == "AUTO":
+                source = "VERTICES" if context.mode == "EDIT_MESH" else "CURSOR"
+            if source == "VERTICES":
+                shadow, caster = sun.points_from_edit_mesh(context.edit_object or context.active_object)
+            else:
+                missing = [n for n, ok in (("shadow", settings.has_shadow_point),
+                                           ("caster", settings.has_caster_point)) if not ok]
+                if missing:
+                    raise ValueError(f"no {' and '.join(missing)} point stored: place the 3D cursor "
+                                     "and use 'Store Cursor as Shadow / Caster Point'")
+                shadow, caster = settings.shadow_point, settings.caster_point
+            omega = sun.direction_from_points(shadow, caster, settings.scene_up)
+            sun.set_sun_lamp(context, omega)
+            settings.status = "Sun from points: ({:.3f}, {:.3f}, {:.3f})".format(*omega)
+            return {"FINISHED"}
+        return _report_errors(self, action)
+
+
+class SUNSHIFT_OT_sun_from_time(bpy.types.Operator):
+    """Aim the Sun lamp from latitude, longitude and time (not available yet: the native module has
+    no solar-position code)"""
+    bl_idname = "sunshift.sun_from_time"
+    bl_label = "Sun from Place and Time"
+    bl_options = {"REGISTER"}
+
+    def execute(self, context):
+        self.report({"ERROR"}, "Sunshift: sun from latitude/longitude/time is not available yet "
+                               "(the native module has no solar-position code); set the sun from the "
+                               "scene, from two points, or rotate the lamp")
+        return {"CANCELLED"}
+
+
+classes = (
+    SUNSHIFT_OT_check_scene,
+    SUNSHIFT_OT_import_scene,
+    SUNSHIFT_OT_use_view,
+    SUNSHIFT_OT_set_sun,
+    SUNSHIFT_OT_store_cursor,
+    SUNSHIFT_OT_sun_from_points,
+    SUNSHIFT_OT_sun_from_time,
+)
 
 
 def register():

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The Sunshift tab in the 3D Viewport's sidebar."""
+"""The Sunshift tab in the 3D Viewport's sidebar: scene folder, import, sun, status."""
 import bpy
 
 
@@ -13,10 +13,39 @@ class SUNSHIFT_PT_main(bpy.types.Panel):
     def draw(self, context):
         settings = context.scene.sunshift
         layout = self.layout
-        layout.prop(settings, "scene_path")
-        layout.operator("sunshift.check_scene", icon="CHECKMARK")
-        if settings.last_summary:
-            layout.label(text=settings.last_summary)
+
+        box = layout.box()
+        box.label(text="Scene", icon="FILE_FOLDER")
+        box.prop(settings, "scene_path", text="")
+        row = box.row(align=True)
+        row.operator("sunshift.check_scene", icon="CHECKMARK")
+        row.operator("sunshift.import_scene", icon="IMPORT")
+        box.operator("sunshift.use_view", text="Use Selected View", icon="OUTLINER_OB_CAMERA")
+
+        box = layout.box()
+        box.label(text="Sun", icon="LIGHT_SUN")
+        box.operator("sunshift.set_sun", icon="LIGHT_SUN")
+        row = box.row(align=True)
+        op = row.operator("sunshift.store_cursor", text="Cursor as Shadow", icon="PIVOT_CURSOR")
+        op.role = "SHADOW"
+        op = row.operator("sunshift.store_cursor", text="Cursor as Caster", icon="PIVOT_CURSOR")
+        op.role = "CASTER"
+        col = box.column(align=True)
+        col.enabled = False  # read-only display of what is stored
+        if settings.has_shadow_point:
+            col.prop(settings, "shadow_point")
+        if settings.has_caster_point:
+            col.prop(settings, "caster_point")
+        box.operator("sunshift.sun_from_points", icon="DRIVER_DISTANCE")
+        col = box.column(align=True)
+        col.prop(settings, "latitude_deg")
+        col.prop(settings, "longitude_deg")
+        col.prop(settings, "time")
+        col.operator("sunshift.sun_from_time", icon="TIME")
+        col.label(text="Solar position: not available yet", icon="INFO")
+
+        if settings.status:
+            layout.label(text=settings.status)
 
 
 classes = (SUNSHIFT_PT_main,)

@@ -10,8 +10,32 @@ class SunshiftSettings(bpy.types.PropertyGroup):
     output_path: bpy.props.StringProperty(
         name="Output folder", subtype="DIR_PATH", default="//sunshift_out",
         description="Where decompose writes layers, lighting.json, casters and relit plates")
-    last_summary: bpy.props.StringProperty(
-        name="Summary", description="What the last scene check found", options={"SKIP_SAVE"})
+    status: bpy.props.StringProperty(
+        name="Status", description="What the last successful Sunshift operation did")
+    scene_up: bpy.props.FloatVectorProperty(
+        name="Scene up", size=3, default=(0.0, 0.0, 1.0), subtype="DIRECTION",
+        description="The imported scene's up vector (scene.json 'up'); the horizon is normal to it")
+
+    # "Set sun from two points": a point in shadow and the point that casts it (DESIGN.md).
+    shadow_point: bpy.props.FloatVectorProperty(
+        name="Shadow point", size=3, subtype="XYZ", unit="LENGTH",
+        description="A point in cast shadow (stored from the 3D cursor)")
+    caster_point: bpy.props.FloatVectorProperty(
+        name="Caster point", size=3, subtype="XYZ", unit="LENGTH",
+        description="The point whose shadow falls on the shadow point (stored from the 3D cursor)")
+    has_shadow_point: bpy.props.BoolProperty(name="Shadow point stored", default=False)
+    has_caster_point: bpy.props.BoolProperty(name="Caster point stored", default=False)
+
+    # Sun from place and time: the fields exist; the solar-position code is not in the native module yet.
+    latitude_deg: bpy.props.FloatProperty(
+        name="Latitude", min=-90.0, max=90.0, precision=6,
+        description="Geographic latitude in degrees, north positive")
+    longitude_deg: bpy.props.FloatProperty(
+        name="Longitude", min=-180.0, max=180.0, precision=6,
+        description="Geographic longitude in degrees, east positive")
+    time: bpy.props.StringProperty(
+        name="Time", default="2003-10-17T12:30:30-07:00",
+        description="Local date and time in ISO-8601 with its UTC offset")
 
 
 classes = (SunshiftSettings,)

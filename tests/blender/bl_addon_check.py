@@ -25,7 +25,7 @@ settings = bpy.context.scene.sunshift
 settings.scene_path = good_scene
 result = bpy.ops.sunshift.check_scene()
 assert result == {"FINISHED"}, result
-assert settings.last_summary == "3 views, 12 vertices, 14 triangles", settings.last_summary
+assert settings.status == "3 views, 12 vertices, 14 triangles", settings.status
 
 # A bad scene reaches the artist as an operator error report, never a crash.
 settings.scene_path = bad_scene
@@ -35,6 +35,17 @@ try:
 except RuntimeError as e:  # bpy raises ERROR reports of operators called from Python
     assert "below the horizon" in str(e), str(e)
 
+# register()/unregister() are symmetric: every class and the scene property go away, and come back.
+from sunshift import operators, panels  # noqa: E402
+names = [cls.__name__ for cls in operators.classes + panels.classes]
+for cls in operators.classes:  # STYLE.md naming: SUNSHIFT_OT_x <-> "sunshift.x"
+    assert cls.__name__ == "SUNSHIFT_OT_" + cls.bl_idname.split("sunshift.", 1)[1], cls.__name__
+assert all(hasattr(bpy.types, n) for n in names), names
 addon_utils.disable("sunshift", default_set=True)
 assert not hasattr(bpy.types.Scene, "sunshift")
+assert not any(hasattr(bpy.types, n) for n in names), [n for n in names if hasattr(bpy.types, n)]
+assert not hasattr(bpy.types, "SunshiftSettings")
+assert addon_utils.enable("sunshift", default_set=True, handle_error=None) is not None
+assert all(hasattr(bpy.types, n) for n in names) and hasattr(bpy.types.Scene, "sunshift")
+addon_utils.disable("sunshift", default_set=True)
 print("SUNSHIFT_ADDON_CHECK_OK", coverage)

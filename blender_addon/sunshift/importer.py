@@ -50,6 +50,8 @@ class ImportPlan(NamedTuple):
 def plan_import(folder):
     """Loads and validates a scene folder with the native module; touches nothing in bpy.data.
     Raises ValueError (bad input, with the file named) or ImportError (native module missing)."""
+    if not folder.strip():
+        raise ValueError("no scene folder set: choose one in the Sunshift panel")
     folder = os.path.abspath(bpy.path.abspath(folder))
     if not os.path.isdir(folder):
         raise ValueError(f"{folder}: scene folder does not exist")
@@ -97,10 +99,10 @@ def create_scene(context, plan):
         for view in plan.views:
             count = len(bpy.data.images)
             image = bpy.data.images.load(view.image_path, check_existing=True)
-            if len(bpy.data.images) > count:
+            if len(bpy.data.images) > count:  # new; an already loaded photo keeps its settings
                 created.append((bpy.data.images, image))
-            if view.image_path.lower().endswith(".exr"):
-                image.colorspace_settings.name = linear_colorspace_name(image)
+                if view.image_path.lower().endswith(".exr"):
+                    image.colorspace_settings.name = linear_colorspace_name(image)
             photos.append(image)
 
         collection = bpy.data.collections.new(plan.collection_name)

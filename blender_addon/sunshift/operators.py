@@ -24,8 +24,10 @@ def _report_errors(op, action):
 
 def _load_scene_header(context):
     """The scene folder's native Scene without pixels (cameras, proxy, sun are validated)."""
-    path = bpy.path.abspath(context.scene.sunshift.scene_path)
-    return native.load().load_scene(path, load_images=False)
+    path = context.scene.sunshift.scene_path
+    if not path.strip():
+        raise ValueError("no scene folder set: choose one in the Sunshift panel")
+    return native.load().load_scene(bpy.path.abspath(path), load_images=False)
 
 
 class SUNSHIFT_OT_check_scene(bpy.types.Operator):

@@ -26,8 +26,13 @@ def main(argv):
              "-- SCENE OUT.blend")
     scene_dir, out_blend = (os.path.abspath(a) for a in argv)
     bpy.ops.wm.read_factory_settings(use_empty=True)  # no default cube, camera or light
-    if addon_utils.enable("sunshift", default_set=False, handle_error=lambda e: None) is None:
-        fail("the Sunshift add-on is not installed (install dist/sunshift-<version>.zip first)")
+    # "sunshift" as a legacy add-on (3.4, Preferences > Install); bl_ext.user_default.sunshift
+    # when installed as a 4.2+ extension.
+    names = [n for n in ("sunshift", "bl_ext.user_default.sunshift")
+             if n in {m.__name__ for m in addon_utils.modules()}]
+    if not names or addon_utils.enable(names[0], default_set=False) is None:
+        fail("could not enable the Sunshift add-on: not installed (install "
+             "dist/sunshift-<version>.zip) or failed to load (see the messages above)")
     settings = bpy.context.scene.sunshift
     settings.scene_path = scene_dir
     try:

@@ -31,10 +31,10 @@ def counts():
         "scene_children": len(context.scene.collection.children)}
 
 
-def expect_error(op, fragment):
+def expect_error(op, fragment, **kwargs):
     """Calls a Sunshift operator that must report an ERROR containing `fragment`."""
     try:
-        op()
+        op(**kwargs)
     except RuntimeError as e:  # bpy turns an operator's ERROR report into RuntimeError
         assert fragment in str(e), str(e)
         return str(e)
@@ -44,6 +44,8 @@ def expect_error(op, fragment):
 # --- Failed imports leave the .blend as it was -------------------------------------------------
 before = counts()
 errors = {}
+settings.scene_path = ""
+errors["no_folder"] = expect_error(bpy.ops.sunshift.import_scene, "no scene folder set")
 settings.scene_path = bad_scene_dir
 errors["below_horizon"] = expect_error(bpy.ops.sunshift.import_scene, "below the horizon")
 settings.scene_path = os.path.join(bad_scene_dir, "does_not_exist")
@@ -137,6 +139,8 @@ for view in native_scene.views:
     projection[view.name] = entry
 
 assert [n for n, e in projection.items() if e["distorted"]] == ["back"]
+errors["use_view_not_sunshift"] = expect_error(bpy.ops.sunshift.use_view, "select a camera imported by Sunshift",
+                                               camera="Camera")  # the factory-startup camera
 assert projection["offcentre"]["points"] >= 6 and projection["portrait"]["points"] >= 6
 
 # --- Photos as camera backgrounds ---------------------------------------------------------------

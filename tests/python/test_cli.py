@@ -41,10 +41,8 @@ def test_missing_scene(cli, tmp_path):
 
 
 def test_unbuilt_subcommands_say_so(cli, tmp_path):
-    for args in (["decompose", FIXTURE_SCENE, "-o", tmp_path / "out"],
-                 ["relight", tmp_path / "out", "--sun-dir", "0", "0", "1"]):
-        r = cli(*args)
-        assert r.returncode == 2 and "not implemented yet" in r.stderr
+    r = cli("relight", tmp_path / "out", "--sun-dir", "0", "0", "1")
+    assert r.returncode == 2 and "not implemented yet" in r.stderr
     assert not (tmp_path / "out").exists()
 
 

@@ -10,6 +10,7 @@
 #include "core/error.h"
 #include "io/scene.h"
 #include "io/atomic_file.h"
+#include "pipeline/decompose.h"
 #include "pipeline/evaluate.h"
 #include "pipeline/info.h"
 
@@ -60,6 +61,9 @@ int main(int argc, char** argv) {
   CLI::App* decompose = app.add_subcommand("decompose", "split every photo into intrinsic layers");
   decompose->add_option("SCENE", scene_dir, "scene folder")->required();
   decompose->add_option("-o,--out", out_dir, "output folder")->required();
+  int rays = 256;
+  decompose->add_option("--rays", rays, "hemisphere rays per vertex for sky and indirect shading")
+      ->check(CLI::Range(1, 65536))->capture_default_str();
 
   CLI::App* relight = app.add_subcommand("relight", "re-render the decomposed views for a new sun");
   relight->add_option("OUT", out_dir, "folder written by decompose")->required();
@@ -82,7 +86,18 @@ int main(int argc, char** argv) {
       std::cout << (json ? sunshift::DescribeSceneJson(scene) + "\n" : sunshift::DescribeSceneText(scene));
       return 0;
     }
-    if (*decompose) return NotImplemented("decompose", "lighting and layers, issues 4-5");
+    if (*decompose) {
+      const sunshift::Scene scene = sunshift::LoadScene(scene_dir, {}, StderrProgress(quiet));
+      sunshift::DecomposeOptions options;
+      options.out_dir = out_dir;
+      options.irradiance.rays_per_vertex = rays;
+      const nlohmann::json report = sunshift::Decompose(scene, options, StderrProgress(quiet));
+      const auto& color = report["sun"]["color"];
+      std::cout << "sun colour " << color[0] << " " << color[1] << " " << color[2] << ", sky "
+                << report["sky"]["model"].get<std::string>() << ", layers: proxy only (stages 5-7 not built)\n"
+                << "wrote " << out_dir << "/{lighting.json,envmap.exr,proxy_colored.ply,layers/}\n";
+      return 0;
+    }
     if (*relight) return NotImplemented("relight", "casters and relighting, issue 6");
     if (*eval) {
       const sunshift::Scene scene = sunshift::LoadScene(scene_dir, {}, StderrProgress(quiet));

@@ -69,9 +69,15 @@ SunSpec ParseSun(const json& sun, const std::string& where) {
     spec.latitude_deg = NumberField(sun, "latitude", where + " sun");
     spec.longitude_deg = NumberField(sun, "longitude", where + " sun");
     spec.time = StringField(sun, "time", where + " sun");
+    if (sun.contains("north")) spec.north = Vector3Field(sun, "north", where + " sun");
   } else {
     throw Error(Format(where, ": field 'sun' needs 'direction', 'shadow_point' + 'caster_point', or "
                               "'latitude' + 'longitude' + 'time'"));
+  }
+  if (sun.contains("color")) {
+    spec.color = Vector3Field(sun, "color", where + " sun");
+    if (!(spec.color->minCoeff() > 0.0))
+      throw Error(Format(where, ": sun 'color' must be positive in every channel"));
   }
   return spec;
 }

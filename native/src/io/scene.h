@@ -22,6 +22,8 @@ struct SunSpec {
   Eigen::Vector3d caster_point = Eigen::Vector3d::Zero();  // ... and the point that casts it
   double latitude_deg = 0.0, longitude_deg = 0.0;          // degrees north, degrees east
   std::string time;                                        // ISO-8601 with a UTC offset
+  Eigen::Vector3d north = Eigen::Vector3d::UnitY();        // horizontal north, for the solar position
+  std::optional<Eigen::Vector3d> color;                    // known L_sun (shading units): skips stage 4
 };
 
 // Unit vector towards the sun. Throws Error for a zero or non-finite vector, coincident points,

@@ -17,6 +17,7 @@
 #include "io/image_io.h"
 #include "io/mesh_io.h"
 #include "io/scene.h"
+#include "pipeline/decompose.h"
 #include "pipeline/evaluate.h"
 #include "pipeline/info.h"
 
@@ -276,6 +277,19 @@ PYBIND11_MODULE(_native, m) {
           py::gil_scoped_release release;
           return LoadScene(folder, options, p);
         }, py::arg("folder"), py::arg("load_images") = true, py::arg("progress") = py::none());
+  m.def("decompose", [](const Scene& scene, const std::string& out_dir, int rays_per_vertex, const py::object& progress) {
+          const Progress p = ProgressFrom(progress);
+          DecomposeOptions options;
+          options.out_dir = out_dir;
+          options.irradiance.rays_per_vertex = rays_per_vertex;
+          std::string text;
+          {
+            py::gil_scoped_release release;
+            text = Decompose(scene, options, p).dump();
+          }
+          return py::module_::import("json").attr("loads")(text);
+        }, py::arg("scene"), py::arg("out_dir"), py::arg("rays_per_vertex") = 256, py::arg("progress") = py::none(),
+        "runs `sunshift decompose`; returns the lighting.json report as a dict");
   m.def("evaluate", [](const Scene& scene, const std::string& out_dir, const py::object& progress) {
           const Progress p = ProgressFrom(progress);
           std::string text;

@@ -1,0 +1,68 @@
+// Stage 2, environment (thesis §3.2, DESIGN.md stage 2): a lat-long map of the light arriving from
+// beyond the proxy, from the photo pixels the proxy does not cover; sky pixels told apart by
+// colour above the horizon (the proxy's main plane); the unseen sky filled by a fitted
+// Perez/Preetham model; holes below the horizon filled by diffusion.
+#pragma once
+
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+#include "core/image.h"
+#include "core/progress.h"
+#include "geometry/mesh.h"
+#include "geometry/view_maps.h"
+#include "io/scene.h"
+#include "lighting/sky_model.h"
+
+namespace sunshift {
+
+struct MainPlaneOptions {
+  double inlier_distance = 0.01;  // fraction of the bounding-box diagonal
+  double max_tilt_deg = 30.0;     // the plane's normal must be within this of scene "up"
+  int iterations = 300;           // RANSAC hypotheses (deterministic from seed)
+  uint64_t seed = 1;
+};
+
+struct MainPlane {
+  Eigen::Vector3d normal = Eigen::Vector3d::UnitZ();  // unit, on the side of scene "up"
+  double offset = 0.0;                                 // plane: normal · x = offset
+  double inlier_area_fraction = 0.0;                   // of the proxy's surface area
+  bool found = false;                                  // false: fell back to scene "up"
+};
+
+// The dominant near-horizontal plane of the proxy (ground): RANSAC over triangles weighted by
+// area. Falls back to scene "up" through the lowest vertex when no plane holds >= 5 % of the area.
+MainPlane FindMainPlane(const Mesh& mesh, const Eigen::Vector3d& up, const MainPlaneOptions& options = {});
+
+struct EnvMapOptions {
+  int width = 256;   // lat-long resolution: width = 2 x height
+  int height = 128;
+  // Colour sky detector: blue dominates (b >= r and b >= g) and b / (r + g + b) above this.
+  double sky_min_blue_fraction = 0.345;
+  SkyFitOptions sky_fit;
+  double diffusion_tolerance = 1e-5;  // max change per sweep, relative to the mean radiance
+  int diffusion_max_iterations = 4000;
+};
+
+struct EnvironmentMap {
+  int width = 0, height = 0;
+  Eigen::Matrix3d frame = Eigen::Matrix3d::Identity();  // columns: tangent, bitangent, up (horizon normal)
+  Image radiance;   // linear RGB per texel
+  Mask sky;         // 1: sky (observed by colour, or filled by the sky model)
+  Mask observed;    // 1: a photo pixel landed here
+  SkyFit sky_fit;   // the fitted Perez/Preetham model
+  bool sky_model_used = false;  // false: too few sky texels; unseen sky = mean observed sky colour
+  int diffusion_iterations = 0;
+  double diffusion_residual = 0.0;  // last max change, relative to the mean radiance
+  size_t observed_sky_texels = 0, observed_texels = 0;
+
+  int TexelIndex(const Eigen::Vector3d& direction) const;
+  Eigen::Vector3d Direction(int x, int y) const;  // texel centre direction
+};
+
+EnvironmentMap BuildEnvironmentMap(const std::vector<View>& views, const std::vector<ViewMaps>& maps,
+                                   const Eigen::Vector3d& sun_direction, const Eigen::Vector3d& horizon_normal,
+                                   const EnvMapOptions& options = {}, const Progress& progress = Progress());
+
+}  // namespace sunshift

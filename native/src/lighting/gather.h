@@ -1,0 +1,41 @@
+// Stage 1, gather (thesis §3.2, DESIGN.md stage 1): which views really see each proxy vertex, and
+// the median radiance over them — the "coloured proxy" and the radiance source of indirect light.
+#pragma once
+
+#include <vector>
+
+#include "core/image.h"
+#include "core/progress.h"
+#include "geometry/mesh.h"
+#include "geometry/view_maps.h"
+#include "io/scene.h"
+
+namespace sunshift {
+
+struct GatherOptions {
+  // A view sees a vertex when the proxy depth at its projection agrees within this fraction of
+  // the depth: the vertex is not hidden by other geometry.
+  double depth_tolerance = 0.01;
+  // Reject views that see the surface at a grazing angle or from behind (n · to_camera below this).
+  double min_view_cosine = 0.1;
+  // Reject samples next to a depth discontinuity of the proxy (3x3 max/min depth ratio above
+  // 1 + this): an inaccurate proxy reprojects there onto the wrong surface.
+  double discontinuity_ratio = 0.05;
+};
+
+struct VertexRadiance {
+  Points3f normals;             // area-weighted unit vertex normals (0 for unreferenced vertices)
+  Points3f median_radiance;     // per-channel median over the views that see the vertex; 0 if none
+  std::vector<int> view_count;  // how many views see the vertex
+  size_t seen_vertices = 0;     // vertices seen by at least one view
+};
+
+// Area-weighted vertex normals from the triangle normals.
+Points3f VertexNormals(const Mesh& mesh);
+
+VertexRadiance GatherVertexRadiance(const Mesh& mesh, const std::vector<View>& views,
+                                    const std::vector<ViewMaps>& maps,
+                                    const GatherOptions& options = {},
+                                    const Progress& progress = Progress());
+
+}  // namespace sunshift

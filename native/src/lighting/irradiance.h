@@ -1,0 +1,45 @@
+// Stage 3, irradiance (thesis §3.2, DESIGN.md stage 3): per vertex, sky and indirect shading by
+// cosine-weighted stratified hemisphere rays through the proxy and the environment map, and the
+// proxy's sun visibility ṽ by one ray towards the sun.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "core/progress.h"
+#include "geometry/raytracer.h"
+#include "lighting/envmap.h"
+
+namespace sunshift {
+
+struct IrradianceOptions {
+  int rays_per_vertex = 256;  // stratified 16 x 16; chosen from the error-vs-rays curve (bench/)
+  uint64_t seed = 1;          // same seed, same shading: sampling is a pure function of vertex and seed
+  double ray_offset = 1e-4;   // ray origin offset along the normal, fraction of the bbox diagonal
+  // Thesis §3.2 "compensating for superfluous indirect light": scale the radiance of a proxy hit
+  // by the cosine at the contributing surface.
+  bool attenuate_indirect = true;
+  bool compute_indirect = true;  // "model only what a scene needs": false skips proxy bounces
+};
+
+struct VertexIrradiance {
+  Points3f sky_shading;               // S_sky, irradiance / pi, per vertex
+  Points3f indirect_shading;          // S_ind, irradiance / pi, per vertex
+  std::vector<float> sun_visibility;  // ṽ: 1 lit, 0 in cast or attached shadow of the proxy
+  std::vector<float> sun_cosine;      // max(0, n · ω_sun)
+  size_t rays_traced = 0;
+};
+
+// vertex_radiance: the gathered medians (0 rows allowed for unseen vertices, see view_count).
+VertexIrradiance ComputeVertexIrradiance(const RayTracer& tracer, const Points3f& vertex_normals,
+                                         const Points3f& vertex_radiance, const std::vector<int>& view_count,
+                                         const EnvironmentMap& env, const Eigen::Vector3d& sun_direction,
+                                         const IrradianceOptions& options = {},
+                                         const Progress& progress = Progress());
+
+// Radiance leaving a proxy hit, interpolated from the vertices that were seen (unseen vertices
+// carry no information); `fallback` when none of the three was seen.
+Eigen::Vector3f HitRadiance(const Mesh& mesh, const Points3f& vertex_radiance, const std::vector<int>& view_count,
+                            int triangle, const Eigen::Vector3f& barycentric, const Eigen::Vector3f& fallback);
+
+}  // namespace sunshift

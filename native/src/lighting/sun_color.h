@@ -1,0 +1,59 @@
+// Stage 4, sun colour (thesis §3.3, DESIGN.md stage 4): confident shadow from K-means on
+// luminance intersected with the proxy's shadow ṽ; lit/shadow pairs of similar chrominance found
+// by short walks across its boundary; L_sun = per-channel median of eq. 3.5 over all pairs.
+#pragma once
+
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+#include "core/image.h"
+#include "geometry/view_maps.h"
+#include "intrinsic/layers.h"
+
+namespace sunshift {
+
+struct SunColorOptions {
+  int clusters = 4;                  // K = 4, thesis §3.3
+  int kmeans_max_iterations = 100;   // 1-D K-means on luminance; stops when centres move < 1e-7
+  int max_walk_px = 30;              // thesis §3.3: walks stop after 30 px
+  int penumbra_skip_px = 2;          // first pixels off the boundary are penumbra: not candidates
+  int boundary_step_px = 4;          // one boundary sample per 4x4 cell ("sample regularly")
+  double max_chroma_distance = 0.03; // rg-chromaticity distance of the pair's implied reflectances
+  int chroma_passes = 2;             // re-pairings under the previous pass's L_sun (see FindPairs)
+  double depth_jump = 0.05;          // relative depth step between walk pixels = discontinuity
+  double normal_jump_deg = 25.0;     // normal change between walk pixels = discontinuity
+  double min_sun_cosine = 0.1;       // the lit point must face the sun
+  double min_denominator = 1e-5;     // eq. 3.5: |I_s · c_l| below this is rejected
+  size_t min_pairs = 10;             // fewer: not enough evidence, see SunColorEstimate::ok
+};
+
+// Per-view inputs: the photo and what the proxy says at each pixel.
+struct SunColorView {
+  const Image* radiance;       // linear RGB
+  const Mask* valid;           // unclipped pixels
+  const ViewMaps* maps;        // depth, normals, triangle ids
+  const PixelLighting* lighting;
+};
+
+struct SunColorEstimate {
+  Eigen::Vector3d color = Eigen::Vector3d::Zero();   // L_sun, shading units (irradiance / pi)
+  Eigen::Vector3d spread = Eigen::Vector3d::Zero();  // median absolute deviation / median, per channel
+  size_t pairs = 0;
+  int passes = 0;                                    // pairing passes that produced pairs
+  std::vector<size_t> pairs_per_view;
+  std::vector<size_t> confident_shadow_pixels;       // per view
+  bool ok = false;                                   // false: fewer than min_pairs pairs
+  std::string message;
+};
+
+// Also returns, per view, the confident-shadow mask (for reports and tests) when `masks` is set.
+SunColorEstimate EstimateSunColor(const std::vector<SunColorView>& views, const SunColorOptions& options = {},
+                                  std::vector<Mask>* confident_shadow = nullptr);
+
+// 1-D K-means with centres initialised at the (k + 0.5)/K quantiles; deterministic.
+// Returns the cluster index per value and the sorted centres.
+std::vector<int> KMeans1D(const std::vector<float>& values, int clusters, int max_iterations,
+                          std::vector<double>* centres, int* iterations = nullptr);
+
+}  // namespace sunshift

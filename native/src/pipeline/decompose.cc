@@ -1,0 +1,170 @@
+#include "pipeline/decompose.h"
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+#include "core/color.h"
+#include "core/error.h"
+#include "geometry/raytracer.h"
+#include "geometry/view_maps.h"
+#include "io/atomic_file.h"
+#include "io/image_io.h"
+#include "io/mesh_io.h"
+
+namespace sunshift {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+json Vec(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
+json Number(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }  // never NaN in JSON
+
+class StageTimer {
+ public:
+  double Lap() {
+    const auto now = std::chrono::steady_clock::now();
+    const double seconds = std::chrono::duration<double>(now - last_).count();
+    last_ = now;
+    return seconds;
+  }
+
+ private:
+  std::chrono::steady_clock::time_point last_ = std::chrono::steady_clock::now();
+};
+
+// The coloured proxy for display: medians scaled so the 99th-percentile luminance is white,
+// sRGB-encoded (PLY viewers show vertex colours as sRGB bytes).
+Mesh ColoredProxy(const Mesh& proxy, const VertexRadiance& gathered, double* white) {
+  std::vector<float> luminance;
+  for (Eigen::Index v = 0; v < proxy.vertices.rows(); ++v)
+    if (gathered.view_count[static_cast<size_t>(v)] > 0)
+      luminance.push_back(gathered.median_radiance.row(v).dot(Eigen::RowVector3f(0.2126f, 0.7152f, 0.0722f)));
+  *white = 1.0;
+  if (!luminance.empty()) {
+    const size_t k = std::min(luminance.size() - 1, static_cast<size_t>(0.99 * luminance.size()));
+    std::nth_element(luminance.begin(), luminance.begin() + k, luminance.end());
+    *white = std::max(1e-6f, luminance[k]);
+  }
+  Mesh colored = proxy;
+  colored.colors.resize(proxy.vertices.rows(), 3);
+  for (Eigen::Index v = 0; v < proxy.vertices.rows(); ++v)
+    for (int c = 0; c < 3; ++c)
+      colored.colors(v, c) = LinearToSrgb(static_cast<float>(gathered.median_radiance(v, c) / *white));
+  return colored;
+}
+
+void WriteJson(const std::string& path, const json& doc) {
+  WriteAtomically(path, [&](const std::string& temporary) {
+    std::ofstream file(temporary);
+    file << doc.dump(2) << "\n";
+    if (!file.flush()) throw Error(Format(path, ": write failed"));
+  });
+}
+
+}  // namespace
+
+json Decompose(const Scene& scene, const DecomposeOptions& options, const Progress& progress) {
+  if (options.out_dir.empty()) throw Error("decompose: no output folder given");
+  const fs::path out(options.out_dir);
+  StageTimer timer;
+  json timings;
+
+  // Stage 1: gather.
+  const RayTracer tracer(scene.proxy);
+  std::vector<ViewMaps> maps;
+  for (const View& view : scene.views) maps.push_back(RenderViewMaps(tracer, view.camera, progress));
+  const VertexRadiance gathered = GatherVertexRadiance(scene.proxy, scene.views, maps, options.gather, progress);
+  timings["gather_s"] = timer.Lap();
+
+  // Stage 2: environment map, above the proxy's main plane.
+  const MainPlane plane = FindMainPlane(scene.proxy, scene.up, options.main_plane);
+  const EnvironmentMap env =
+      BuildEnvironmentMap(scene.views, maps, scene.sun_direction, plane.normal, options.environment, progress);
+  timings["environment_s"] = timer.Lap();
+
+  // Stage 3: per-vertex irradiance and proxy visibility; then per pixel.
+  const VertexIrradiance irradiance = ComputeVertexIrradiance(
+      tracer, gathered.normals, gathered.median_radiance, gathered.view_count, env, scene.sun_direction,
+      options.irradiance, progress);
+  std::vector<PixelLighting> pixels;
+  for (size_t k = 0; k < scene.views.size(); ++k)
+    pixels.push_back(SplatVertexLighting(tracer, scene.views[k].camera, maps[k], gathered.normals, irradiance,
+                                         scene.sun_direction, options.pixels));
+  timings["irradiance_s"] = timer.Lap();
+
+  // Stage 4: sun colour (skipped when scene.json gives it).
+  json sun_report;
+  Eigen::Vector3d sun_color;
+  if (scene.sun.color) {
+    sun_color = *scene.sun.color;
+    sun_report = {{"source", "scene.json"}};
+  } else {
+    std::vector<SunColorView> inputs;
+    for (size_t k = 0; k < scene.views.size(); ++k)
+      inputs.push_back({&scene.views[k].image.rgb, &scene.views[k].image.valid, &maps[k], &pixels[k]});
+    const SunColorEstimate estimate = EstimateSunColor(inputs, options.sun_color);
+    if (estimate.pairs == 0)
+      throw Error(Format(scene.root, ": cannot estimate the sun colour: ", estimate.message,
+                         ". The photos need visible cast-shadow boundaries; or give \"color\": [r, g, b] in "
+                         "scene.json's \"sun\""));
+    sun_color = estimate.color;
+    sun_report = {{"source", "estimated (eq. 3.5, thesis 3.3)"},
+                  {"pairs", estimate.pairs},
+                  {"pairs_per_view", estimate.pairs_per_view},
+                  {"confident_shadow_pixels", estimate.confident_shadow_pixels},
+                  {"spread_mad_relative", Vec(estimate.spread)},
+                  {"reliable", estimate.ok},
+                  {"message", estimate.message}};
+  }
+  timings["sun_color_s"] = timer.Lap();
+
+  // Proxy-only layers: today's best layers, and the baseline that later stages are measured against.
+  for (size_t k = 0; k < scene.views.size(); ++k) {
+    progress.Report("layers", static_cast<double>(k) / scene.views.size());
+    const IntrinsicLayers layers = ProxyOnlyLayers(scene.views[k], pixels[k], sun_color);
+    const Image packed = PackLayers(layers);
+    const std::string name = scene.views[k].name + ".exr";
+    WriteImage((out / "layers" / name).string(), packed, LayerChannelNames(), false);
+    WriteImage((out / "baselines" / "proxy_only" / name).string(), packed, LayerChannelNames(), false);
+  }
+  progress.Report("layers", 1.0);
+  double white = 1.0;
+  WritePly((out / "proxy_colored.ply").string(), ColoredProxy(scene.proxy, gathered, &white));
+  WriteImage((out / "envmap.exr").string(), env.radiance, {}, false);
+  timings["write_s"] = timer.Lap();
+
+  json report;
+  report["format"] = "sunshift-lighting/1";
+  report["scene"] = scene.root;
+  report["sun"] = {{"direction", Vec(scene.sun_direction)}, {"color", Vec(sun_color)}, {"estimate", sun_report}};
+  report["main_plane"] = {{"normal", Vec(plane.normal)}, {"offset", plane.offset},
+                          {"inlier_area_fraction", plane.inlier_area_fraction}, {"found", plane.found}};
+  report["sky"] = {{"model", env.sky_model_used ? "perez-preetham" : "constant (mean observed sky)"},
+                   {"turbidity", Number(env.sky_fit.turbidity)},
+                   {"scale", env.sky_fit.scale.allFinite() ? Vec(env.sky_fit.scale) : json(nullptr)},
+                   {"rms_relative_residual", Number(env.sky_fit.rms_relative_residual)},
+                   {"iterations", env.sky_fit.iterations},
+                   {"converged", env.sky_fit.converged},
+                   {"message", env.sky_fit.message},
+                   {"samples", env.sky_fit.samples_used}};
+  report["environment_map"] = {{"width", env.width}, {"height", env.height},
+                               {"observed_texels", env.observed_texels},
+                               {"observed_sky_texels", env.observed_sky_texels},
+                               {"diffusion_iterations", env.diffusion_iterations},
+                               {"diffusion_residual", Number(env.diffusion_residual)}};
+  report["gather"] = {{"vertices", scene.proxy.vertex_count()}, {"seen_vertices", gathered.seen_vertices},
+                      {"proxy_colored_white", white}};
+  report["irradiance"] = {{"rays_per_vertex", options.irradiance.rays_per_vertex},
+                          {"rays_traced", irradiance.rays_traced}, {"seed", options.irradiance.seed},
+                          {"indirect", options.irradiance.compute_indirect}};
+  report["layers"] = {{"model", "proxy_only"},
+                      {"why", "shadow labelling and refinement (stages 5-7) are not built yet"}};
+  report["timings"] = timings;
+  WriteJson((out / "lighting.json").string(), report);
+  return report;
+}
+
+}  // namespace sunshift

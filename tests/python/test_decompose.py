@@ -1,0 +1,85 @@
+"""sunshift decompose (stages 1-4 and the proxy-only layers) on the fixture scene: every output
+written, finite, in range; deterministic; errors are clear."""
+import hashlib
+import json
+import os
+
+import numpy as np
+import pytest
+
+from conftest import FIXTURE_SCENE
+
+LAYER_CHANNELS = [f"{layer}.{c}" for layer in ("reflectance", "sun_shading", "sky_shading", "indirect_shading")
+                  for c in "RGB"] + ["visibility.V", "shadow_label.V"]
+
+
+def run(cli, scene, out, *extra):
+    r = cli("-q", "decompose", scene, "-o", out, *extra)
+    assert r.returncode == 0, r.stderr
+    return json.loads((out / "lighting.json").read_text())
+
+
+def test_outputs_exist_are_finite_and_in_range(cli, native, tmp_path):
+    report = run(cli, FIXTURE_SCENE, tmp_path / "out")
+    out = tmp_path / "out"
+    for name in ("front", "side", "back"):
+        data, names = native.read_channels(str(out / "layers" / f"{name}.exr"))
+        assert sorted(names) == sorted(LAYER_CHANNELS)
+        assert np.isfinite(data).all()
+        layer = {n: data[..., i] for i, n in enumerate(names)}
+        r = np.stack([layer[f"reflectance.{c}"] for c in "RGB"], -1)
+        assert (r >= 0).all() and (r <= 1).all()
+        v = layer["visibility.V"]
+        assert set(np.unique(v)) <= {0.0, 1.0}  # proxy-only: ray-cast visibility is binary
+        assert (out / "baselines" / "proxy_only" / f"{name}.exr").exists()
+    env, _ = native.read_channels(str(out / "envmap.exr"))
+    assert env.shape == (128, 256, 3) and np.isfinite(env).all() and (env >= 0).all()
+    mesh = native.read_mesh(str(out / "proxy_colored.ply"))
+    assert mesh.colors.shape == (12, 3)
+    assert report["main_plane"]["found"] and report["main_plane"]["normal"] == pytest.approx([0, 0, 1])
+    assert report["sun"]["estimate"]["pairs"] >= 1
+    assert report["environment_map"]["diffusion_residual"] < 1e-4
+    assert all(np.isfinite(report["sun"]["color"]))
+
+
+def test_reflectance_is_input_over_shading(cli, native, tmp_path):
+    """R = I / (v S_sun + S_sky + S_ind) wherever the reflectance is not clamped."""
+    run(cli, FIXTURE_SCENE, tmp_path / "out")
+    scene = native.load_scene(FIXTURE_SCENE)
+    data, names = native.read_channels(str(tmp_path / "out" / "layers" / "front.exr"))
+    get = lambda n: data[..., names.index(n)]
+    image = scene.views[0].image
+    for i, c in enumerate("RGB"):
+        s = get("visibility.V") * get(f"sun_shading.{c}") + get(f"sky_shading.{c}") + get(f"indirect_shading.{c}")
+        r = get(f"reflectance.{c}")
+        ok = (s > 1e-3) & (r > 0) & (r < 1)
+        assert ok.sum() > 100
+        np.testing.assert_allclose(r[ok] * s[ok], image[..., i][ok], rtol=1e-5, atol=1e-6)
+
+
+def test_same_input_same_bytes(cli, tmp_path):
+    digests = []
+    for k in range(2):
+        out = tmp_path / f"out{k}"
+        run(cli, FIXTURE_SCENE, out)
+        h = hashlib.sha256()
+        for path in sorted(p for p in out.rglob("*") if p.is_file() and p.name != "lighting.json"):
+            h.update(path.read_bytes())
+        digests.append(h.hexdigest())
+    assert digests[0] == digests[1]
+
+
+def test_sun_colour_from_scene_json_skips_estimation(cli, fixture_scene, tmp_path):
+    doc = json.loads((fixture_scene / "scene.json").read_text())
+    doc["sun"]["color"] = [1.0, 0.95, 0.85]
+    (fixture_scene / "scene.json").write_text(json.dumps(doc))
+    report = run(cli, fixture_scene, tmp_path / "out")
+    assert report["sun"]["color"] == [1.0, 0.95, 0.85]
+    assert report["sun"]["estimate"]["source"] == "scene.json"
+
+
+def test_inputs_are_not_modified(cli, fixture_scene, tmp_path):
+    before = {p: p.read_bytes() for p in fixture_scene.rglob("*") if p.is_file()}
+    run(cli, fixture_scene, tmp_path / "out")
+    after = {p: p.read_bytes() for p in fixture_scene.rglob("*") if p.is_file()}
+    assert before == after

@@ -122,6 +122,8 @@ void WriteImage(const std::string& path, const Image& image,
                          half ? OIIO::TypeDesc::HALF : OIIO::TypeDesc::FLOAT);
     if (!channel_names.empty()) spec.channelnames = channel_names;
     spec.attribute("compression", "zip");
+    // Same input, same bytes: OIIO would otherwise stamp the current time into the header (capDate).
+    spec.attribute("DateTime", "");
     if (!output->open(temporary, spec))
       throw Error(Format(path, ": cannot open for writing: ", output->geterror()));
     if (!output->write_image(OIIO::TypeDesc::FLOAT, image.data()) || !output->close())

@@ -34,12 +34,12 @@ double Perez(const PerezCoefficients& k, double cos_theta, double gamma) {
 // (polynomials in T and θ_s).
 SkyState MakeSkyState(double t, double theta_sun) {
   SkyState s;
-  s.perez[0] = {0.1787 * t - 1.4630, -0.3554 * t + 0.4275, -0.0227 * t + 5.3251,
-                0.1206 * t - 2.5771, -0.0670 * t + 0.3703};
-  s.perez[1] = {-0.0193 * t - 0.2592, -0.0665 * t + 0.0008, -0.0004 * t + 0.2125,
-                -0.0641 * t - 0.8989, -0.0033 * t + 0.0452};
-  s.perez[2] = {-0.0167 * t - 0.2608, -0.0950 * t + 0.0092, -0.0079 * t + 0.2102,
-                -0.0441 * t - 1.6537, -0.0109 * t + 0.0529};
+  s.perez[0] = {0.1787 * t - 1.4630, -0.3554 * t + 0.4275, -0.0227 * t + 5.3251, 0.1206 * t - 2.5771,
+                -0.0670 * t + 0.3703};
+  s.perez[1] = {-0.0193 * t - 0.2592, -0.0665 * t + 0.0008, -0.0004 * t + 0.2125, -0.0641 * t - 0.8989,
+                -0.0033 * t + 0.0452};
+  s.perez[2] = {-0.0167 * t - 0.2608, -0.0950 * t + 0.0092, -0.0079 * t + 0.2102, -0.0441 * t - 1.6537,
+                -0.0109 * t + 0.0529};
 
   const double th = theta_sun, th2 = th * th, th3 = th2 * th, t2 = t * t;
   const double chi = (4.0 / 9.0 - t / 120.0) * (kPi - 2.0 * th);
@@ -64,25 +64,26 @@ Eigen::Vector3d LinearSrgbFromXyy(double x, double y, double luminance) {
   SUNSHIFT_CHECK(y > 0.0);  // the model's y stays near 0.3 over its valid range
   const Eigen::Vector3d xyz(x * luminance / y, luminance, (1.0 - x - y) * luminance / y);
   Eigen::Matrix3d m;
+  // clang-format off
   m << 3.2404542, -1.5371385, -0.4985314,
       -0.9692660, 1.8760108, 0.0415560,
        0.0556434, -0.2040259, 1.0572252;
+  // clang-format on
   return m * xyz;
 }
 
 // Model value for a direction with cos θ already clamped to ≥ kSkyHorizonCos and γ in [0, π].
 Eigen::Vector3d Evaluate(const SkyState& s, double cos_theta, double gamma) {
   double v[3];
-  for (int i = 0; i < 3; ++i)
-    v[i] = s.zenith[i] * Perez(s.perez[i], cos_theta, gamma) / s.normalisation[i];
+  for (int i = 0; i < 3; ++i) v[i] = s.zenith[i] * Perez(s.perez[i], cos_theta, gamma) / s.normalisation[i];
   return LinearSrgbFromXyy(v[1], v[2], v[0]);
 }
 
 Eigen::Vector3d UnitOrThrow(const Eigen::Vector3d& v, const char* what) {
   const double n = v.norm();
   if (!std::isfinite(n) || !(n > 0.0))
-    throw Error(Format("sky model: ", what, " must be a finite non-zero vector, got (", v.x(), ", ",
-                       v.y(), ", ", v.z(), ")"));
+    throw Error(Format("sky model: ", what, " must be a finite non-zero vector, got (", v.x(), ", ", v.y(),
+                       ", ", v.z(), ")"));
   return v / n;
 }
 
@@ -129,7 +130,8 @@ Objective Evaluate(const std::vector<PreparedSample>& samples, double turbidity,
   }
   Objective result;
   for (int c = 0; c < 3; ++c)
-    result.scale[c] = denominator[c] > std::numeric_limits<double>::min() ? numerator[c] / denominator[c] : 0.0;
+    result.scale[c] =
+        denominator[c] > std::numeric_limits<double>::min() ? numerator[c] / denominator[c] : 0.0;
   // The residual is summed directly, not as Σ w'A² − k·Σ w'fA: that difference cancels
   // catastrophically near an exact fit, where the search needs the objective most precisely.
   for (size_t i = 0; i < samples.size(); ++i)
@@ -141,9 +143,9 @@ Objective Evaluate(const std::vector<PreparedSample>& samples, double turbidity,
 void ValidateOptions(const SkyFitOptions& o) {
   if (!(o.min_turbidity >= kMinSkyTurbidity && o.max_turbidity <= kMaxSkyTurbidity &&
         o.min_turbidity < o.max_turbidity))
-    throw Error(Format("SkyFitOptions: need ", kMinSkyTurbidity, " <= min_turbidity < max_turbidity <= ",
-                       kMaxSkyTurbidity, " (Preetham's valid range), got ", o.min_turbidity, " and ",
-                       o.max_turbidity));
+    throw Error(Format("SkyFitOptions: need ", kMinSkyTurbidity,
+                       " <= min_turbidity < max_turbidity <= ", kMaxSkyTurbidity,
+                       " (Preetham's valid range), got ", o.min_turbidity, " and ", o.max_turbidity));
   if (!(o.initial_turbidity >= o.min_turbidity && o.initial_turbidity <= o.max_turbidity))
     throw Error(Format("SkyFitOptions: initial_turbidity ", o.initial_turbidity, " is outside [",
                        o.min_turbidity, ", ", o.max_turbidity, "]"));
@@ -200,7 +202,9 @@ SkyFit FitSky(const std::vector<SkySample>& samples, const Eigen::Vector3d& sun_
     std::nth_element(norms.begin(), norms.begin() + norms.size() / 2, norms.end());
     const double radiance_floor = 1e-6 * norms[norms.size() / 2];
     prepared.erase(std::remove_if(prepared.begin(), prepared.end(),
-                                  [radiance_floor](const PreparedSample& p) { return p.radiance.norm() < radiance_floor; }),
+                                  [radiance_floor](const PreparedSample& p) {
+                                    return p.radiance.norm() < radiance_floor;
+                                  }),
                    prepared.end());
   }
 
@@ -232,9 +236,8 @@ SkyFit FitSky(const std::vector<SkySample>& samples, const Eigen::Vector3d& sun_
   for (size_t i = 0; i < grid.size(); ++i) values[i] = objective(grid[i]);
   std::vector<size_t> order(grid.size());
   for (size_t i = 0; i < order.size(); ++i) order[i] = i;
-  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) {
-    return std::abs(grid[a] - t0) < std::abs(grid[b] - t0);
-  });
+  std::stable_sort(order.begin(), order.end(),
+                   [&](size_t a, size_t b) { return std::abs(grid[a] - t0) < std::abs(grid[b] - t0); });
   size_t best = order[0];
   for (size_t i : order)
     if (values[i] < values[best]) best = i;

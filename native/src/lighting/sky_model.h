@@ -19,9 +19,12 @@
 //  - T: a coarse scan of the objective over [min_turbidity, max_turbidity] (spacing scan_step,
 //    plus initial_turbidity), then Brent's bounded 1-D minimisation (golden section + parabolic
 //    steps) inside the two scan cells around the best scan point. The thesis runs fminsearch from
-//    t₀ = 3.5; the scan is there because the objective is not convex in T for partial skies (the
-//    horizon gradation and circumsolar terms trade off), so a local search from 3.5 can stop in the
-//    wrong valley; the bounds keep T where Preetham's polynomials are valid. t₀ breaks ties.
+//    t₀ = 3.5. The scan is there because the objective is not unimodal in T: for partial skies with
+//    a high sun, a second minimum at the upper bound T = 10 beside an interior one is common (in a
+//    randomised check of 200 patches, 43 had two, a quarter of those with the global one at the
+//    bound; FitSky.ScanFindsTheGlobalMinimum is such a sky), so a local search from 3.5 can stop in
+//    the wrong valley; the ~35 extra evaluations are cheap. The bounds keep T where Preetham's
+//    polynomials are valid; t₀ breaks ties.
 #pragma once
 
 #include <Eigen/Core>
@@ -53,23 +56,23 @@ struct SkySample {
 };
 
 struct SkyFitOptions {
-  double initial_turbidity = 3.5;          // clear sky, thesis §3.2 (Preetham et al. 1999)
-  double min_turbidity = kMinSkyTurbidity; // Preetham's valid range ...
-  double max_turbidity = kMaxSkyTurbidity; // ... (must lie inside it)
-  double tolerance = 1e-4;                 // width in T of the final bracket of the minimum
-  int max_iterations = 100;                // Brent iterations after the scan
-  double scan_step = 0.25;                 // spacing in T of the coarse scan (Sunshift's, not the thesis')
-  size_t min_samples = 20;                 // fewer usable samples: converged = false, no fit
+  double initial_turbidity = 3.5;           // clear sky, thesis §3.2 (Preetham et al. 1999)
+  double min_turbidity = kMinSkyTurbidity;  // Preetham's valid range ...
+  double max_turbidity = kMaxSkyTurbidity;  // ... (must lie inside it)
+  double tolerance = 1e-4;                  // width in T of the final bracket of the minimum
+  int max_iterations = 100;                 // Brent iterations after the scan
+  double scan_step = 0.25;                  // spacing in T of the coarse scan (Sunshift's, not the thesis')
+  size_t min_samples = 20;                  // fewer usable samples: converged = false, no fit
 };
 
 struct SkyFit {
-  double turbidity = 0;                            // T
-  Eigen::Vector3d scale = Eigen::Vector3d::Zero(); // k per channel: radiance = k ⊙ PreethamSkyRgb
-  double rms_relative_residual = 0;                // sqrt(Σ w ‖k⊙f − A‖²/‖A‖² / Σ w); NaN if no fit
-  int iterations = 0;                              // Brent iterations (scan evaluations not counted)
-  bool converged = false;                          // bracket narrower than tolerance within the cap
-  std::string message;                             // what happened, for the report
-  size_t samples_used = 0;                         // samples that passed the checks below
+  double turbidity = 0;                             // T
+  Eigen::Vector3d scale = Eigen::Vector3d::Zero();  // k per channel: radiance = k ⊙ PreethamSkyRgb
+  double rms_relative_residual = 0;                 // √(Σ w‖k⊙f − A‖²/‖A‖² / Σ w); NaN if no fit
+  int iterations = 0;                               // Brent iterations (the scan is not counted)
+  bool converged = false;                           // bracket narrower than tolerance within the cap
+  std::string message;                              // what happened, for the report
+  size_t samples_used = 0;                          // samples that passed the checks of FitSky
 };
 
 // Fits T and k to the samples (eq. 3.4, see the file comment). Samples with a non-finite or zero

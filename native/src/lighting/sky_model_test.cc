@@ -47,9 +47,9 @@ std::vector<Eigen::Vector3d> SkyDirections(size_t count, const Eigen::Vector3d& 
 }
 
 // Samples of k ⊙ PreethamSkyRgb(T), each channel times (1 + noise · N(0, 1)).
-std::vector<SkySample> ModelSamples(const std::vector<Eigen::Vector3d>& directions, const Eigen::Vector3d& sun,
-                                    double turbidity, const Eigen::Vector3d& k, double noise,
-                                    unsigned seed) {
+std::vector<SkySample> ModelSamples(const std::vector<Eigen::Vector3d>& directions,
+                                    const Eigen::Vector3d& sun, double turbidity, const Eigen::Vector3d& k,
+                                    double noise, unsigned seed) {
   std::mt19937 rng(seed);
   std::normal_distribution<double> normal(0.0, 1.0);
   std::vector<SkySample> samples;
@@ -92,23 +92,28 @@ TEST(PreethamSky, IsInvariantToVectorLengthsAndFrame) {
 }
 
 TEST(PreethamSky, BrighterTowardsTheSunThanNinetyDegreesAway) {
-  // T = 3, sun 30° high; same elevation (so the same gradation term), γ = 20° vs. γ = 90°.
+  // T = 3, sun 30° high; directions at the same elevation (so the same gradation term) at
+  // γ = 20° and γ = 90° from the sun: azimuth difference Δ with cos γ = sin²e + cos²e·cos Δ.
+  const double e = Radians(30);
+  const auto azimuth_at = [e](double gamma_deg) {
+    return std::acos((std::cos(Radians(gamma_deg)) - std::sin(e) * std::sin(e)) /
+                     (std::cos(e) * std::cos(e))) *
+           180.0 / kPi;
+  };
   const Eigen::Vector3d sun = Direction(30, 0);
-  const Eigen::Vector3d near_sun = Direction(30, 23.2), away = Direction(30, 180);
-  EXPECT_NEAR(std::acos(near_sun.dot(sun)), Radians(20.0), Radians(0.2));
-  const Eigen::Vector3d quarter = Direction(30, 96.6);  // γ ≈ 90°
-  EXPECT_NEAR(std::acos(quarter.dot(sun)), Radians(90.0), Radians(0.2));
+  const Eigen::Vector3d near_sun = Direction(30, azimuth_at(20)), quarter = Direction(30, azimuth_at(90));
+  EXPECT_NEAR(std::acos(near_sun.dot(sun)), Radians(20.0), 1e-9);
+  EXPECT_NEAR(std::acos(quarter.dot(sun)), Radians(90.0), 1e-9);
   const double y_near = Luminance(PreethamSkyRgb(near_sun, sun, kUp, 3.0));
   const double y_quarter = Luminance(PreethamSkyRgb(quarter, sun, kUp, 3.0));
   EXPECT_GT(y_near, 2.0 * y_quarter);
-  // Along the almucantar the sky darkens monotonically away from the sun until γ ≈ 90°.
+  // Along the almucantar the sky darkens monotonically from γ = 20° to γ = 90°.
   double previous = y_near;
-  for (double azimuth = 30; azimuth <= 95; azimuth += 5) {
-    const double y = Luminance(PreethamSkyRgb(Direction(30, azimuth), sun, kUp, 3.0));
-    EXPECT_LT(y, previous) << "azimuth " << azimuth;
+  for (double gamma = 25; gamma <= 90; gamma += 5) {
+    const double y = Luminance(PreethamSkyRgb(Direction(30, azimuth_at(gamma)), sun, kUp, 3.0));
+    EXPECT_LT(y, previous) << "gamma " << gamma;
     previous = y;
   }
-  (void)away;
 }
 
 TEST(PreethamSky, TurbidityBrightensTheZenithAndFlattensTheHorizonGradient) {
@@ -126,34 +131,43 @@ TEST(PreethamSky, TurbidityBrightensTheZenithAndFlattensTheHorizonGradient) {
     previous_zenith = zenith;
     previous_ratio = ratio;
   }
-  EXPECT_NEAR(Luminance(PreethamSkyRgb(horizon, sun, kUp, 2.0)) / Luminance(PreethamSkyRgb(kUp, sun, kUp, 2.0)),
-              4.49, 0.05);
+  EXPECT_NEAR(
+      Luminance(PreethamSkyRgb(horizon, sun, kUp, 2.0)) / Luminance(PreethamSkyRgb(kUp, sun, kUp, 2.0)), 4.49,
+      0.05);
   // Hazier skies are whiter: the zenith's blue/red ratio drops with T.
-  const Eigen::Vector3d clear = PreethamSkyRgb(kUp, sun, kUp, 2.0), hazy = PreethamSkyRgb(kUp, sun, kUp, 10.0);
+  const Eigen::Vector3d clear = PreethamSkyRgb(kUp, sun, kUp, 2.0),
+                        hazy = PreethamSkyRgb(kUp, sun, kUp, 10.0);
   EXPECT_GT(clear[2] / clear[0], 3.0);
   EXPECT_LT(hazy[2] / hazy[0], 1.5);
 }
 
 TEST(PreethamSky, BelowTheHorizonIsClampedToTheHorizonValue) {
-  const Eigen::Vector3d sun = Direction(20, 0);
-  // cos θ = kSkyHorizonCos is elevation asin(0.01); any lower direction returns that value.
+  // A direction below the horizon gives the value of the direction with cos θ = kSkyHorizonCos and
+  // the same angle γ to the sun (found by turning in azimuth: cos γ = sin e_s sin e + cos e_s cos e cos Δ).
+  const double sun_elevation = 20;
+  const Eigen::Vector3d sun = Direction(sun_elevation, 0);
   const double clamp_elevation = std::asin(kSkyHorizonCos) * 180.0 / kPi;
-  const Eigen::Vector3d at_clamp = PreethamSkyRgb(Direction(clamp_elevation, 60), sun, kUp, 4.0);
-  EXPECT_TRUE(at_clamp.allFinite());
-  EXPECT_GT(at_clamp.minCoeff(), 0.0);
-  for (double elevation : {0.0, -10.0, -90.0}) {
-    // Same azimuth and so (nearly) the same γ; -90° is straight down, γ differs, but finite.
-    const Eigen::Vector3d below = PreethamSkyRgb(Direction(elevation, 60), sun, kUp, 4.0);
-    EXPECT_TRUE(below.allFinite());
-    if (elevation == 0.0) EXPECT_LT(MaxRelativeError(below, at_clamp), 1e-2);
+  for (double elevation : {0.0, -10.0, -60.0}) {
+    const Eigen::Vector3d below = Direction(elevation, 120);
+    const double cos_gamma = below.dot(sun);
+    const double cos_delta = (cos_gamma - std::sin(Radians(sun_elevation)) * kSkyHorizonCos) /
+                             (std::cos(Radians(sun_elevation)) * std::cos(Radians(clamp_elevation)));
+    ASSERT_LE(std::abs(cos_delta), 1.0);
+    const Eigen::Vector3d at_clamp = Direction(clamp_elevation, std::acos(cos_delta) * 180.0 / kPi);
+    ASSERT_NEAR(at_clamp.dot(sun), cos_gamma, 1e-12);
+    const Eigen::Vector3d expected = PreethamSkyRgb(at_clamp, sun, kUp, 4.0);
+    const Eigen::Vector3d value = PreethamSkyRgb(below, sun, kUp, 4.0);
+    EXPECT_TRUE(value.allFinite());
+    EXPECT_GT(value.minCoeff(), 0.0);
+    EXPECT_LT(MaxRelativeError(value, expected), 1e-9) << "elevation " << elevation;
   }
 }
 
 TEST(PreethamSky, RejectsInvalidInput) {
   const Eigen::Vector3d sun = Direction(30, 0);
-  EXPECT_THROW(PreethamSkyRgb(kUp, Direction(-1, 0), kUp, 3.0), Error);   // sun below the horizon
-  EXPECT_NO_THROW(PreethamSkyRgb(kUp, Direction(0, 0), kUp, 3.0));        // at the horizon: allowed
-  EXPECT_THROW(PreethamSkyRgb(kUp, sun, kUp, 1.5), Error);                // outside [1.7, 10]
+  EXPECT_THROW(PreethamSkyRgb(kUp, Direction(-1, 0), kUp, 3.0), Error);  // sun below the horizon
+  EXPECT_NO_THROW(PreethamSkyRgb(kUp, Direction(0, 0), kUp, 3.0));       // at the horizon: allowed
+  EXPECT_THROW(PreethamSkyRgb(kUp, sun, kUp, 1.5), Error);               // outside [1.7, 10]
   EXPECT_THROW(PreethamSkyRgb(kUp, sun, kUp, 12.0), Error);
   EXPECT_THROW(PreethamSkyRgb(kUp, sun, kUp, std::nan("")), Error);
   EXPECT_THROW(PreethamSkyRgb(Eigen::Vector3d::Zero(), sun, kUp, 3.0), Error);
@@ -179,7 +193,7 @@ TEST(FitSky, RecoversTurbidityAndScaleFromExactSamples) {
     EXPECT_EQ(fit.samples_used, 500u);
     EXPECT_NEAR(fit.turbidity, t, 0.05) << fit.message;
     EXPECT_LT(MaxRelativeError(fit.scale, kScale), 0.01) << fit.scale.transpose();
-    EXPECT_LT(fit.rms_relative_residual, 1e-6);
+    EXPECT_LT(fit.rms_relative_residual, 1e-5);  // ~0, limited by the 1e-4 tolerance on T
     EXPECT_GT(fit.iterations, 0);
     EXPECT_LE(fit.iterations, SkyFitOptions().max_iterations);
   }
@@ -207,7 +221,7 @@ TEST(FitSky, ConvergesOnSamplesFromASixtyDegreePatch) {
     EXPECT_LT(MaxRelativeError(exact.scale, kScale), 0.01);
     const SkyFit noisy = FitSky(ModelSamples(directions, sun, t, kScale, 0.05, 7), sun, kUp);
     EXPECT_TRUE(noisy.converged) << noisy.message;
-    EXPECT_NEAR(noisy.turbidity, t, 1.0) << noisy.message;
+    EXPECT_NEAR(noisy.turbidity, t, 0.5) << noisy.message;
   }
 }
 
@@ -219,10 +233,30 @@ TEST(FitSky, ResidualIsZeroForExactDataAndGrowsWithNoise) {
     const SkyFit fit = FitSky(ModelSamples(directions, sun, 4.0, kScale, noise, 9), sun, kUp);
     EXPECT_GT(fit.rms_relative_residual, previous) << "noise " << noise;
     // Relative: per-channel noise σ gives ‖r‖/‖A‖ ≈ σ (a little less: k and T absorb some of it).
-    if (noise == 0.0) EXPECT_LT(fit.rms_relative_residual, 1e-6);
-    else EXPECT_NEAR(fit.rms_relative_residual, noise, 0.25 * noise) << "noise " << noise;
+    if (noise == 0.0) {
+      EXPECT_LT(fit.rms_relative_residual, 1e-5);
+    } else {
+      EXPECT_NEAR(fit.rms_relative_residual, noise, 0.25 * noise) << "noise " << noise;
+    }
     previous = fit.rms_relative_residual;
   }
+}
+
+TEST(FitSky, ScanFindsTheGlobalMinimum) {
+  // A smooth non-Preetham sky seen through a 60° patch, sun 50° high: eq. 3.4 has a local minimum
+  // at T ≈ 4.0, where a local search from t₀ = 3.5 stops, and a lower one at the bound T = 10.
+  const Eigen::Vector3d sun = Direction(50, 0);
+  std::vector<SkySample> samples;
+  for (const Eigen::Vector3d& d : SkyDirections(200, sun, 20, Direction(40, 60), 30))
+    samples.push_back({d, Eigen::Vector3d(1 + 0.5 * d.z(), 1.2 + 0.3 * d.z(), 1.5 * (1 + d.z())), 1.0});
+  SkyFitOptions local;
+  local.max_turbidity = 7;
+  const SkyFit near_start = FitSky(samples, sun, kUp, local);
+  const SkyFit fit = FitSky(samples, sun, kUp);
+  ASSERT_TRUE(near_start.converged && fit.converged);
+  EXPECT_NEAR(near_start.turbidity, 4.0, 0.5);  // an interior minimum, not the bound 7
+  EXPECT_NEAR(fit.turbidity, kMaxSkyTurbidity, 1e-3) << fit.message;
+  EXPECT_LT(fit.rms_relative_residual, near_start.rms_relative_residual - 0.005);
 }
 
 TEST(FitSky, IsInvariantToTheExposureOfTheSamples) {

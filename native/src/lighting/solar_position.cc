@@ -124,8 +124,7 @@ UtcTime ParseIso8601(const std::string& text) {
   const int64_t day_shift = minutes >= 0 ? minutes / 1440 : -((-minutes + 1439) / 1440);
   const int64_t minute_of_day = minutes - day_shift * 1440;
   UtcTime utc = local;
-  CivilFromDays(DaysFromCivil(local.year, local.month, local.day) + day_shift, utc.year, utc.month,
-                utc.day);
+  CivilFromDays(DaysFromCivil(local.year, local.month, local.day) + day_shift, utc.year, utc.month, utc.day);
   utc.hour = static_cast<int>(minute_of_day / 60);
   utc.minute = static_cast<int>(minute_of_day % 60);
   return utc;
@@ -140,8 +139,8 @@ SolarPosition ComputeSolarPosition(double latitude_deg, double longitude_deg, co
   if (latitude_deg < -90.0 || latitude_deg > 90.0)
     throw Error(Format("solar position: latitude ", latitude_deg, " deg is outside [-90, 90]"));
   if (longitude_deg < -180.0 || longitude_deg > 180.0)
-    throw Error(Format("solar position: longitude ", longitude_deg,
-                       " deg is outside [-180, 180] (east positive)"));
+    throw Error(
+        Format("solar position: longitude ", longitude_deg, " deg is outside [-180, 180] (east positive)"));
   if (pressure_mbar < 0.0)
     throw Error(Format("solar position: pressure ", pressure_mbar, " mbar is negative"));
   if (!(temperature_c > -273.0))
@@ -175,11 +174,11 @@ SolarPosition ComputeSolarPosition(double latitude_deg, double longitude_deg, co
   const double latitude = latitude_deg * kRadiansPerDegree;
   const double cos_latitude = std::cos(latitude), sin_latitude = std::sin(latitude);
   const double cos_hour_angle = std::cos(hour_angle);
-  double zenith = std::acos(std::clamp(cos_latitude * cos_hour_angle * std::cos(declination) +
-                                           std::sin(declination) * sin_latitude,
-                                       -1.0, 1.0));
-  double azimuth = std::atan2(-std::sin(hour_angle),
-                              std::tan(declination) * cos_latitude - sin_latitude * cos_hour_angle);
+  double zenith = std::acos(
+      std::clamp(cos_latitude * cos_hour_angle * std::cos(declination) + std::sin(declination) * sin_latitude,
+                 -1.0, 1.0));
+  double azimuth =
+      std::atan2(-std::sin(hour_angle), std::tan(declination) * cos_latitude - sin_latitude * cos_hour_angle);
   if (azimuth < 0.0) azimuth += 2.0 * kPi;
   // Parallax: the observer is on the Earth's surface, not at its centre.
   constexpr double kEarthMeanRadiusKm = 6371.01, kAstronomicalUnitKm = 149597890.0;
@@ -192,10 +191,9 @@ SolarPosition ComputeSolarPosition(double latitude_deg, double longitude_deg, co
   double refraction = 0.0;
   constexpr double kSunRadiusDeg = 0.26667, kHorizonRefractionDeg = 0.5667;
   if (geometric_elevation >= -(kSunRadiusDeg + kHorizonRefractionDeg)) {
-    const double argument =
-        (geometric_elevation + 10.3 / (geometric_elevation + 5.11)) * kRadiansPerDegree;
-    refraction = pressure_mbar / 1010.0 * 283.0 / (273.0 + temperature_c) * 1.02 /
-                 (60.0 * std::tan(argument));
+    const double argument = (geometric_elevation + 10.3 / (geometric_elevation + 5.11)) * kRadiansPerDegree;
+    refraction =
+        pressure_mbar / 1010.0 * 283.0 / (273.0 + temperature_c) * 1.02 / (60.0 * std::tan(argument));
   }
 
   SolarPosition position;

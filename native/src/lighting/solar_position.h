@@ -17,11 +17,11 @@ namespace sunshift {
 // A UTC instant on the proleptic Gregorian calendar.
 struct UtcTime {
   int year = 2000;
-  int month = 1;     // 1..12
-  int day = 1;       // 1..31
-  int hour = 0;      // 0..23
-  int minute = 0;    // 0..59
-  double second = 0; // [0, 60)
+  int month = 1;      // 1..12
+  int day = 1;        // 1..31
+  int hour = 0;       // 0..23
+  int minute = 0;     // 0..59
+  double second = 0;  // [0, 60)
 };
 
 // Parses "YYYY-MM-DDThh:mm:ss[.fff](Z|±hh:mm)" and converts it to UTC (the offset may move the

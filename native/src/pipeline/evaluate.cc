@@ -10,7 +10,10 @@
 #include "core/metrics.h"
 #include "geometry/raytracer.h"
 #include "geometry/view_maps.h"
+#include "intrinsic/layers.h"
 #include "io/image_io.h"
+#include "lighting/gather.h"
+#include "relight/relight.h"
 
 namespace sunshift {
 namespace {
@@ -74,42 +77,42 @@ Mask ShadowMask(const Image& visibility) {
   return shadow;  // DESIGN.md: shadow = v_sun < 0.5
 }
 
-// Layers written by decompose: out/layers/<name>.exr with named channels.
-struct EstimatedLayers {
-  Image reflectance, shading, visibility;
-};
-
-std::optional<EstimatedLayers> ReadEstimate(const fs::path& path, int w, int h) {
+// Layers written by decompose: out/layers/<name>.exr (or a baseline's) with named channels.
+std::optional<IntrinsicLayers> ReadLayers(const fs::path& path, int w, int h) {
   if (!fs::exists(path)) return std::nullopt;
   std::vector<std::string> names;
   const Image all = ReadImageChannels(path.string(), &names);
   if (all.width() != w || all.height() != h)
     throw Error(Format(path.string(), ": layers are ", all.width(), "x", all.height(), ", expected ", w, "x", h));
-  auto channel = [&](const std::string& name) {
-    const auto it = std::find(names.begin(), names.end(), name);
-    if (it == names.end()) throw Error(Format(path.string(), ": missing channel '", name, "'"));
-    return static_cast<int>(it - names.begin());
-  };
   auto extract = [&](const std::string& layer, int channels) {
     Image out(w, h, channels);
     static const char* kRgb[] = {"R", "G", "B"};
     for (int c = 0; c < channels; ++c) {
-      const int source = channel(channels == 1 ? layer + ".V" : layer + "." + kRgb[c]);
+      const std::string name = channels == 1 ? layer + ".V" : layer + "." + kRgb[c];
+      const auto it = std::find(names.begin(), names.end(), name);
+      if (it == names.end()) throw Error(Format(path.string(), ": missing channel '", name, "'"));
+      const int source = static_cast<int>(it - names.begin());
       for (size_t p = 0; p < out.pixel_count(); ++p)
         out.values()[p * channels + c] = all.values()[p * all.channels() + source];
     }
     return out;
   };
-  EstimatedLayers e;
-  e.reflectance = extract("reflectance", 3);
-  e.visibility = extract("visibility", 1);
-  e.shading = TotalShading(e.visibility, extract("sun_shading", 3), extract("sky_shading", 3),
-                           extract("indirect_shading", 3));
-  return e;
+  IntrinsicLayers layers;
+  layers.reflectance = extract("reflectance", 3);
+  layers.sun_shading = extract("sun_shading", 3);
+  layers.sky_shading = extract("sky_shading", 3);
+  layers.indirect_shading = extract("indirect_shading", 3);
+  layers.visibility = extract("visibility", 1);
+  layers.shadow_label = extract("shadow_label", 1);
+  return layers;
 }
 
-json Figure(const json& sunshift_value, double identity, bool has_gt_layers_bound = false) {
-  json f = {{"sunshift", sunshift_value}, {"identity", identity}, {"proxy_only", kPendingProxyOnly}};
+Image LayersShading(const IntrinsicLayers& l) {
+  return TotalShading(l.visibility, l.sun_shading, l.sky_shading, l.indirect_shading);
+}
+
+json Figure(const json& sunshift_value, double identity, const json& proxy_only, bool has_gt_layers_bound = false) {
+  json f = {{"sunshift", sunshift_value}, {"identity", identity}, {"proxy_only", proxy_only}};
   if (has_gt_layers_bound) f["gt_layers"] = kPendingGtLayers;
   return f;
 }
@@ -188,7 +191,20 @@ json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress
   if (!fs::is_directory(gt_dir, ec)) throw Error(Format(gt_dir.string(), ": ground-truth folder not found"));
   if (!fs::is_directory(out_dir, ec)) throw Error(Format(out_dir.string(), ": output folder not found"));
   const std::map<std::string, fs::path> tags = RelitTags(gt_dir);
+  std::map<std::string, Eigen::Vector3d> tag_sun;
+  for (const auto& [tag, dir] : tags) {
+    const std::optional<Eigen::Vector3d> d = ReadColor(dir / "sun.json", {"sun_direction"});
+    if (!d || !(d->norm() > 0)) throw Error(Format((dir / "sun.json").string(), ": needs a non-zero 'sun_direction'"));
+    tag_sun[tag] = d->normalized();
+  }
   const RayTracer tracer(scene.proxy);
+  const Points3f vertex_normals = VertexNormals(scene.proxy);
+  VertexIrradiance no_irradiance;  // geometry only: the baselines' shadings come from their files
+  no_irradiance.sky_shading = Points3f::Zero(scene.proxy.vertices.rows(), 3);
+  no_irradiance.indirect_shading = no_irradiance.sky_shading;
+  // The proxy-only baseline: decompose writes its layers and L_sun; relit here for each GT sun.
+  const std::optional<Eigen::Vector3d> estimated_color = ReadColor(out_dir / "lighting.json", {"sun", "color"});
+  const json pending_proxy = fs::exists(out_dir / "baselines" / "proxy_only") ? json(kMissing) : json(kPendingProxyOnly);
 
   std::vector<json> views;
   for (size_t i = 0; i < scene.views.size(); ++i) {
@@ -211,42 +227,51 @@ json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress
     const Image flat(w, h, 3, 1.0f);
     const Mask no_shadow(w, h, 1, 0);
 
-    const std::optional<EstimatedLayers> estimate = ReadEstimate(out_dir / "layers" / (view.name + ".exr"), w, h);
-    auto method = [&](auto score) -> json { return estimate ? json(score(*estimate)) : json(kMissing); };
-
-    const MaskScores identity_shadow = ScoreMasks(no_shadow, gt_shadow, valid);
-    std::optional<MaskScores> shadow;
-    if (estimate) shadow = ScoreMasks(ShadowMask(estimate->visibility), gt_shadow, valid);
-    auto shadow_figure = [&](double MaskScores::*field) {
-      return Figure(shadow ? json((*shadow).*field) : json(kMissing), identity_shadow.*field);
+    const std::optional<IntrinsicLayers> method = ReadLayers(out_dir / "layers" / (view.name + ".exr"), w, h);
+    const std::optional<IntrinsicLayers> proxy =
+        ReadLayers(out_dir / "baselines" / "proxy_only" / (view.name + ".exr"), w, h);
+    // score(layers) for the method and the proxy-only baseline; "missing"/"pending" without them.
+    auto both = [&](auto score, double identity) {
+      return Figure(method ? json(score(*method)) : json(kMissing), identity,
+                    proxy ? json(score(*proxy)) : pending_proxy);
     };
+    auto shadow_of = [&](const IntrinsicLayers& l) { return ScoreMasks(ShadowMask(l.visibility), gt_shadow, valid); };
+    const MaskScores identity_shadow = ScoreMasks(no_shadow, gt_shadow, valid);
 
     json v;
     v["name"] = view.name;
     v["valid_pixels"] = valid_count;
-    v["reflectance"]["lmse"] = Figure(method([&](const EstimatedLayers& e) { return Lmse(e.reflectance, gt.reflectance, valid); }),
-                                      Lmse(view.image.rgb, gt.reflectance, valid));
-    v["reflectance"]["si_mse"] = Figure(method([&](const EstimatedLayers& e) { return ScaleInvariantMse(e.reflectance, gt.reflectance, valid); }),
-                                        ScaleInvariantMse(view.image.rgb, gt.reflectance, valid));
-    v["shading"]["lmse"] = Figure(method([&](const EstimatedLayers& e) { return Lmse(e.shading, gt_shading, valid); }),
-                                  Lmse(flat, gt_shading, valid));
-    v["shading"]["si_mse"] = Figure(method([&](const EstimatedLayers& e) { return ScaleInvariantMse(e.shading, gt_shading, valid); }),
-                                    ScaleInvariantMse(flat, gt_shading, valid));
-    v["shadow"]["precision"] = shadow_figure(&MaskScores::precision);
-    v["shadow"]["recall"] = shadow_figure(&MaskScores::recall);
-    v["shadow"]["f1"] = shadow_figure(&MaskScores::f1);
-    v["shadow"]["iou"] = shadow_figure(&MaskScores::iou);
+    v["reflectance"]["lmse"] = both([&](const IntrinsicLayers& l) { return Lmse(l.reflectance, gt.reflectance, valid); },
+                                    Lmse(view.image.rgb, gt.reflectance, valid));
+    v["reflectance"]["si_mse"] = both([&](const IntrinsicLayers& l) { return ScaleInvariantMse(l.reflectance, gt.reflectance, valid); },
+                                      ScaleInvariantMse(view.image.rgb, gt.reflectance, valid));
+    v["shading"]["lmse"] = both([&](const IntrinsicLayers& l) { return Lmse(LayersShading(l), gt_shading, valid); },
+                                Lmse(flat, gt_shading, valid));
+    v["shading"]["si_mse"] = both([&](const IntrinsicLayers& l) { return ScaleInvariantMse(LayersShading(l), gt_shading, valid); },
+                                  ScaleInvariantMse(flat, gt_shading, valid));
+    v["shadow"]["precision"] = both([&](const IntrinsicLayers& l) { return shadow_of(l).precision; }, identity_shadow.precision);
+    v["shadow"]["recall"] = both([&](const IntrinsicLayers& l) { return shadow_of(l).recall; }, identity_shadow.recall);
+    v["shadow"]["f1"] = both([&](const IntrinsicLayers& l) { return shadow_of(l).f1; }, identity_shadow.f1);
+    v["shadow"]["iou"] = both([&](const IntrinsicLayers& l) { return shadow_of(l).iou; }, identity_shadow.iou);
     v["shadow"]["gt_shadow_fraction"] = valid_count ? static_cast<double>(identity_shadow.false_negative) / valid_count : 0.0;
 
+    std::optional<PixelLighting> geometry;
+    if (proxy && estimated_color)
+      geometry = SplatVertexLighting(tracer, view.camera, maps, vertex_normals, no_irradiance, scene.sun_direction);
     for (const auto& [tag, dir] : tags) {
       const Image truth = ReadRgb((dir / (view.name + ".exr")).string(), w, h);
       const fs::path relit_path = out_dir / "relit" / tag / (view.name + ".exr");
-      std::optional<Image> relit;
+      std::optional<Image> relit, proxy_relit;
       if (fs::exists(relit_path)) relit = ReadRgb(relit_path.string(), w, h);
+      if (geometry) {
+        Image new_visibility, new_cosine;
+        ProxySunVisibility(tracer, *geometry, tag_sun[tag], PixelLightingOptions().ray_offset, &new_visibility, &new_cosine);
+        proxy_relit = Recombine(view.image.rgb, geometry->covered, *proxy, new_visibility, new_cosine, *estimated_color);
+      }
       for (const bool srgb : {false, true})
         v["relit"][tag][srgb ? "psnr_srgb" : "psnr_linear"] =
-            Figure(relit ? json(Psnr(*relit, truth, valid, srgb)) : json(kMissing),
-                   Psnr(view.image.rgb, truth, valid, srgb), true);
+            Figure(relit ? json(Psnr(*relit, truth, valid, srgb)) : json(kMissing), Psnr(view.image.rgb, truth, valid, srgb),
+                   proxy_relit ? json(Psnr(*proxy_relit, truth, valid, srgb)) : pending_proxy, true);
     }
     views.push_back(std::move(v));
   }
@@ -260,18 +285,17 @@ json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress
   report["relit_tags"] = json::array();
   for (const auto& [tag, dir] : tags) report["relit_tags"].push_back(tag);
   const std::optional<Eigen::Vector3d> gt_color = ReadColor(gt_dir / "lighting.json", {"sun_color"});
-  const std::optional<Eigen::Vector3d> color = ReadColor(out_dir / "lighting.json", {"sun", "color"});
   if (gt_color) {
+    // Stage 4 has one estimate of L_sun: the method's is the proxy-only baseline's too.
     json& sun = report["sun_color"];
     sun["gt"] = {gt_color->x(), gt_color->y(), gt_color->z()};
-    if (color) {
-      const ColorError error = CompareColors(*color, *gt_color);
-      sun["relative_error"] = {{"sunshift", error.relative}, {"proxy_only", kPendingProxyOnly}};
-      sun["angle_deg"] = {{"sunshift", error.angle_deg}, {"proxy_only", kPendingProxyOnly}};
-    } else {
-      sun["relative_error"] = {{"sunshift", kMissing}, {"proxy_only", kPendingProxyOnly}};
-      sun["angle_deg"] = {{"sunshift", kMissing}, {"proxy_only", kPendingProxyOnly}};
+    const std::optional<ColorError> error =
+        estimated_color ? std::optional<ColorError>(CompareColors(*estimated_color, *gt_color)) : std::nullopt;
+    for (const char* key : {"relative_error", "angle_deg"}) {
+      const json value = error ? json(std::string(key) == "angle_deg" ? error->angle_deg : error->relative) : json(kMissing);
+      sun[key] = {{"sunshift", value}, {"proxy_only", value}};
     }
+    if (estimated_color) sun["estimate"] = {estimated_color->x(), estimated_color->y(), estimated_color->z()};
   }
   report["summary"] = Summarise(views);
   report["views"] = views;

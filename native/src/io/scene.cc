@@ -11,6 +11,7 @@
 #include "core/error.h"
 #include "io/colmap.h"
 #include "io/mesh_io.h"
+#include "lighting/solar_position.h"
 
 namespace sunshift {
 namespace {
@@ -98,9 +99,13 @@ Eigen::Vector3d ResolveSunDirection(const SunSpec& sun, const Eigen::Vector3d& u
       direction = sun.caster_point - sun.shadow_point;
       break;
     case SunSpec::Kind::kSolarPosition:
-      throw Error(Format(context, ": sun from latitude/longitude/time is not implemented yet "
-                                  "(the solar-position code lands with the lighting stage); "
-                                  "give 'direction' or 'shadow_point' + 'caster_point'"));
+      try {
+        direction = SunDirectionFromPosition(ComputeSolarPosition(sun.latitude_deg, sun.longitude_deg, sun.time),
+                                             up, sun.north);
+      } catch (const Error& e) {
+        throw Error(Format(context, ": sun: ", e.what()));
+      }
+      break;
   }
   const double length = direction.norm();
   if (!std::isfinite(length) || length < 1e-9)

@@ -39,6 +39,18 @@ TEST(Scene, LoadsAFolder) {
   EXPECT_LT((*centre - Eigen::Vector2d(8, 6)).norm(), 1e-12);
 }
 
+TEST(Scene, SunFromLatitudeLongitudeTime) {
+  // The SPA report's test case: zenith 50.11° (refraction included), azimuth 194.34° east of north;
+  // with north = +Y and up = +Z, east is +X.
+  testing::TempDir dir;
+  WriteScene(dir, R"({"latitude": 39.742476, "longitude": -105.1786, "time": "2003-10-17T12:30:30-07:00"})");
+  const Scene scene = LoadScene(dir.File("scene"));
+  const double zenith = std::acos(scene.sun_direction.z()) * 180.0 / M_PI;
+  const double azimuth = std::atan2(scene.sun_direction.x(), scene.sun_direction.y()) * 180.0 / M_PI + 360.0;
+  EXPECT_NEAR(zenith, 50.11162, 0.02);
+  EXPECT_NEAR(azimuth, 194.34024, 0.02);
+}
+
 TEST(Scene, SunFromTwoPoints) {
   testing::TempDir dir;
   WriteScene(dir, R"({"shadow_point": [1, 0, 0], "caster_point": [1, 3, 4]})");
@@ -63,7 +75,9 @@ TEST(Scene, BadSunsAreErrors) {
   EXPECT_NE(ErrorOf(R"({"direction": [0, 1]})").find("'direction' must be an array of 3 numbers"), std::string::npos);
   EXPECT_NE(ErrorOf(R"({"shadow_point": [0, 0, 0]})").find("missing field 'caster_point'"), std::string::npos);
   EXPECT_NE(ErrorOf(R"("up")").find("'sun' must be an object"), std::string::npos);
-  EXPECT_NE(ErrorOf(R"({"latitude": 1, "longitude": 2, "time": "2003-10-17T12:30:30-07:00"})").find("not implemented yet"), std::string::npos);
+  // Local midnight in Golden, Colorado: the sun is below the horizon.
+  EXPECT_NE(ErrorOf(R"({"latitude": 39.742476, "longitude": -105.1786, "time": "2003-10-17T00:30:30-07:00"})").find("below the horizon"), std::string::npos);
+  EXPECT_NE(ErrorOf(R"({"latitude": 39.7, "longitude": -105.2, "time": "2003-10-17T12:30:30"})").find("2003-10-17T12:30:30"), std::string::npos);
 }
 
 TEST(Scene, ImageSizeMustMatchCamera) {

@@ -17,6 +17,7 @@
 #include "io/image_io.h"
 #include "io/mesh_io.h"
 #include "io/scene.h"
+#include "lighting/solar_position.h"
 #include "pipeline/decompose.h"
 #include "pipeline/evaluate.h"
 #include "pipeline/info.h"
@@ -269,7 +270,26 @@ PYBIND11_MODULE(_native, m) {
       .def_readonly("proxy_path", &Scene::proxy_path)
       .def_readonly("up", &Scene::up)
       .def_readonly("sun_direction", &Scene::sun_direction)
-      .def_readonly("gt_path", &Scene::gt_path);
+      .def_readonly("gt_path", &Scene::gt_path)
+      .def_property_readonly("color_space", [](const Scene& s) {
+        return s.integer_color_space == ColorSpace::kSrgb ? "srgb" : "linear";
+      }, "how PNG/JPEG/TIFF photos are decoded (EXR is always linear)");
+  m.def("solar_position", [](double latitude, double longitude, const std::string& time, double pressure_mbar,
+                             double temperature_c) {
+          const SolarPosition p = ComputeSolarPosition(latitude, longitude, time, pressure_mbar, temperature_c);
+          py::dict d;
+          d["zenith_deg"] = p.zenith_deg;
+          d["azimuth_deg"] = p.azimuth_deg;
+          d["elevation_deg"] = p.elevation_deg;
+          return d;
+        }, py::arg("latitude"), py::arg("longitude"), py::arg("time"), py::arg("pressure_mbar") = 1010.0,
+        py::arg("temperature_c") = 10.0,
+        "PSA solar position + refraction; time ISO-8601 with offset; azimuth eastward from north");
+  m.def("sun_direction", [](double latitude, double longitude, const std::string& time, const Eigen::Vector3d& up,
+                            const Eigen::Vector3d& north) {
+          return SunDirectionFromPosition(ComputeSolarPosition(latitude, longitude, time), up, north);
+        }, py::arg("latitude"), py::arg("longitude"), py::arg("time"), py::arg("up") = Eigen::Vector3d::UnitZ(),
+        py::arg("north") = Eigen::Vector3d::UnitY(), "unit vector towards the sun in the scene frame");
   m.def("load_scene", [](const std::string& folder, bool load_images, const py::object& progress) {
           SceneLoadOptions options;
           options.load_images = load_images;

@@ -12,8 +12,11 @@ sunshift=build/bin/sunshift
 mkdir -p "$out"
 "$sunshift" info "$scene" | tee "$out/info.txt"
 "$sunshift" info "$scene" --json -q > "$out/info.json"
-for stage in "decompose $scene -o $out" "relight $out --sun-dir 0.3 -0.4 0.866 --tag demo" \
-             "eval $scene $out --json $out/report.json"; do
+stages=("decompose $scene -o $out")
+# Scoring needs ground truth; the bundled sample has it, a user's scene may not.
+grep -q '"gt"' "$scene/scene.json" && stages+=("eval $scene $out --json $out/report.json")
+stages+=("relight $out --sun-dir 0.3 -0.4 0.866 --tag demo")
+for stage in "${stages[@]}"; do
   set +e
   # shellcheck disable=SC2086
   "$sunshift" -q $stage

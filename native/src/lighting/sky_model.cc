@@ -76,7 +76,9 @@ Eigen::Vector3d LinearSrgbFromXyy(double x, double y, double luminance) {
 Eigen::Vector3d Evaluate(const SkyState& s, double cos_theta, double gamma) {
   double v[3];
   for (int i = 0; i < 3; ++i) v[i] = s.zenith[i] * Perez(s.perez[i], cos_theta, gamma) / s.normalisation[i];
-  return LinearSrgbFromXyy(v[1], v[2], v[0]);
+  // Clip to the sRGB gamut: only a sun within ~1.5° of the horizon seen within a few degrees gives
+  // a chromaticity outside it (a negative channel of up to 3 % of the largest, at T = 1.7).
+  return LinearSrgbFromXyy(v[1], v[2], v[0]).cwiseMax(0.0);
 }
 
 Eigen::Vector3d UnitOrThrow(const Eigen::Vector3d& v, const char* what) {
@@ -116,8 +118,8 @@ struct Objective {
 };
 
 // Eq. 3.4 at a fixed T with the closed-form k.
-Objective Evaluate(const std::vector<PreparedSample>& samples, double turbidity, double theta_sun,
-                   std::vector<Eigen::Vector3d>& model_buffer) {
+Objective EvaluateObjective(const std::vector<PreparedSample>& samples, double turbidity, double theta_sun,
+                            std::vector<Eigen::Vector3d>& model_buffer) {
   const SkyState state = MakeSkyState(turbidity, theta_sun);
   model_buffer.resize(samples.size());
   Eigen::Vector3d numerator = Eigen::Vector3d::Zero(), denominator = Eigen::Vector3d::Zero();
@@ -153,8 +155,10 @@ void ValidateOptions(const SkyFitOptions& o) {
     throw Error(Format("SkyFitOptions: tolerance must be positive, got ", o.tolerance));
   if (o.max_iterations < 1)
     throw Error(Format("SkyFitOptions: max_iterations must be at least 1, got ", o.max_iterations));
-  if (!(o.scan_step > 0.0 && std::isfinite(o.scan_step)))
-    throw Error(Format("SkyFitOptions: scan_step must be positive, got ", o.scan_step));
+  // At most 10⁴ scan points: a smaller step is a typo, not a finer fit (Brent refines anyway).
+  if (!(o.scan_step > 0.0 && (o.max_turbidity - o.min_turbidity) / o.scan_step <= 1e4))
+    throw Error(Format("SkyFitOptions: scan_step must be positive and at least 1e-4 of the range, got ",
+                       o.scan_step));
   if (o.min_samples < 1) throw Error("SkyFitOptions: min_samples must be at least 1");
 }
 
@@ -221,7 +225,7 @@ SkyFit FitSky(const std::vector<SkySample>& samples, const Eigen::Vector3d& sun_
   for (const PreparedSample& p : prepared) weight_sum += p.weight;
 
   std::vector<Eigen::Vector3d> buffer;
-  auto objective = [&](double t) { return Evaluate(prepared, t, theta_sun, buffer).value; };
+  auto objective = [&](double t) { return EvaluateObjective(prepared, t, theta_sun, buffer).value; };
 
   // Coarse scan: a uniform grid over the bounds plus t₀. Visited in order of distance from t₀ and
   // replaced only by a strictly lower value, so a flat objective keeps the thesis' t₀.
@@ -284,7 +288,9 @@ SkyFit FitSky(const std::vector<SkySample>& samples, const Eigen::Vector3d& sun_
       previous_step = x >= middle ? a - x : b - x;
       step = kGolden * previous_step;
     }
-    const double trial = std::abs(step) >= tol1 ? x + step : x + (step > 0 ? tol1 : -tol1);
+    // The bracket lies inside the bounds; the clamp only guards the last ulp.
+    const double trial =
+        std::clamp(std::abs(step) >= tol1 ? x + step : x + (step > 0 ? tol1 : -tol1), lo, hi);
     const double f_trial = objective(trial);
     ++iterations;
     if (f_trial <= fx) {
@@ -303,7 +309,7 @@ SkyFit FitSky(const std::vector<SkySample>& samples, const Eigen::Vector3d& sun_
     }
   }
 
-  const Objective at_best = Evaluate(prepared, x, theta_sun, buffer);
+  const Objective at_best = EvaluateObjective(prepared, x, theta_sun, buffer);
   fit.turbidity = x;
   fit.scale = at_best.scale;
   fit.rms_relative_residual = std::sqrt(at_best.value / weight_sum);  // weight_sum > 0: weights > 0
@@ -314,9 +320,9 @@ SkyFit FitSky(const std::vector<SkySample>& samples, const Eigen::Vector3d& sun_
                          " Brent iterations on ", prepared.size(), " samples; rms relative residual ",
                          fit.rms_relative_residual);
     if (x - lo <= options.tolerance)
-      fit.message += " (at the lower bound: the sky looks clearer than the model's range)";
+      fit.message += Format(" (at the lower bound ", lo, ": the sky looks clearer than that)");
     else if (hi - x <= options.tolerance)
-      fit.message += " (at the upper bound: the sky looks hazier than the model's range)";
+      fit.message += Format(" (at the upper bound ", hi, ": the sky looks hazier than that)");
   } else {
     fit.message = Format("sky fit stopped after max_iterations = ", options.max_iterations,
                          " Brent iterations with a bracket of width ", b - a, " > tolerance ",

@@ -43,8 +43,10 @@ constexpr double kMaxSkyTurbidity = 10.0;
 constexpr double kSkyHorizonCos = 0.01;
 
 // The unscaled model value towards `direction` (linear sRGB, Y in kcd/m²). Directions need not be
-// unit length. Throws Error for zero or non-finite vectors, a turbidity outside
-// [kMinSkyTurbidity, kMaxSkyTurbidity], or a sun below the horizon (the model is a daylight model).
+// unit length. Channels are clipped at 0: near a sun within ~1.5° of the horizon the model's
+// chromaticity leaves the sRGB gamut (by up to 3 % of the largest channel). Throws Error for zero or
+// non-finite vectors, a turbidity outside [kMinSkyTurbidity, kMaxSkyTurbidity], or a sun below the horizon
+// (the model is a daylight model).
 Eigen::Vector3d PreethamSkyRgb(const Eigen::Vector3d& direction, const Eigen::Vector3d& sun_direction,
                                const Eigen::Vector3d& up, double turbidity);
 
@@ -68,11 +70,11 @@ struct SkyFitOptions {
 struct SkyFit {
   double turbidity = 0;                             // T
   Eigen::Vector3d scale = Eigen::Vector3d::Zero();  // k per channel: radiance = k ⊙ PreethamSkyRgb
-  double rms_relative_residual = 0;                 // √(Σ w‖k⊙f − A‖²/‖A‖² / Σ w); NaN if no fit
-  int iterations = 0;                               // Brent iterations (the scan is not counted)
-  bool converged = false;                           // bracket narrower than tolerance within the cap
-  std::string message;                              // what happened, for the report
-  size_t samples_used = 0;                          // samples that passed the checks of FitSky
+  double rms_relative_residual = 0;  // √(Σ w‖k⊙f − A‖²/‖A‖² / Σ w); NaN if no fit
+  int iterations = 0;                // Brent iterations (the scan is not counted)
+  bool converged = false;            // bracket narrower than tolerance within the cap
+  std::string message;               // what happened, for the report
+  size_t samples_used = 0;           // samples that passed the checks of FitSky
 };
 
 // Fits T and k to the samples (eq. 3.4, see the file comment). Samples with a non-finite or zero

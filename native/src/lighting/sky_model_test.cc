@@ -163,6 +163,32 @@ TEST(PreethamSky, BelowTheHorizonIsClampedToTheHorizonValue) {
   }
 }
 
+TEST(PreethamSky, IsFiniteAndPositiveOverItsWholeDomain) {
+  // Brute force over Preetham's range: every T, sun height and direction (below the horizon too).
+  // Only towards a sun on the horizon does the chromaticity leave the sRGB gamut (clipped to 0).
+  size_t evaluated = 0, clipped = 0;
+  for (double t = kMinSkyTurbidity; t <= kMaxSkyTurbidity; t += 0.83) {
+    for (double sun_elevation : {0.0, 2.0, 10.0, 30.0, 60.0, 89.0, 90.0}) {
+      const Eigen::Vector3d sun = Direction(sun_elevation, 0);
+      for (double elevation = -90; elevation <= 90; elevation += 7.5) {
+        for (double azimuth = 0; azimuth < 360; azimuth += 15) {
+          const Eigen::Vector3d d = Direction(elevation, azimuth);
+          const Eigen::Vector3d rgb = PreethamSkyRgb(d, sun, kUp, t);
+          ASSERT_TRUE(rgb.allFinite());
+          ASSERT_GE(rgb.minCoeff(), 0.0);
+          ++evaluated;
+          if (rgb.minCoeff() > 0.0) continue;
+          ++clipped;
+          EXPECT_EQ(sun_elevation, 0.0);
+          EXPECT_LT(std::acos(std::min(1.0, d.dot(sun))), Radians(3.0));
+        }
+      }
+    }
+  }
+  EXPECT_EQ(evaluated, 11u * 7u * 25u * 24u);
+  EXPECT_LE(clipped, 11u);
+}
+
 TEST(PreethamSky, RejectsInvalidInput) {
   const Eigen::Vector3d sun = Direction(30, 0);
   EXPECT_THROW(PreethamSkyRgb(kUp, Direction(-1, 0), kUp, 3.0), Error);  // sun below the horizon
@@ -308,6 +334,9 @@ TEST(FitSky, SunBelowTheHorizonAndBadOptionsThrow) {
   EXPECT_THROW(FitSky(samples, sun, kUp, options), Error);
   options = {};
   options.max_iterations = 0;
+  EXPECT_THROW(FitSky(samples, sun, kUp, options), Error);
+  options = {};
+  options.scan_step = 0;
   EXPECT_THROW(FitSky(samples, sun, kUp, options), Error);
 }
 

@@ -156,7 +156,9 @@ EnvironmentMap BuildEnvironmentMap(const std::vector<View>& views, const std::ve
       const bool above = dir.dot(env.frame.col(2)) > 0.0;
       const bool blue = value.z() >= value.x() && value.z() >= value.y() && total > 0 &&
                         value.z() / total > options.sky_min_blue_fraction;
-      if (above && blue) {
+      // The sun's disc and glare are not in the sky model: keep them out of the fit.
+      const bool near_sun = dir.dot(sun_direction) > std::cos(options.sun_exclusion_deg * kPi / 180.0);
+      if (above && blue && !near_sun) {
         env.sky.at(x, y) = 1;
         ++env.observed_sky_texels;
         const double solid_angle = std::sin((y + 0.5) / h * kPi);  // lat-long texel area

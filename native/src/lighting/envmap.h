@@ -40,6 +40,7 @@ struct EnvMapOptions {
   int height = 128;
   // Colour sky detector: blue dominates (b >= r and b >= g) and b / (r + g + b) above this.
   double sky_min_blue_fraction = 0.345;
+  double sun_exclusion_deg = 5.0;  // texels this close to the sun are not sky samples (disc, glare)
   SkyFitOptions sky_fit;
   double diffusion_tolerance = 1e-5;  // max change per sweep, relative to the mean radiance
   int diffusion_max_iterations = 4000;

@@ -45,8 +45,10 @@ class ImageT {
   std::vector<T>& values() { return data_; }
   const std::vector<T>& values() const { return data_; }
 
-  bool SameSize(const ImageT& other) const {
-    return width_ == other.width_ && height_ == other.height_;
+  // Same width and height, whatever the pixel type (an Image against its Mask, say).
+  template <typename U>
+  bool SameSize(const ImageT<U>& other) const {
+    return width_ == other.width() && height_ == other.height();
   }
 
  private:

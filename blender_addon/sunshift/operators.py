@@ -166,17 +166,26 @@ class SUNSHIFT_OT_sun_from_points(bpy.types.Operator):
 
 
 class SUNSHIFT_OT_sun_from_time(bpy.types.Operator):
-    """Aim the Sun lamp from latitude, longitude and time (not available yet: the native module has
-    no solar-position code)"""
+    """Aim the Sun lamp from latitude, longitude and a local time with its UTC offset (solar
+    position: PSA with atmospheric refraction; world +Y is north, +Z up)"""
     bl_idname = "sunshift.sun_from_time"
     bl_label = "Sun from Place and Time"
-    bl_options = {"REGISTER"}
+    bl_options = {"REGISTER", "UNDO"}
 
     def execute(self, context):
-        self.report({"ERROR"}, "Sunshift: sun from latitude/longitude/time is not available yet "
-                               "(the native module has no solar-position code); set the sun from the "
-                               "scene, from two points, or rotate the lamp")
-        return {"CANCELLED"}
+        def action():
+            settings = context.scene.sunshift
+            _native = native.load()
+            omega = tuple(float(c) for c in _native.sun_direction(
+                settings.latitude_deg, settings.longitude_deg, settings.time, tuple(settings.scene_up), (0.0, 1.0, 0.0)))
+            up = tuple(settings.scene_up)
+            norm = sum(u * u for u in up) ** 0.5
+            if sum(o * u for o, u in zip(omega, up)) <= 0.0 or norm == 0.0:
+                raise ValueError(f"at {settings.time} the sun is at or below the horizon there")
+            sun.set_sun_lamp(context, omega)
+            settings.status = "Sun from place and time: ({:.3f}, {:.3f}, {:.3f})".format(*omega)
+            return {"FINISHED"}
+        return _report_errors(self, action)
 
 
 classes = (

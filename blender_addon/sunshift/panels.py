@@ -42,7 +42,6 @@ class SUNSHIFT_PT_main(bpy.types.Panel):
         col.prop(settings, "longitude_deg")
         col.prop(settings, "time")
         col.operator("sunshift.sun_from_time", icon="TIME")
-        col.label(text="Solar position: not available yet", icon="INFO")
 
         if settings.status:
             layout.label(text=settings.status)

@@ -26,7 +26,7 @@ class SunshiftSettings(bpy.types.PropertyGroup):
     has_shadow_point: bpy.props.BoolProperty(name="Shadow point stored", default=False)
     has_caster_point: bpy.props.BoolProperty(name="Caster point stored", default=False)
 
-    # Sun from place and time: the fields exist; the solar-position code is not in the native module yet.
+    # Sun from place and time (world +Y is north).
     latitude_deg: bpy.props.FloatProperty(
         name="Latitude", min=-90.0, max=90.0, precision=6,
         description="Geographic latitude in degrees, north positive")

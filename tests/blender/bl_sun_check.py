@@ -137,11 +137,21 @@ bpy.ops.object.mode_set(mode="OBJECT")
 result["vertices_outside_edit_mode"] = expect_error(bpy.ops.sunshift.sun_from_points, "enter edit mode",
                                                     source="VERTICES")
 
-# --- Latitude / longitude / time: not available yet, said clearly ----------------------------------
+# --- Latitude / longitude / time: the SPA report's test case ----------------------------------------
 settings.latitude_deg, settings.longitude_deg = 39.742476, -105.1786
 settings.time = "2003-10-17T12:30:30-07:00"
-result["sun_from_time"] = expect_error(bpy.ops.sunshift.sun_from_time, "not available yet")
-check_lamp(world[2] - world[1], "after_sun_from_time")
+assert bpy.ops.sunshift.sun_from_time() == {"FINISHED"}
+shines, _ = lamp_axes()
+omega = -shines  # towards the sun; with +Y north and +Z up, east is +X
+result["sun_from_time_zenith"] = float(np.degrees(np.arccos(omega[2])))
+result["sun_from_time_azimuth"] = float(np.degrees(np.arctan2(omega[0], omega[1])) % 360.0)
+settings.time = "2003-10-17T00:30:30-07:00"  # local midnight: below the horizon, lamp unchanged
+result["sun_from_time"] = expect_error(bpy.ops.sunshift.sun_from_time, "below the horizon")
+settings.time = "2003-10-17T12:30:30"  # no offset
+result["sun_from_time_no_offset"] = expect_error(bpy.ops.sunshift.sun_from_time, "2003-10-17T12:30:30")
+settings.time = "2003-10-17T12:30:30-07:00"
+bpy.ops.sunshift.sun_from_time()
+result["after_sun_from_time"] = float(np.abs(lamp_axes()[0] - shines).max())
 assert len(bpy.data.lights) == lights_before + 1
 
 
@@ -178,7 +188,7 @@ assert operators == ["sunshift.check_scene", "sunshift.import_scene", "sunshift.
                      "sunshift.set_sun", "sunshift.store_cursor", "sunshift.store_cursor",
                      "sunshift.sun_from_points", "sunshift.sun_from_time"], operators
 assert props == ["scene_path", "shadow_point", "caster_point", "latitude_deg", "longitude_deg", "time"], props
-assert ("label", settings.status) in log and settings.status.startswith("Sun from points"), settings.status
+assert ("label", settings.status) in log and settings.status.startswith("Sun from place and time"), settings.status
 
 addon_utils.disable("sunshift", default_set=True)
 print("SUNSHIFT_RESULT " + json.dumps(result))

@@ -15,4 +15,6 @@ def test_sun_lamp_from_scene_points_and_refusals(run_blender, below_horizon_scen
     assert "at or below the horizon" in result["vertices_reversed"]
     assert "2 selected" not in result["three_selected"] and "3 selected" in result["three_selected"]
     assert "selection order" in result["no_order"]
-    assert "not available yet" in result["sun_from_time"]
+    assert "below the horizon" in result["sun_from_time"]
+    assert abs(result["sun_from_time_zenith"] - 50.11162) < 0.02  # SPA report test case
+    assert abs(result["sun_from_time_azimuth"] - 194.34024) < 0.02

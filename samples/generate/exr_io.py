@@ -31,7 +31,7 @@ def _zip_encode(raw: bytes) -> bytes:
     t = np.concatenate([a[0::2], a[1::2]])
     d = t.copy()
     d[1:] = (t[1:].astype(np.int16) - t[:-1].astype(np.int16) + 128) & 0xFF
-    return zlib.compress(d.tobytes(), 6)
+    return zlib.compress(d.tobytes(), 9)
 
 
 def _zip_decode(data: bytes, expected_size: int) -> bytes:
@@ -98,6 +98,21 @@ def _parse_header(buf: bytes):
 
 
 # ---------------------------------------------------------------- public API
+def round_mantissa(values, bits):
+    """Round to half floats with only `bits` of the 10 mantissa bits (round half to even).
+
+    Used for Monte-Carlo-noisy images: the dropped bits are noise, and zeroed low bits let ZIP
+    compress; the result is still an exactly representable half.
+    """
+    h = np.asarray(values, np.float32).astype(np.float16).view(np.uint16).astype(np.uint32)
+    drop = 10 - bits
+    if drop <= 0:
+        return h.astype(np.uint16).view(np.float16).astype(np.float32)
+    odd = (h >> drop) & 1
+    h = ((h + (1 << (drop - 1)) - 1 + odd) >> drop) << drop  # a carry into the exponent is correct
+    return h.astype(np.uint16).view(np.float16).astype(np.float32)
+
+
 def write_exr(path: str, channels: dict, pixel_type: str = "HALF", compression: str = "ZIP") -> None:
     """Write {channel_name: (H, W) array} to a scanline EXR; channels are stored sorted by name."""
     names = sorted(channels)

@@ -73,6 +73,9 @@ def prepare_out(out):
         for f in ("proxy.ply", "scene.json"):
             if os.path.exists(os.path.join(out, f)):
                 os.remove(os.path.join(out, f))
+        for d in os.listdir(out):  # render scratch left by an interrupted run
+            if d.startswith(".render_tmp_"):
+                shutil.rmtree(os.path.join(out, d), ignore_errors=True)
     for sub in ("images", "sparse", "gt/relit"):
         os.makedirs(os.path.join(out, sub), exist_ok=True)
 
@@ -114,7 +117,7 @@ def render_capture(scene, args, views, sun_dir, sun_color, tmp):
     up_masks, scales = {}, []
     for k, (name, cam, _) in enumerate(views):
         image, layers, up, (a, b) = render_gt.render_view_gt(scene, cam, tmp, sun_dir, sun_color)
-        render_gt.write_rgb(os.path.join(args.out, "images", name + ".exr"), image)
+        render_gt.write_rgb(os.path.join(args.out, "images", name + ".exr"), image, render_gt.NOISY_BITS)
         render_gt.write_layers(os.path.join(args.out, "gt", name), layers)
         up_masks[name] = up
         s = gt_layers.measured_sun_scale(b, a, sun_dir, SUN_COLOR, SUN_STRENGTH)
@@ -137,7 +140,7 @@ def render_relit(scene, args, views, lamp, world, tmp):
             "elevation_deg": el, "azimuth_deg": az, "tag": tag})
         for name, cam, _ in views:
             passes = render_gt.render_passes(scene, cam, os.path.join(tmp, name + "_relit.exr"))
-            render_gt.write_rgb(os.path.join(folder, name + ".exr"), passes["Combined"][..., :3])
+            render_gt.write_rgb(os.path.join(folder, name + ".exr"), passes["Combined"][..., :3], render_gt.RELIT_BITS)
         log(f"relit {tag}")
     lighting.aim(lamp, world, args.sun_elevation, args.sun_azimuth)
     scene.cycles.samples = args.samples
@@ -153,7 +156,7 @@ def main(argv):
     worst_px = write_cameras(scene, args, views)
     log(f"COLMAP written; max |COLMAP - world_to_camera_view| = {worst_px:.2e} px")
 
-    tmp = tempfile.mkdtemp(prefix="sunshift_gen_")
+    tmp = tempfile.mkdtemp(prefix=".render_tmp_", dir=args.out)  # multilayer renders, deleted below
     try:
         t0 = time.time()
         up_masks, scales = render_capture(scene, args, views, sun_dir, sun_color, tmp)

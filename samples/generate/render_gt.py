@@ -96,16 +96,24 @@ class SunOnly:
         return False
 
 
-def write_rgb(path, rgb):
+# Mantissa bits kept in the files of Monte-Carlo estimates (see README "Storage precision"): the
+# dropped bits are sampling noise (per-pixel noise >= 1 % at these sample counts, rounding <= 0.39 %
+# / 0.78 %), and zeroed low bits are what keeps the bundled scene under its 15 MB budget.
+NOISY_BITS = 7  # capture image, sky and indirect shading (they enter the I = R·S identity)
+RELIT_BITS = 6  # relit renders: only compared to estimates, by PSNR
+EXACT_LAYERS = ("reflectance", "sun_shading")  # no sampling noise inside surfaces: full half precision
+
+
+def write_rgb(path, rgb, mantissa_bits=10):
     """RGB half-float ZIP EXR, channels R, G, B (alpha dropped: the scene folder is opaque)."""
-    exr_io.write_exr(path, {"R": rgb[..., 0], "G": rgb[..., 1], "B": rgb[..., 2]})
+    exr_io.write_exr(path, {c: exr_io.round_mantissa(rgb[..., k], mantissa_bits) for k, c in enumerate("RGB")})
 
 
 def write_layers(view_dir, layers):
     """gt/<name>/*.exr: RGB layers with channels R,G,B; visibility and sky_mask as channel V."""
     os.makedirs(view_dir, exist_ok=True)
     for k in ("reflectance", "sun_shading", "sky_shading", "indirect_shading"):
-        write_rgb(os.path.join(view_dir, k + ".exr"), layers[k])
+        write_rgb(os.path.join(view_dir, k + ".exr"), layers[k], 10 if k in EXACT_LAYERS else NOISY_BITS)
     for k in ("visibility", "sky_mask"):
         exr_io.write_exr(os.path.join(view_dir, k + ".exr"), {"V": layers[k]})
 

@@ -40,90 +40,58 @@ def diffuse_material(name, rgb):
     return mat
 
 
-def _math(nodes, links, op, a, b=None):
-    """One Math node; `a`/`b` are sockets or floats. Returns the output socket."""
-    n = nodes.new("ShaderNodeMath")
-    n.operation = op
-    for i, v in enumerate((a, b)):
-        if v is None:
-            continue
-        if isinstance(v, (int, float)):
-            n.inputs[i].default_value = v
-        else:
-            links.new(v, n.inputs[i])
-    return n.outputs[0]
-
-
-def _box_mask(nodes, links, x, y, x0, x1, y0, y1):
-    """1 inside the axis-aligned rectangle [x0,x1]x[y0,y1] (in the texture's object coordinates)."""
-    inside = [_math(nodes, links, "GREATER_THAN", x, x0), _math(nodes, links, "LESS_THAN", x, x1),
-              _math(nodes, links, "GREATER_THAN", y, y0), _math(nodes, links, "LESS_THAN", y, y1)]
-    m = inside[0]
-    for s in inside[1:]:
-        m = _math(nodes, links, "MULTIPLY", m, s)
-    return m
-
-
-def _mix(nodes, links, fac, c0, c1):
-    n = nodes.new("ShaderNodeMixRGB")
-    links.new(fac, n.inputs["Fac"])
-    for sock, c in ((n.inputs["Color1"], c0), (n.inputs["Color2"], c1)):
-        if isinstance(c, tuple):
-            sock.default_value = (*c, 1.0)
-        else:
-            links.new(c, sock)
-    return n.outputs["Color"]
-
-
-def ground_material(rng, layout):
-    """Grass everywhere, brick paving with mortar joints in the courtyard, white painted lines.
-
-    Regions are defined in the ground object's coordinates = the sun frame (the object carries the
-    layout rotation), so they stay aligned with the buildings.
-    """
-    mat = bpy.data.materials.new("ground")
+def _textured_material(name, build_color):
+    """Lambertian material whose colour socket is produced by `build_color(nodes, links, coord)`."""
+    mat = bpy.data.materials.new(name)
     mat.use_nodes = True
     nodes, links = mat.node_tree.nodes, mat.node_tree.links
     nodes.clear()
-    coord = nodes.new("ShaderNodeTexCoord")
-    xyz = nodes.new("ShaderNodeSeparateXYZ")
-    links.new(coord.outputs["Object"], xyz.inputs[0])
-    x, y = xyz.outputs["X"], xyz.outputs["Y"]
-
-    # Grass: two greens mixed by a low-frequency noise (albedo variation, not geometry).
-    noise = nodes.new("ShaderNodeTexNoise")
-    noise.inputs["Scale"].default_value = 0.35
-    noise.inputs["Detail"].default_value = 3.0
-    noise.inputs["W"].default_value = rng.uniform(0, 100)
-    noise.noise_dimensions = "4D"
-    links.new(coord.outputs["Object"], noise.inputs["Vector"])
-    grass = _mix(nodes, links, noise.outputs["Fac"], layout["grass_dark"], layout["grass_light"])
-
-    # Paving: Brick texture = stone tones + dark mortar joints (~1.5 cm).
-    brick = nodes.new("ShaderNodeTexBrick")
-    brick.inputs["Color1"].default_value = (*layout["paving_a"], 1.0)
-    brick.inputs["Color2"].default_value = (*layout["paving_b"], 1.0)
-    brick.inputs["Mortar"].default_value = (*layout["mortar"], 1.0)
-    brick.inputs["Scale"].default_value = 1.0
-    brick.inputs["Mortar Size"].default_value = 0.015
-    brick.inputs["Brick Width"].default_value = 0.60
-    brick.inputs["Row Height"].default_value = 0.30
-    brick.inputs["Bias"].default_value = 0.0
-    links.new(coord.outputs["Object"], brick.inputs["Vector"])
-    x0, x1, y0, y1 = layout["paving_rect"]
-    paved = _box_mask(nodes, links, x, y, x0, x1, y0, y1)
-    color = _mix(nodes, links, paved, grass, brick.outputs["Color"])
-
-    # Painted lines: thin rectangles on the paving (parking-bay style), width ~10 cm.
-    for (lx0, lx1, ly0, ly1) in layout["paint_rects"]:
-        color = _mix(nodes, links, _box_mask(nodes, links, x, y, lx0, lx1, ly0, ly1), color, layout["paint"])
-
+    coord = nodes.new("ShaderNodeTexCoord").outputs["Object"]
     bsdf = nodes.new("ShaderNodeBsdfDiffuse")
     bsdf.inputs["Roughness"].default_value = 0.0
-    links.new(color, bsdf.inputs["Color"])
+    links.new(build_color(nodes, links, coord), bsdf.inputs["Color"])
     out = nodes.new("ShaderNodeOutputMaterial")
     links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
     return mat
+
+
+def grass_material(rng, dark, light):
+    """Two greens mixed by a low-frequency noise (albedo variation, not geometry)."""
+    offset = (rng.uniform(-100, 100), rng.uniform(-100, 100), 0.0)  # seeds the noise pattern
+
+    def color(nodes, links, coord):
+        shift = nodes.new("ShaderNodeVectorMath")
+        shift.operation = "ADD"
+        shift.inputs[1].default_value = offset
+        links.new(coord, shift.inputs[0])
+        noise = nodes.new("ShaderNodeTexNoise")
+        noise.noise_dimensions = "3D"
+        noise.inputs["Scale"].default_value = 0.35
+        noise.inputs["Detail"].default_value = 2.0
+        links.new(shift.outputs["Vector"], noise.inputs["Vector"])
+        mix = nodes.new("ShaderNodeMixRGB")
+        links.new(noise.outputs["Fac"], mix.inputs["Fac"])
+        mix.inputs["Color1"].default_value = (*dark, 1.0)
+        mix.inputs["Color2"].default_value = (*light, 1.0)
+        return mix.outputs["Color"]
+    return _textured_material("grass", color)
+
+
+def paving_material(tone_a, tone_b, mortar):
+    """Brick texture: 60 x 30 cm stones of two tones, 1.5 cm dark mortar joints."""
+    def color(nodes, links, coord):
+        brick = nodes.new("ShaderNodeTexBrick")
+        brick.inputs["Color1"].default_value = (*tone_a, 1.0)
+        brick.inputs["Color2"].default_value = (*tone_b, 1.0)
+        brick.inputs["Mortar"].default_value = (*mortar, 1.0)
+        brick.inputs["Scale"].default_value = 1.0
+        brick.inputs["Mortar Size"].default_value = 0.015
+        brick.inputs["Brick Width"].default_value = 0.60
+        brick.inputs["Row Height"].default_value = 0.30
+        brick.inputs["Bias"].default_value = 0.0
+        links.new(coord, brick.inputs["Vector"])
+        return brick.outputs["Color"]
+    return _textured_material("paving", color)
 
 
 # ---------------------------------------------------------------- mesh helpers
@@ -288,22 +256,43 @@ def _wall(centre, length, height, thickness, frame):
     return _object("garden_wall", bm, [diffuse_material("wall_render", (0.62, 0.58, 0.52))], "wall", frame)
 
 
-def _ground(rng, frame):
-    layout = {
-        "grass_dark": (0.09, 0.17, 0.05), "grass_light": (0.15, 0.27, 0.08),
-        "paving_a": (0.42, 0.40, 0.36), "paving_b": (0.50, 0.46, 0.40), "mortar": (0.16, 0.15, 0.14),
-        "paint": (0.80, 0.80, 0.76),
-        "paving_rect": (-8.5 + rng.uniform(-0.5, 0.5), 8.0 + rng.uniform(-0.5, 0.5),
-                        -7.5 + rng.uniform(-0.5, 0.5), 8.0 + rng.uniform(-0.5, 0.5)),
-    }
-    # Three parallel painted lines across the open part of the paving, plus one perpendicular.
-    y0 = rng.uniform(-6.5, -5.5)
-    layout["paint_rects"] = [(-0.5 + 2.6 * k - 0.05, -0.5 + 2.6 * k + 0.05, y0, y0 + 4.5) for k in range(3)]
-    layout["paint_rects"].append((-0.55, 4.75, y0 - 0.10, y0))
-    bm = bmesh.new()
+def _ground_cells(paving, paints):
+    """Split the ground square into rectangles along every region edge; label each by region.
+
+    Regions as geometry (one material per face) rather than shader masks: simple materials are
+    cheaper per sample, and the albedo edges are exact polygon edges.
+    Returns [(x0, x1, y0, y1, label)] with label 0 grass, 1 paving, 2 paint.
+    """
     s = GROUND_HALF_SIZE_M
-    _add_quad(bm, [(-s, -s, 0.0), (s, -s, 0.0), (s, s, 0.0), (-s, s, 0.0)], 0)
-    return _object("ground", bm, [ground_material(rng, layout)], "ground", frame)
+
+    def inside(r, x, y):
+        return r[0] < x < r[1] and r[2] < y < r[3]
+    xs = sorted({-s, s, paving[0], paving[1], *[v for r in paints for v in r[:2]]})
+    ys = sorted({-s, s, paving[2], paving[3], *[v for r in paints for v in r[2:]]})
+    cells = []
+    for x0, x1 in zip(xs, xs[1:]):
+        for y0, y1 in zip(ys, ys[1:]):
+            cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+            label = 2 if any(inside(r, cx, cy) for r in paints) else 1 if inside(paving, cx, cy) else 0
+            cells.append((x0, x1, y0, y1, label))
+    return cells
+
+
+def _ground(rng, frame):
+    """Ground plane z = 0: grass, a brick-paved courtyard, four 10 cm white painted lines."""
+    paving = (-8.5 + rng.uniform(-0.5, 0.5), 8.0 + rng.uniform(-0.5, 0.5),
+              -7.5 + rng.uniform(-0.5, 0.5), 8.0 + rng.uniform(-0.5, 0.5))
+    # Three parallel lines across the open part of the paving, plus one perpendicular.
+    y0 = rng.uniform(-6.5, -5.5)
+    paints = [(-0.5 + 2.6 * k - 0.05, -0.5 + 2.6 * k + 0.05, y0, y0 + 4.5) for k in range(3)]
+    paints.append((-0.55, 4.75, y0 - 0.10, y0))
+    mats = [grass_material(rng, (0.12, 0.22, 0.06), (0.20, 0.33, 0.10)),
+            paving_material((0.42, 0.40, 0.36), (0.50, 0.46, 0.40), (0.16, 0.15, 0.14)),
+            diffuse_material("paint", (0.80, 0.80, 0.76))]
+    bm = bmesh.new()
+    for x0, x1, c0, c1, label in _ground_cells(paving, paints):
+        _add_quad(bm, [(x0, c0, 0.0), (x1, c0, 0.0), (x1, c1, 0.0), (x0, c1, 0.0)], label)
+    return _object("ground", bm, mats, "ground", frame)
 
 
 def build_scene(rng: random.Random, sun_azimuth_deg: float):

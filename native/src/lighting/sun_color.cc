@@ -186,23 +186,30 @@ size_t FindPairs(const SunColorView& view, const Mask& shadow, const Mask& lit_m
       const std::vector<int> lit_side = walk(-1.0f, lit_mask);
       const std::vector<int> shadow_side = walk(1.0f, shadow);
       if (lit_side.empty() || shadow_side.empty()) continue;
-      // The lit point: the brightest lit candidate (thesis §3.3).
-      int lit_index = lit_side.front();
-      for (int i : lit_side)
-        if (Luminance(image.values().data() + 3 * i) > Luminance(image.values().data() + 3 * lit_index)) lit_index = i;
+      // The lit point: the brightest lit candidate (thesis §3.3), or the median one (see
+      // SunColorOptions::pair_choice).
+      const float* pixels = image.values().data();
+      auto pick = [&](std::vector<int> candidates, bool brightest) {
+        if (candidates.empty()) return -1;
+        std::sort(candidates.begin(), candidates.end(), [&](int a, int b) {
+          const float la = Luminance(pixels + 3 * a), lb = Luminance(pixels + 3 * b);
+          return la != lb ? la < lb : a < b;  // ties by index: deterministic
+        });
+        if (options.pair_choice == SunColorOptions::PairChoice::kMedian) return candidates[candidates.size() / 2];
+        return brightest ? candidates.back() : candidates.front();
+      };
+      const int lit_index = pick(lit_side, true);
       const double cl = light.sun_cosine.values()[static_cast<size_t>(lit_index)];
       if (cl < options.min_sun_cosine) continue;
-      const float* il = image.values().data() + 3 * lit_index;
+      const float* il = pixels + 3 * lit_index;
       const Eigen::Vector3d el = env(lit_index);
-      // The shadow point: the darkest shadow candidate of similar reflectance chrominance.
-      int shadow_index = -1;
-      for (int i : shadow_side) {
-        const float* is = image.values().data() + 3 * i;
-        if (guess && (ReflectanceChroma(is, env(i)) - ReflectanceChroma(il, el + cl * *guess)).norm() >
-                         options.max_chroma_distance)
-          continue;
-        if (shadow_index < 0 || Luminance(is) < Luminance(image.values().data() + 3 * shadow_index)) shadow_index = i;
-      }
+      // The shadow point: the darkest (or median) shadow candidate of similar reflectance chrominance.
+      std::vector<int> similar;
+      for (int i : shadow_side)
+        if (!guess || (ReflectanceChroma(pixels + 3 * i, env(i)) - ReflectanceChroma(il, el + cl * *guess)).norm() <=
+                          options.max_chroma_distance)
+          similar.push_back(i);
+      const int shadow_index = pick(similar, false);
       if (shadow_index < 0) continue;
       // Eq. 3.5 with v_l = 1, v_s = 0 (DESIGN.md's corrected form): L = (I_l·E_s − I_s·E_l) / (I_s·c_l).
       const float* is = image.values().data() + 3 * shadow_index;

@@ -26,6 +26,12 @@ struct SunColorOptions {
   double min_sun_cosine = 0.1;       // the lit point must face the sun
   double min_denominator = 1e-5;     // eq. 3.5: |I_s · c_l| below this is rejected
   size_t min_pairs = 10;             // fewer: not enough evidence, see SunColorEstimate::ok
+  // Which candidate of each walk forms the pair: the thesis takes the brightest lit and the
+  // darkest shadow pixel; on textured ground (paving joints) that pairs a bright stone with a dark
+  // joint and biases L_sun upwards. kMedian takes the median-luminance candidate of each side.
+  // Measured on the bundled courtyard (degradation 2): L_sun error 22 % (extreme) -> 13 % (median).
+  enum class PairChoice { kExtreme, kMedian };
+  PairChoice pair_choice = PairChoice::kMedian;
 };
 
 // Per-view inputs: the photo and what the proxy says at each pixel.

@@ -58,6 +58,20 @@ def shading_errors(scene, out):
     return out_rows
 
 
+def layer_difference(scene, out_a, out_b, layer):
+    """Median per-pixel relative difference of one layer's luminance between two outputs."""
+    lum = np.array([0.2126, 0.7152, 0.0722])
+    errors = []
+    for view in scene.views:
+        a, names = _native.read_channels(os.path.join(out_a, "layers", view.name + ".exr"))
+        b, _ = _native.read_channels(os.path.join(out_b, "layers", view.name + ".exr"))
+        idx = [names.index(f"{layer}.{c}") for c in "RGB"]
+        la, lb = a[..., idx] @ lum, b[..., idx] @ lum
+        ok = lb > 1e-3
+        errors.append(np.median(np.abs(la[ok] - lb[ok]) / lb[ok]))
+    return float(np.median(errors))
+
+
 def decompose_timed(scene_dir, out, rays, repeat):
     best = None
     for _ in range(repeat):
@@ -114,6 +128,12 @@ def main():
                               "sky_median_rel_error": err["sky_shading"]["median_rel_error"],
                               "indirect_median_rel_error": err["indirect_shading"]["median_rel_error"],
                               "sun_color": lighting["sun"]["color"]})
+            # Sampling noise alone, against the densest run (the GT error above also holds the
+            # model's bias, which more rays do not remove).
+            ref_dir = os.path.join(tmp, f"sweep{sweep[-1]['rays']}")
+            for s in sweep:
+                s["sky_noise_vs_densest"] = layer_difference(scene, os.path.join(tmp, f"sweep{s['rays']}"), ref_dir, "sky_shading")
+                s["indirect_noise_vs_densest"] = layer_difference(scene, os.path.join(tmp, f"sweep{s['rays']}"), ref_dir, "indirect_shading")
             results["sweep_rays"] = sweep
             if args.plot:
                 import matplotlib
@@ -123,6 +143,8 @@ def main():
                 x = [s["rays"] for s in sweep]
                 ax.semilogx(x, [s["sky_median_rel_error"] for s in sweep], "o-", label="S_sky vs GT")
                 ax.semilogx(x, [s["indirect_median_rel_error"] for s in sweep], "s-", label="S_ind vs GT")
+                ax.semilogx(x, [s["sky_noise_vs_densest"] for s in sweep], "o:", label="S_sky noise")
+                ax.semilogx(x, [s["indirect_noise_vs_densest"] for s in sweep], "s:", label="S_ind noise")
                 ax.set_xlabel("rays per vertex")
                 ax.set_ylabel("median relative error")
                 ax.legend()
@@ -172,8 +194,9 @@ def print_table(r):
           ", ".join(f"{k[:-2]} {v:.2f}" for k, v in r["stage_s"].items()) + f"; eval {r['eval_wall_s']:.2f}; "
           f"relight {r['relight'] if isinstance(r['relight'], str) else round(r['relight']['wall_s'], 3)}")
     for s in r.get("sweep_rays", []):
-        print(f"  rays {s['rays']:5d}: irradiance {s['irradiance_s']:.2f} s, S_sky err {s['sky_median_rel_error']:.2%}, "
-              f"S_ind err {s['indirect_median_rel_error']:.2%}")
+        print(f"  rays {s['rays']:5d}: irradiance {s['irradiance_s']:.2f} s, vs GT: S_sky {s['sky_median_rel_error']:.2%}, "
+              f"S_ind {s['indirect_median_rel_error']:.2%}; noise vs densest: S_sky {s['sky_noise_vs_densest']:.2%}, "
+              f"S_ind {s['indirect_noise_vs_densest']:.2%}")
 
 
 if __name__ == "__main__":

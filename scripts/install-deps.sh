@@ -8,6 +8,8 @@ packages=(
   build-essential cmake pkg-config git
   # the host application and the Python it embeds (3.11)
   blender python3 python3-dev python3-numpy python3-pytest
+  # bench/ plots (speed against error)
+  python3-matplotlib
   # native dependencies (what each is for: README "Dependencies")
   libembree-dev libtbb-dev libeigen3-dev libceres-dev
   libopenimageio-dev libopenexr-dev libassimp-dev

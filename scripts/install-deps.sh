@@ -13,7 +13,7 @@ packages=(
   # native dependencies (what each is for: README "Dependencies")
   libembree-dev libtbb-dev libeigen3-dev libceres-dev
   libopenimageio-dev libopenexr-dev libassimp-dev
-  nlohmann-json3-dev libcli11-dev pybind11-dev
+  nlohmann-json3-dev libcli11-dev pybind11-dev libboost-graph-dev
   libgtest-dev googletest
 )
 

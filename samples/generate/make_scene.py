@@ -35,7 +35,7 @@ SCENE_FORMAT = "sunshift-scene/1"
 # Measured on this scene (README "Lighting"): shadowed ground gets ~20 % of the lit ground's shading.
 SUN_COLOR = (1.0, 0.95, 0.88)
 SUN_STRENGTH = 4.5  # W/m²; lit paving ~0.5, sunlit walls up to ~1
-SKY_STRENGTH = {"nishita": 0.1, "hosek": 0.1}
+SKY_STRENGTH = {"nishita": 0.1, "hosek": 2.0}
 RELIT = {"az+10": (0.0, 10.0), "az+40": (0.0, 40.0), "el-15": (-15.0, 0.0), "el+15": (15.0, 0.0)}
 
 

@@ -1,8 +1,16 @@
 """Ground-truth layers from Cycles passes: pure numpy, no Blender (so it can be tested anywhere).
 
-Inputs are the passes of render A (full lighting) and B (sun only, direct only) of one view, as
-{pass: (H, W[, C]) float32} with rows top to bottom; see render_gt.py for how they are rendered and
-README.md for the derivation of every layer.
+Inputs: the passes of render A (full lighting) and B (sun only, direct only) of one view, as
+{pass: (H, W[, C]) float32}, rows top to bottom (render_gt.py renders them). Shading = irradiance/π,
+Cycles' own unit for DiffDir/DiffInd:
+  R      = DiffCol(A)
+  S_ind  = DiffInd(A)
+  S_sky  = DiffDir(A) - DiffDir(B)                 (direct light from the sky alone)
+  S_sun  = L_sun · max(0, n·ω_sun),  n = world Normal pass of A, renormalised   (unshadowed)
+  v_sun  = clip(ΣDiffDir(B) / ΣS_sun, 0, 1) where n·ω_sun > COS_MIN, else 0   (Σ over R, G, B)
+Sky pixels (Depth >= 1e9): R = S_* = 0, v = 1, sky_mask = 1.
+Cycles' Combined(A) = DiffCol × (DiffDir + DiffInd) for diffuse-only materials, so the layers give
+back the image except where a pixel mixes sky or several surfaces (README "Validation").
 """
 
 import numpy as np

@@ -1,20 +1,12 @@
-"""Cycles renders -> ground-truth intrinsic layers (DESIGN.md "Image model").
+"""Cycles renders of one view -> ground-truth layers written to gt/<name>/ (DESIGN.md "Image model").
 
-Two renders per view, same camera, same seed:
+Owns the render settings and the two renders per view (same camera, same seed, same spp):
   A  full lighting (sun + sky, 4 diffuse bounces): Combined, DiffCol, DiffDir, DiffInd, Normal, Depth.
   B  sun only, direct light only (world strength 0, max bounces 0): DiffDir(B) = v_sun · S_sun.
-Then, per pixel (shading = irradiance/π, Cycles' own unit for DiffDir/DiffInd):
-  R      = DiffCol(A)
-  S_ind  = DiffInd(A)
-  S_sky  = DiffDir(A) - DiffDir(B)                 (direct light from the sky alone)
-  S_sun  = L_sun · max(0, n·ω_sun),  n = world Normal pass of A   (unshadowed)
-  v_sun  = clip(DiffDir(B) / S_sun, 0, 1) where n·ω_sun > COS_MIN, else 0
-Sky pixels (Depth >= 1e9): R = S_* = 0, v = 1, sky_mask = 1.
-Cycles' Combined(A) = DiffCol × (DiffDir + DiffInd) for these diffuse-only materials, so the layers
-reproduce the image up to pixel-filter mixing at silhouettes (measured in validation.json).
+The per-pixel formulas (R = DiffCol(A), S_sky = DiffDir(A) - DiffDir(B), ...) are in gt_layers.py,
+the storage precision of each file is below (NOISY_BITS / RELIT_BITS).
 """
 
-import math
 import os
 
 import bpy
@@ -22,7 +14,6 @@ import numpy as np
 
 import exr_io
 from gt_layers import SKY_DEPTH_M, layers_from_passes
-
 
 
 def configure_cycles(scene, width, height, samples, seed, threads):

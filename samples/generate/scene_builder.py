@@ -20,7 +20,7 @@ import bmesh
 import bpy
 from mathutils import Matrix, Vector
 
-GROUND_HALF_SIZE_M = 500.0  # far enough that the gap between the plane's edge and the horizon is < 1 px
+GROUND_HALF_SIZE_M = 500.0  # the band between the plane's edge and the horizon stays <= 2 px
 SINK_M = 0.05  # objects start 5 cm below the ground so no face is coplanar with it (no z-fighting)
 
 

@@ -21,8 +21,11 @@ if(SUNSHIFT_WERROR)
   add_compile_options(-Werror)
 endif()
 if(SUNSHIFT_SANITIZE)
-  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
-  add_link_options(-fsanitize=address,undefined)
+  # float-cast-overflow (e.g. int(NaN)) is not part of GCC's "undefined" group: ask for it.
+  # -fno-sanitize-recover: every UBSan finding stops the process, so it fails the test that hit it.
+  add_compile_options(-fsanitize=address,undefined,float-cast-overflow -fno-omit-frame-pointer
+                      -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=address,undefined,float-cast-overflow)
 endif()
 
 # Blender embeds the system Python 3.11: build the module for /usr/bin/python3, never a pyenv shim.
@@ -50,6 +53,11 @@ if(SUNSHIFT_BUILD_TESTS)
 endif()
 
 add_subdirectory(native)
+if(SUNSHIFT_SANITIZE)
+  # The sanitized module only loads with libasan preloaded (scripts/test-asan.sh): keep it out of
+  # blender_addon/sunshift/, where it would replace the release module Blender and ctest load.
+  set_target_properties(_native PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/python/sunshift)
+endif()
 
 if(SUNSHIFT_BUILD_TESTS)
   add_subdirectory(tests)

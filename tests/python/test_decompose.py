@@ -83,3 +83,23 @@ def test_inputs_are_not_modified(cli, fixture_scene, tmp_path):
     run(cli, fixture_scene, tmp_path / "out")
     after = {p: p.read_bytes() for p in fixture_scene.rglob("*") if p.is_file()}
     assert before == after
+
+
+def test_experimental_shadow_labels_run_and_stay_finite(cli, native, tmp_path):
+    report = run(cli, FIXTURE_SCENE, tmp_path / "out", "--label-shadows")
+    assert report["layers"]["model"] == "shadow labels + proxy shadings"
+    for entry in report["views"]:
+        assert entry["shadow_labels"]["why"]  # what ran, or why it was skipped
+    for name in ("front", "side", "back"):
+        data, names = native.read_channels(str(tmp_path / "out" / "layers" / f"{name}.exr"))
+        assert np.isfinite(data).all()
+        labels = data[..., names.index("shadow_label.V")]
+        assert set(np.unique(labels)) <= {0.0, 0.5, 1.0}
+        v = data[..., names.index("visibility.V")]
+        assert ((v >= 0) & (v <= 1)).all()
+
+
+def test_default_reports_why_labelling_did_not_run(cli, tmp_path):
+    report = run(cli, FIXTURE_SCENE, tmp_path / "out")
+    assert report["layers"]["model"] == "proxy only"
+    assert all("experimental" in v["shadow_labels"]["why"] for v in report["views"])

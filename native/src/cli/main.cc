@@ -64,6 +64,9 @@ int main(int argc, char** argv) {
   int rays = 256;
   decompose->add_option("--rays", rays, "hemisphere rays per vertex for sky and indirect shading")
       ->check(CLI::Range(1, 65536))->capture_default_str();
+  bool label_shadows = false;
+  decompose->add_flag("--label-shadows", label_shadows,
+                      "experimental: take visibility from the stage-5 shadow labels (not yet better than the proxy's)");
 
   CLI::App* relight = app.add_subcommand("relight", "re-render the decomposed views for a new sun");
   relight->add_option("OUT", out_dir, "folder written by decompose")->required();
@@ -91,10 +94,11 @@ int main(int argc, char** argv) {
       sunshift::DecomposeOptions options;
       options.out_dir = out_dir;
       options.irradiance.rays_per_vertex = rays;
+      options.label_shadows = label_shadows;
       const nlohmann::json report = sunshift::Decompose(scene, options, StderrProgress(quiet));
       const auto& color = report["sun"]["color"];
       std::cout << "sun colour " << color[0] << " " << color[1] << " " << color[2] << ", sky "
-                << report["sky"]["model"].get<std::string>() << ", layers: proxy only (stages 5-7 not built)\n"
+                << report["sky"]["model"].get<std::string>() << ", layers: " << report["layers"]["model"].get<std::string>() << "\n"
                 << "wrote " << out_dir << "/{lighting.json,envmap.exr,proxy_colored.ply,layers/}\n";
       return 0;
     }

@@ -18,16 +18,25 @@ namespace {
 constexpr long long kMaxPixels = 1LL << 28;  // 268 Mpixel
 constexpr int kMaxChannels = 64;
 
+// OIIO joins the messages of the codec libraries with newlines; the CLI promises a one-line reason.
+std::string OneLine(std::string message) {
+  while (!message.empty() && (message.back() == '\n' || message.back() == ' ')) message.pop_back();
+  for (size_t at = message.find('\n'); at != std::string::npos; at = message.find('\n', at))
+    message.replace(at, 1, "; ");
+  return message;
+}
+
 std::unique_ptr<OIIO::ImageInput> Open(const std::string& path) {
   std::error_code ec;
   if (!std::filesystem::is_regular_file(path, ec)) throw Error(Format(path, ": image file not found"));
   auto input = OIIO::ImageInput::open(path);
-  if (!input) throw Error(Format(path, ": cannot read image: ", OIIO::geterror()));
+  if (!input) throw Error(Format(path, ": cannot read image: ", OneLine(OIIO::geterror())));
   const OIIO::ImageSpec& spec = input->spec();
   if (spec.width <= 0 || spec.height <= 0 || spec.nchannels <= 0 || spec.nchannels > kMaxChannels ||
       static_cast<long long>(spec.width) * spec.height > kMaxPixels)
-    throw Error(Format(path, ": implausible image header (", spec.width, "x", spec.height, "x",
-                       spec.nchannels, ")"));
+    throw Error(Format(path, ": image header claims ", spec.width, "x", spec.height, " pixels x ",
+                       spec.nchannels, " channels; at most ", kMaxPixels, " pixels and ", kMaxChannels,
+                       " channels are read (corrupt file?)"));
   return input;
 }
 
@@ -35,7 +44,11 @@ Image ReadPixels(OIIO::ImageInput& input, const std::string& path) {
   const OIIO::ImageSpec& spec = input.spec();
   Image image(spec.width, spec.height, spec.nchannels);
   if (!input.read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, image.data()))
-    throw Error(Format(path, ": cannot decode image: ", input.geterror()));
+    throw Error(Format(path, ": cannot decode image: ", OneLine(input.geterror())));
+  // libjpeg only warns about a truncated or corrupt stream and fills the rest with grey; OIIO
+  // records the warning but read_image still succeeds (and has_error() says no in OIIO 2.4).
+  const std::string warning = input.geterror();
+  if (!warning.empty()) throw Error(Format(path, ": cannot decode image: ", OneLine(warning)));
   return image;
 }
 
@@ -117,7 +130,7 @@ void WriteImage(const std::string& path, const Image& image,
                                image.channels(), " channels"));
   WriteAtomically(path, [&](const std::string& temporary) {
     auto output = OIIO::ImageOutput::create(temporary);
-    if (!output) throw Error(Format(path, ": no image writer for this extension: ", OIIO::geterror()));
+    if (!output) throw Error(Format(path, ": no image writer for this extension: ", OneLine(OIIO::geterror())));
     OIIO::ImageSpec spec(image.width(), image.height(), image.channels(),
                          half ? OIIO::TypeDesc::HALF : OIIO::TypeDesc::FLOAT);
     if (!channel_names.empty()) spec.channelnames = channel_names;
@@ -125,9 +138,9 @@ void WriteImage(const std::string& path, const Image& image,
     // Same input, same bytes: OIIO would otherwise stamp the current time into the header (capDate).
     spec.attribute("DateTime", "");
     if (!output->open(temporary, spec))
-      throw Error(Format(path, ": cannot open for writing: ", output->geterror()));
+      throw Error(Format(path, ": cannot open for writing: ", OneLine(output->geterror())));
     if (!output->write_image(OIIO::TypeDesc::FLOAT, image.data()) || !output->close())
-      throw Error(Format(path, ": write failed: ", output->geterror()));
+      throw Error(Format(path, ": write failed: ", OneLine(output->geterror())));
   });
 }
 
@@ -138,11 +151,11 @@ void WritePreviewPng(const std::string& path, const Image& linear_rgb) {
     bytes[i] = static_cast<uint8_t>(std::lround(LinearToSrgb(linear_rgb.values()[i]) * 255.0f));
   WriteAtomically(path, [&](const std::string& temporary) {
     auto output = OIIO::ImageOutput::create(temporary);
-    if (!output) throw Error(Format(path, ": no PNG writer: ", OIIO::geterror()));
+    if (!output) throw Error(Format(path, ": no PNG writer: ", OneLine(OIIO::geterror())));
     OIIO::ImageSpec spec(linear_rgb.width(), linear_rgb.height(), 3, OIIO::TypeDesc::UINT8);
     if (!output->open(temporary, spec) || !output->write_image(OIIO::TypeDesc::UINT8, bytes.data()) ||
         !output->close())
-      throw Error(Format(path, ": write failed: ", output->geterror()));
+      throw Error(Format(path, ": write failed: ", OneLine(output->geterror())));
   });
 }
 

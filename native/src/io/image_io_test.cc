@@ -2,6 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <fstream>
+#include <iterator>
+
 #include <OpenImageIO/imageio.h>
 
 #include "core/color.h"
@@ -97,6 +100,41 @@ TEST(ImageIo, ErrorsNameTheFile) {
   std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   const std::string cut = dir.Write("cut.exr", bytes.substr(0, bytes.size() / 2));
   EXPECT_THROW(ReadImageRgb(cut), Error);
+}
+
+// libjpeg only warns about a truncated stream (and fills the rest with grey): that must be an error.
+TEST(ImageIo, TruncatedJpegIsAnErrorOnOneLine) {
+  testing::TempDir dir;
+  std::vector<uint8_t> rgb(64 * 48 * 3);
+  for (size_t i = 0; i < rgb.size(); ++i) rgb[i] = static_cast<uint8_t>((i * 7) % 251);
+  const std::string full = dir.File("full.jpg");
+  {
+    auto out = OIIO::ImageOutput::create(full);
+    ASSERT_TRUE(out);
+    ASSERT_TRUE(out->open(full, OIIO::ImageSpec(64, 48, 3, OIIO::TypeDesc::UINT8)));
+    ASSERT_TRUE(out->write_image(OIIO::TypeDesc::UINT8, rgb.data()));
+    out->close();
+  }
+  EXPECT_EQ(ReadImageRgb(full).rgb.width(), 64);
+  std::ifstream in(full, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  for (const std::string& name : {std::string("cut.jpg"), std::string("cut.png")}) {
+    std::string data = bytes;
+    if (name == "cut.png") {
+      WritePng8(dir.File("full.png"), 64, 48, rgb);
+      std::ifstream png(dir.File("full.png"), std::ios::binary);
+      data.assign((std::istreambuf_iterator<char>(png)), std::istreambuf_iterator<char>());
+    }
+    const std::string cut = dir.Write(name, data.substr(0, data.size() / 2));
+    try {
+      ReadImageRgb(cut);
+      ADD_FAILURE() << name << " was read";
+    } catch (const Error& e) {
+      const std::string message = e.what();
+      EXPECT_NE(message.find(cut + ": cannot decode image: "), std::string::npos) << message;
+      EXPECT_EQ(message.find('\n'), std::string::npos) << message;  // libpng's messages are multi-line
+    }
+  }
 }
 
 TEST(ImageIo, WritesNoTemporaryLeftovers) {

@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <vector>
 
 #include "core/error.h"
@@ -22,6 +23,67 @@ std::string Lower(std::string s) {
   return s;
 }
 
+// Bytes of a binary PLY scalar; unknown names count 1 (the check below only needs a lower bound).
+int PlyScalarBytes(const std::string& type) {
+  if (type == "short" || type == "ushort" || type == "int16" || type == "uint16") return 2;
+  if (type == "int" || type == "uint" || type == "float" || type == "int32" || type == "uint32" ||
+      type == "float32")
+    return 4;
+  if (type == "double" || type == "float64") return 8;
+  return 1;
+}
+
+// Assimp allocates what a PLY header declares before reading the data: a corrupt header claiming
+// 2e9 vertices costs ~24 GB and a minute, or the OOM killer (inside Blender: the artist's session).
+// Refuse element counts the file is too small to hold. Only the header is read; Assimp parses the rest.
+void CheckPlyHeaderAgainstFileSize(const std::string& path) {
+  std::ifstream file(path, std::ios::binary);
+  std::string line;
+  if (!std::getline(file, line) || line.rfind("ply", 0) != 0) return;  // Assimp says what is wrong
+  bool binary = false;
+  struct Element {
+    std::string name;
+    unsigned long long count = 0;
+    unsigned long long min_bytes = 0;  // per element: binary scalar sizes, or 2 chars per ascii value
+  };
+  std::vector<Element> elements;
+  bool header_ends = false;
+  for (int lines = 0; lines < 10000 && std::getline(file, line); ++lines) {
+    std::istringstream in(line);
+    std::string word, a, b;
+    in >> word >> a >> b;
+    if (word == "end_header") {
+      header_ends = true;
+      break;
+    }
+    if (word == "format") {
+      binary = a != "ascii";
+    } else if (word == "element") {
+      Element element{a};
+      try {
+        element.count = std::stoull(b);
+      } catch (const std::exception&) {
+        throw Error(Format(path, ": PLY header declares '", b, "' ", a, " elements, not a count"));
+      }
+      elements.push_back(element);
+    } else if (word == "property" && !elements.empty()) {
+      // A list may be empty: its minimum is its length field alone.
+      elements.back().min_bytes += binary ? PlyScalarBytes(a == "list" ? b : a) : 2;
+    }
+  }
+  if (!header_ends) return;  // Assimp reports it
+  const long double data_bytes =
+      static_cast<long double>(std::filesystem::file_size(path)) - static_cast<long double>(file.tellg());
+  long double needed = 0;
+  for (const Element& e : elements) {
+    needed += static_cast<long double>(e.count) * static_cast<long double>(e.min_bytes);
+    if (needed > data_bytes + 1)  // + 1: the last ascii value needs no separator
+      throw Error(Format(path, ": PLY header declares ", e.count, " ", e.name, " elements, more than the ",
+                         static_cast<unsigned long long>(data_bytes),
+                         " bytes after the header can hold (truncated or corrupt file)"));
+  }
+}
+
 }  // namespace
 
 Mesh ReadMesh(const std::string& path) {
@@ -31,6 +93,8 @@ Mesh ReadMesh(const std::string& path) {
   const std::string ext = Lower(fs::path(path).extension().string());
   if (ext != ".ply" && ext != ".obj")
     throw Error(Format(path, ": unsupported mesh format '", ext, "' (expected .ply or .obj)"));
+
+  if (ext == ".ply") CheckPlyHeaderAgainstFileSize(path);
 
   Assimp::Importer importer;
   // No vertex joining for PLY, so vertex i of the file stays vertex i. OBJ stores separate

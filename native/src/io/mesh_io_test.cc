@@ -113,5 +113,24 @@ TEST(MeshIo, CountsDegenerateTriangles) {
   EXPECT_NEAR(stats.surface_area, 0.5, 1e-9);
 }
 
+// Assimp would reserve ~24 GB for this header before noticing the data is not there.
+TEST(MeshIo, RefusesHeaderCountsTheFileCannotHold) {
+  testing::TempDir dir;
+  std::string ply = BinaryPly({0, 0, 0, 1, 0, 0, 0, 1, 0}, {0, 1, 2});
+  EXPECT_EQ(ReadMesh(dir.Write("ok.ply", ply)).vertex_count(), 3u);
+  const std::string huge = dir.Write("huge.ply", std::string(ply).replace(ply.find("vertex 3"), 8, "vertex 2000000000"));
+  try {
+    ReadMesh(huge);
+    ADD_FAILURE();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find(huge + ": PLY header declares 2000000000 vertex elements"),
+              std::string::npos) << e.what();
+  }
+  std::string faces = kAsciiQuad, count = kAsciiQuad;
+  EXPECT_THROW(ReadMesh(dir.Write("faces.ply", faces.replace(faces.find("face 1"), 6, "face 99"))), Error);
+  const std::string bad_count = dir.Write("nan.ply", count.replace(count.find("vertex 4"), 8, "vertex x"));
+  EXPECT_THROW(ReadMesh(bad_count), Error);
+}
+
 }  // namespace
 }  // namespace sunshift

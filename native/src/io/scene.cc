@@ -127,7 +127,8 @@ Scene LoadScene(const std::string& folder, const SceneLoadOptions& options, cons
   json doc;
   try {
     doc = json::parse(file);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {
+    // parse_error, and out_of_range for a number that overflows a double (1e999).
     throw Error(Format(json_path, ": invalid JSON: ", e.what()));
   }
   if (!doc.is_object()) throw Error(Format(json_path, ": top level must be an object"));

@@ -104,6 +104,14 @@ TEST(Scene, BadJsonIsAnError) {
     EXPECT_NE(std::string(e.what()).find("scene.json: field 'proxy' must be a string"), std::string::npos);
   }
   EXPECT_THROW(LoadScene(dir.File("nothing here")), Error);
+  // A number that overflows a double is nlohmann's out_of_range, not a parse_error: still bad input.
+  dir.Write("scene/scene.json", R"({"format": "sunshift-scene/1", "proxy": "p.ply", "sun": {"direction": [0,0,1e999]}})");
+  try {
+    LoadScene(dir.File("scene"));
+    ADD_FAILURE();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("scene.json: invalid JSON: "), std::string::npos) << e.what();
+  }
 }
 
 }  // namespace

@@ -85,6 +85,7 @@ VertexRadiance GatherVertexRadiance(const Mesh& mesh, const std::vector<View>& v
     const Camera& camera = view.camera;
     const Eigen::Vector3d center = camera.center_world();
     std::vector<Eigen::Vector3f> view_sample(static_cast<size_t>(n));
+    std::vector<Eigen::Vector2f> view_pixel(static_cast<size_t>(n));
     std::vector<uint8_t> seen(static_cast<size_t>(n), 0);
     tbb::parallel_for(Eigen::Index(0), n, [&](Eigen::Index v) {
       const Eigen::Vector3d p = mesh.vertices.row(v).cast<double>().transpose();
@@ -101,10 +102,15 @@ VertexRadiance GatherVertexRadiance(const Mesh& mesh, const std::vector<View>& v
       Eigen::Vector3f radiance;
       if (!SampleBilinear(view.image.rgb, view.image.valid, pixel->x(), pixel->y(), &radiance)) return;
       view_sample[static_cast<size_t>(v)] = radiance;
+      view_pixel[static_cast<size_t>(v)] = pixel->cast<float>();
       seen[static_cast<size_t>(v)] = 1;
     });
+    out.view_samples.emplace_back();
     for (Eigen::Index v = 0; v < n; ++v)
-      if (seen[static_cast<size_t>(v)]) samples[static_cast<size_t>(v)].push_back(view_sample[static_cast<size_t>(v)]);
+      if (seen[static_cast<size_t>(v)]) {
+        samples[static_cast<size_t>(v)].push_back(view_sample[static_cast<size_t>(v)]);
+        out.view_samples.back().push_back({static_cast<int>(v), view_pixel[static_cast<size_t>(v)]});
+      }
   }
   // Per-channel median: robust to the views where an inaccurate proxy picks the wrong surface.
   tbb::parallel_for(Eigen::Index(0), n, [&](Eigen::Index v) {

@@ -23,11 +23,18 @@ struct GatherOptions {
   double discontinuity_ratio = 0.05;
 };
 
+// A vertex that a view really sees, and where (pixel coordinates, COLMAP convention).
+struct ViewSample {
+  int vertex;
+  Eigen::Vector2f pixel;
+};
+
 struct VertexRadiance {
   Points3f normals;             // area-weighted unit vertex normals (0 for unreferenced vertices)
   Points3f median_radiance;     // per-channel median over the views that see the vertex; 0 if none
   std::vector<int> view_count;  // how many views see the vertex
   size_t seen_vertices = 0;     // vertices seen by at least one view
+  std::vector<std::vector<ViewSample>> view_samples;  // per view, in vertex order
 };
 
 // Area-weighted vertex normals from the triangle normals.

@@ -19,6 +19,15 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
+// Without a stage-4 estimate (sun colour given), the proxy's cast shadow stands in for the
+// confident shadow when deciding whether a view needs labelling.
+size_t ProxyCastShadowPixels(const PixelLighting& lighting) {
+  size_t count = 0;
+  for (size_t p = 0; p < lighting.covered.pixel_count(); ++p)
+    count += lighting.covered.values()[p] && lighting.sun_cosine.values()[p] > 0.0f && lighting.visibility.values()[p] < 0.5f;
+  return count;
+}
+
 json Vec(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 json Number(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }  // never NaN in JSON
 
@@ -98,6 +107,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   // Stage 4: sun colour (skipped when scene.json gives it).
   json sun_report;
   Eigen::Vector3d sun_color;
+  std::vector<size_t> confident_shadow;  // per view, when stage 4 ran
   if (scene.sun.color) {
     sun_color = *scene.sun.color;
     sun_report = {{"source", "scene.json"}};
@@ -106,6 +116,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
     for (size_t k = 0; k < scene.views.size(); ++k)
       inputs.push_back({&scene.views[k].image.rgb, &scene.views[k].image.valid, &maps[k], &pixels[k]});
     const SunColorEstimate estimate = EstimateSunColor(inputs, options.sun_color);
+    confident_shadow = estimate.confident_shadow_pixels;
     if (estimate.pairs == 0)
       throw Error(Format(scene.root, ": cannot estimate the sun colour: ", estimate.message,
                          ". The photos need visible cast-shadow boundaries; or give \"color\": [r, g, b] in "
@@ -121,16 +132,37 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   }
   timings["sun_color_s"] = timer.Lap();
 
-  // Proxy-only layers: today's best layers, and the baseline that later stages are measured against.
+  // Stage 5: shadow labels per view; the layers take the labels' visibility. The proxy-only
+  // layers are written beside them as the baseline later stages are measured against.
+  json views_report = json::array();
   for (size_t k = 0; k < scene.views.size(); ++k) {
-    progress.Report("layers", static_cast<double>(k) / scene.views.size());
-    const IntrinsicLayers layers = ProxyOnlyLayers(scene.views[k], pixels[k], sun_color);
-    const Image packed = PackLayers(layers);
-    const std::string name = scene.views[k].name + ".exr";
-    WriteImage((out / "layers" / name).string(), packed, LayerChannelNames(), false);
-    WriteImage((out / "baselines" / "proxy_only" / name).string(), packed, LayerChannelNames(), false);
+    progress.Report("shadow labels", static_cast<double>(k) / scene.views.size());
+    const View& view = scene.views[k];
+    ViewShadowLabels labels;
+    if (options.label_shadows) {
+      labels = LabelViewShadows(view, pixels[k], gathered.view_samples[k], irradiance, sun_color,
+                                confident_shadow.empty() ? ProxyCastShadowPixels(pixels[k]) : confident_shadow[k],
+                                options.shadow_labels);
+    } else {
+      labels.why = "skipped: stage 5 is experimental (run with --label-shadows); visibility from the proxy";
+    }
+    const std::string name = view.name + ".exr";
+    WriteImage((out / "layers" / name).string(), PackLayers(LabelledLayers(view, pixels[k], labels.pixel_labels, sun_color)),
+               LayerChannelNames(), false);
+    WriteImage((out / "baselines" / "proxy_only" / name).string(), PackLayers(ProxyOnlyLayers(view, pixels[k], sun_color)),
+               LayerChannelNames(), false);
+    json entry = {{"name", view.name}, {"shadow_labels", {{"ran", labels.ran}, {"why", labels.why}}}};
+    if (labels.ran)
+      entry["shadow_labels"].update({{"segments", labels.segments}, {"samples", labels.samples},
+                                     {"energy", labels.labelling.energy},
+                                     {"unary_decided", labels.labelling.unary_decided},
+                                     {"unlabelled_segments", labels.labelling.unlabelled},
+                                     {"strong_edges", labels.labelling.strong_edges},
+                                     {"weak_edges", labels.labelling.weak_edges}});
+    views_report.push_back(entry);
   }
-  progress.Report("layers", 1.0);
+  progress.Report("shadow labels", 1.0);
+  timings["shadow_labels_s"] = timer.Lap();
   double white = 1.0;
   WritePly((out / "proxy_colored.ply").string(), ColoredProxy(scene.proxy, gathered, &white));
   WriteImage((out / "envmap.exr").string(), env.radiance, {}, false);
@@ -160,8 +192,10 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   report["irradiance"] = {{"rays_per_vertex", options.irradiance.rays_per_vertex},
                           {"rays_traced", irradiance.rays_traced}, {"seed", options.irradiance.seed},
                           {"indirect", options.irradiance.compute_indirect}};
-  report["layers"] = {{"model", "proxy_only"},
-                      {"why", "shadow labelling and refinement (stages 5-7) are not built yet"}};
+  report["layers"] = {{"model", options.label_shadows ? "shadow labels + proxy shadings" : "proxy only"},
+                      {"why", "per-pixel propagation and refinement (stages 6-7) are not built yet: "
+                              "visibility comes from the labels (the proxy's where unlabelled), shadings from the proxy"}};
+  report["views"] = views_report;
   report["timings"] = timings;
   WriteJson((out / "lighting.json").string(), report);
   return report;

@@ -1,5 +1,6 @@
 // `sunshift decompose`: the pipeline stages in order, their outputs written to the out folder.
-// So far stages 1–4 (gather, environment, irradiance, sun colour) and the proxy-only layers.
+// So far stages 1–4 (gather, environment, irradiance, sun colour), the proxy-only layers, and
+// optionally stage 5 (shadow labels, experimental); stages 6–7 are not built.
 #pragma once
 
 #include <nlohmann/json.hpp>
@@ -7,6 +8,7 @@
 
 #include "core/progress.h"
 #include "intrinsic/layers.h"
+#include "intrinsic/shadow_labels.h"
 #include "io/scene.h"
 #include "lighting/envmap.h"
 #include "lighting/gather.h"
@@ -23,6 +25,11 @@ struct DecomposeOptions {
   IrradianceOptions irradiance;
   PixelLightingOptions pixels;
   SunColorOptions sun_color;
+  ShadowLabelOptions shadow_labels;
+  // Stage 5 is wired but not the default: on the bundled courtyard its labels score shadow F1
+  // 0.65 against 0.835 for the proxy's own visibility (0.69 with the true L_sun), so the layers
+  // keep the proxy's visibility until the labelling beats it (`--label-shadows` to run it).
+  bool label_shadows = false;
 };
 
 // Runs the stages and writes: out/proxy_colored.ply, out/envmap.exr, out/layers/<view>.exr,

@@ -297,19 +297,21 @@ PYBIND11_MODULE(_native, m) {
           py::gil_scoped_release release;
           return LoadScene(folder, options, p);
         }, py::arg("folder"), py::arg("load_images") = true, py::arg("progress") = py::none());
-  m.def("decompose", [](const Scene& scene, const std::string& out_dir, int rays_per_vertex, const py::object& progress) {
+  m.def("decompose", [](const Scene& scene, const std::string& out_dir, int rays_per_vertex, bool label_shadows,
+                        const py::object& progress) {
           const Progress p = ProgressFrom(progress);
           DecomposeOptions options;
           options.out_dir = out_dir;
           options.irradiance.rays_per_vertex = rays_per_vertex;
+          options.label_shadows = label_shadows;
           std::string text;
           {
             py::gil_scoped_release release;
             text = Decompose(scene, options, p).dump();
           }
           return py::module_::import("json").attr("loads")(text);
-        }, py::arg("scene"), py::arg("out_dir"), py::arg("rays_per_vertex") = 256, py::arg("progress") = py::none(),
-        "runs `sunshift decompose`; returns the lighting.json report as a dict");
+        }, py::arg("scene"), py::arg("out_dir"), py::arg("rays_per_vertex") = 256, py::arg("label_shadows") = false,
+        py::arg("progress") = py::none(), "runs `sunshift decompose`; returns the lighting.json report as a dict");
   m.def("evaluate", [](const Scene& scene, const std::string& out_dir, const py::object& progress) {
           const Progress p = ProgressFrom(progress);
           std::string text;

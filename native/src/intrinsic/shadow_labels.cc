@@ -1,0 +1,98 @@
+#include "intrinsic/shadow_labels.h"
+
+#include <cmath>
+
+#include "core/error.h"
+
+namespace sunshift {
+
+ViewShadowLabels LabelViewShadows(const View& view, const PixelLighting& lighting,
+                                  const std::vector<ViewSample>& samples, const VertexIrradiance& irradiance,
+                                  const Eigen::Vector3d& sun_color, size_t confident_shadow_pixels,
+                                  const ShadowLabelOptions& options) {
+  ViewShadowLabels out;
+  size_t covered = 0;
+  for (uint8_t c : lighting.covered.values()) covered += c;
+  const double fraction = covered > 0 ? static_cast<double>(confident_shadow_pixels) / covered : 0.0;
+  if (fraction < options.min_shadow_fraction) {
+    out.why = Format("skipped: confident cast shadow covers ", 100.0 * fraction, " % of the proxy pixels (< ",
+                     100.0 * options.min_shadow_fraction, " %)");
+    return out;
+  }
+  Mask mask(view.camera.width(), view.camera.height(), 1, 0);
+  for (size_t p = 0; p < mask.pixel_count(); ++p)
+    mask.values()[p] = lighting.covered.values()[p] && view.image.valid.values()[p];
+  const Segmentation segmentation = options.segmenter == ShadowLabelOptions::Segmenter::kSlic
+                                        ? SlicSegment(view.image.rgb, mask, options.slic)
+                                        : MeanShiftSegment(view.image.rgb, mask, options.mean_shift);
+  const std::vector<SegmentStats> stats = ComputeSegmentStats(segmentation, view.image.rgb, options.stats);
+
+  // Candidate reflectances (eq. 3.2): R(0) = I / S_env, R(1) = I / (S_sun + S_env), at sample
+  // points. The thesis samples the proxy's vertices (millions of MVS points); a proxy of a few
+  // tens of thousands of vertices leaves most segments with no vertex inside their 3-px border,
+  // so we sample the proxy densely instead: every `pixel_sample_step`-th covered pixel, with the
+  // shadings interpolated from the vertices.
+  std::vector<Eigen::Vector2i> pixels;
+  std::vector<Eigen::Vector3f> r0, r1;
+  auto add = [&](int x, int y, const Eigen::Vector3f& env, const Eigen::Vector3f& sun) {
+    const Eigen::Vector3f image = Eigen::Map<const Eigen::Vector3f>(view.image.rgb.pixel(x, y));
+    Eigen::Vector3f a, b;
+    for (int c = 0; c < 3; ++c) {
+      if (!(env[c] > 1e-6f)) return;  // cavity: no R(0)
+      a[c] = image[c] / env[c];
+      b[c] = image[c] / (env[c] + sun[c]);
+      if (!std::isfinite(a[c]) || !std::isfinite(b[c])) return;
+    }
+    pixels.emplace_back(x, y);
+    r0.push_back(a);
+    r1.push_back(b);
+  };
+  if (options.pixel_sample_step > 0) {
+    for (int y = 0; y < view.camera.height(); y += options.pixel_sample_step)
+      for (int x = 0; x < view.camera.width(); x += options.pixel_sample_step) {
+        if (!mask.at(x, y)) continue;
+        Eigen::Vector3f env, sun;
+        for (int c = 0; c < 3; ++c) {
+          env[c] = lighting.sky_shading.at(x, y, c) + lighting.indirect_shading.at(x, y, c);
+          sun[c] = static_cast<float>(sun_color[c]) * lighting.sun_cosine.at(x, y);
+        }
+        add(x, y, env, sun);
+      }
+  } else {
+    for (const ViewSample& s : samples) {
+      const int x = static_cast<int>(s.pixel.x()), y = static_cast<int>(s.pixel.y());
+      if (x < 0 || y < 0 || x >= view.camera.width() || y >= view.camera.height() || !mask.at(x, y)) continue;
+      const Eigen::Vector3f env = irradiance.sky_shading.row(s.vertex).transpose() +
+                                  irradiance.indirect_shading.row(s.vertex).transpose();
+      add(x, y, env, sun_color.cast<float>() * irradiance.sun_cosine[static_cast<size_t>(s.vertex)]);
+    }
+  }
+  const SegmentReflectances reflectances = AggregateSamples(segmentation, pixels, r0, r1);
+  out.labelling = LabelShadows(segmentation, stats, reflectances, options.labelling);
+  out.ran = true;
+  out.segments = segmentation.count;
+  out.samples = static_cast<int>(pixels.size());
+  out.pixel_labels = out.labelling.pixel_labels;
+  out.why = Format("labelled ", segmentation.count, " segments (",
+                   options.segmenter == ShadowLabelOptions::Segmenter::kSlic ? "SLIC" : "mean-shift", ") from ",
+                   pixels.size(), options.pixel_sample_step > 0 ? " pixel" : " vertex", " samples: ", out.labelling.message);
+  return out;
+}
+
+IntrinsicLayers LabelledLayers(const View& view, const PixelLighting& lighting, const Image& pixel_labels,
+                               const Eigen::Vector3d& sun_color) {
+  IntrinsicLayers layers = ProxyOnlyLayers(view, lighting, sun_color);
+  if (pixel_labels.empty()) return layers;
+  if (!pixel_labels.SameSize(layers.visibility)) throw InternalError("labels and layers differ in size");
+  for (size_t p = 0; p < pixel_labels.pixel_count(); ++p) {
+    if (!lighting.covered.values()[p]) continue;
+    const float label = pixel_labels.values()[p];
+    layers.shadow_label.values()[p] = label;
+    if (label == 0.0f) layers.visibility.values()[p] = 0.0f;
+    if (label == 1.0f) layers.visibility.values()[p] = lighting.sun_cosine.values()[p] > 0.0f ? 1.0f : 0.0f;
+  }
+  DivideReflectance(view.image.rgb, layers, &layers.reflectance);
+  return layers;
+}
+
+}  // namespace sunshift

@@ -1,0 +1,53 @@
+// Stage 5 of one view (thesis §3.4.1, DESIGN.md stage 5): over-segment the photo, give each
+// segment its candidate reflectances R(0), R(1) from the proxy vertices it sees, and label
+// shadow / light by the exact min cut of the labelling energy (intrinsic/labelling.h).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "intrinsic/labelling.h"
+#include "intrinsic/layers.h"
+#include "intrinsic/segmentation.h"
+#include "io/scene.h"
+#include "lighting/gather.h"
+#include "lighting/irradiance.h"
+
+namespace sunshift {
+
+struct ShadowLabelOptions {
+  enum class Segmenter { kSlic, kMeanShift };
+  Segmenter segmenter = Segmenter::kSlic;  // measured default: see docs/labelling.md and the issue notes
+  SlicOptions slic;
+  MeanShiftOptions mean_shift;
+  SegmentStatsOptions stats;
+  LabellingOptions labelling;
+  // "Model only what a scene needs": a view whose confident cast shadow covers less than this
+  // fraction of its proxy pixels skips labelling and keeps the proxy's visibility.
+  double min_shadow_fraction = 0.002;
+  // Sample R(0), R(1) at every n-th proxy pixel (shadings interpolated from the vertices);
+  // 0 samples at the projected vertices only, as the thesis does with its dense MVS point clouds.
+  int pixel_sample_step = 2;
+};
+
+struct ViewShadowLabels {
+  bool ran = false;
+  std::string why;     // what was run, or why it was skipped
+  Image pixel_labels;  // 1 ch: 0 shadow, 1 light, 0.5 unlabelled (empty if !ran)
+  int segments = 0;
+  int samples = 0;
+  ShadowLabelling labelling;
+};
+
+// confident_shadow_pixels: the stage-4 confident shadow of this view (K-means ∩ ṽ).
+ViewShadowLabels LabelViewShadows(const View& view, const PixelLighting& lighting,
+                                  const std::vector<ViewSample>& samples, const VertexIrradiance& irradiance,
+                                  const Eigen::Vector3d& sun_color, size_t confident_shadow_pixels,
+                                  const ShadowLabelOptions& options = {});
+
+// Layers with the labels' visibility: light → 1 (0 where the surface faces away from the sun),
+// shadow → 0, unlabelled → the proxy's ṽ; shadings from the proxy; R = I / S.
+IntrinsicLayers LabelledLayers(const View& view, const PixelLighting& lighting, const Image& pixel_labels,
+                               const Eigen::Vector3d& sun_color);
+
+}  // namespace sunshift

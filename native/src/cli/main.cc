@@ -14,7 +14,6 @@
 #include "pipeline/evaluate.h"
 #include "pipeline/info.h"
 
-#include <fstream>
 
 namespace {
 
@@ -106,12 +105,7 @@ int main(int argc, char** argv) {
     if (*eval) {
       const sunshift::Scene scene = sunshift::LoadScene(scene_dir, {}, StderrProgress(quiet));
       const nlohmann::json report = sunshift::Evaluate(scene, {out_dir}, StderrProgress(quiet));
-      if (!report_path.empty())
-        sunshift::WriteAtomically(report_path, [&](const std::string& temporary) {
-          std::ofstream file(temporary);
-          file << report.dump(2) << "\n";
-          if (!file.flush()) throw sunshift::Error(report_path + ": write failed");
-        });
+      if (!report_path.empty()) sunshift::WriteTextAtomically(report_path, report.dump(2) + "\n");
       std::cout << sunshift::FormatEvaluationTable(report);
       return 0;
     }

@@ -2,6 +2,7 @@
 
 #include <atomic>
 #include <filesystem>
+#include <fstream>
 #include <system_error>
 #include <unistd.h>
 
@@ -34,6 +35,14 @@ void WriteAtomically(const std::string& path,
     fs::remove(temporary, ec);
     throw Error(Format(path, ": cannot rename the finished file into place: ", ec.message()));
   }
+}
+
+void WriteTextAtomically(const std::string& path, const std::string& text) {
+  WriteAtomically(path, [&](const std::string& temporary) {
+    std::ofstream file(temporary, std::ios::binary);
+    file << text;
+    if (!file.flush()) throw Error(Format(path, ": write failed"));
+  });
 }
 
 }  // namespace sunshift

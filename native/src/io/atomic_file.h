@@ -11,4 +11,7 @@ namespace sunshift {
 // folders. On any exception the temporary is removed and the exception propagates.
 void WriteAtomically(const std::string& path, const std::function<void(const std::string&)>& write);
 
+// Writes a whole text file (JSON reports, COLMAP text) atomically.
+void WriteTextAtomically(const std::string& path, const std::string& text);
+
 }  // namespace sunshift

@@ -156,12 +156,7 @@ void WriteColmapText(const std::string& folder, const std::vector<ColmapImage>& 
           << t.x() << ' ' << t.y() << ' ' << t.z() << ' ' << image.camera_id << ' ' << image.name << "\n\n";
   }
   for (const auto& [name, text] : {std::pair{"cameras.txt", cameras.str()}, std::pair{"images.txt", poses.str()}}) {
-    const std::string path = (fs::path(folder) / name).string();
-    WriteAtomically(path, [&](const std::string& temporary) {
-      std::ofstream out(temporary);
-      out << text;
-      if (!out.flush()) throw Error(Format(path, ": write failed"));
-    });
+    WriteTextAtomically((fs::path(folder) / name).string(), text);
   }
 }
 

@@ -3,7 +3,6 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
-#include <fstream>
 
 #include "core/color.h"
 #include "core/error.h"
@@ -63,14 +62,6 @@ Mesh ColoredProxy(const Mesh& proxy, const VertexRadiance& gathered, double* whi
     for (int c = 0; c < 3; ++c)
       colored.colors(v, c) = LinearToSrgb(static_cast<float>(gathered.median_radiance(v, c) / *white));
   return colored;
-}
-
-void WriteJson(const std::string& path, const json& doc) {
-  WriteAtomically(path, [&](const std::string& temporary) {
-    std::ofstream file(temporary);
-    file << doc.dump(2) << "\n";
-    if (!file.flush()) throw Error(Format(path, ": write failed"));
-  });
 }
 
 }  // namespace
@@ -197,7 +188,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                               "visibility comes from the labels (the proxy's where unlabelled), shadings from the proxy"}};
   report["views"] = views_report;
   report["timings"] = timings;
-  WriteJson((out / "lighting.json").string(), report);
+  WriteTextAtomically((out / "lighting.json").string(), report.dump(2) + "\n");
   return report;
 }
 

@@ -55,8 +55,10 @@ endif()
 add_subdirectory(native)
 if(SUNSHIFT_SANITIZE)
   # The sanitized module only loads with libasan preloaded (scripts/test-asan.sh): keep it out of
-  # blender_addon/sunshift/, where it would replace the release module Blender and ctest load.
-  set_target_properties(_native PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/python/sunshift)
+  # blender_addon/sunshift/, where it would replace the release module Blender and ctest load; the
+  # ASan tests use an overlay of the source tree instead (tests/CMakeLists.txt).
+  set_target_properties(_native PROPERTIES
+                        LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/overlay/blender_addon/sunshift)
 endif()
 
 if(SUNSHIFT_BUILD_TESTS)

@@ -177,3 +177,13 @@ def test_huge_headers_are_refused_before_allocating(native, name):
     for read in (native.read_image, native.read_channels):
         with pytest.raises(ValueError, match="image header claims 100000x100000 pixels"):
             read(os.path.join(BAD, name))
+
+
+def test_the_asan_pass_runs_the_sanitized_cli_and_module(native):
+    """scripts/test-asan.sh preloads libasan: then the CLI and the module must be the instrumented
+    builds (build-asan/), or the pass would test the release code. Nothing to check otherwise."""
+    if "libasan" not in os.environ.get("LD_PRELOAD", ""):
+        return
+    for path in (native.__file__, os.environ["SUNSHIFT_CLI"]):
+        with open(path, "rb") as fh:
+            assert b"__asan_init" in fh.read(), f"{path} is not built with ASan"

@@ -127,6 +127,8 @@ def test_a_killed_run_leaves_no_partial_file_under_a_final_name(cli, native, fix
         proc.wait(timeout=120)
         stderr = proc.stderr.read().decode()
         proc.stderr.close()
+        if killed and proc.returncode == 0:
+            killed = False  # it finished between the poll and the signal: a completed run
         assert proc.returncode == (-signal.SIGKILL if killed else 0), stderr
         finals, temporaries = split_outputs(out) if out.exists() else ([], [])
         for rel in finals:

@@ -130,7 +130,7 @@ def test_cli_decompose(cli, native, c, tmp_path):
     assert r.returncode == expected["exit"], r.stderr
     if expected["exit"] == EXIT_BAD_INPUT:
         assert expected["expect"] in error_line(r)
-        assert not any(p.is_file() for p in out.rglob("*")) if out.exists() else True
+        assert not out.exists() or not any(p.is_file() for p in out.rglob("*"))  # failed before writing
     else:
         views = [v.name for v in native.load_scene(case_dir(c), load_images=False).views]
         assert_outputs_complete_and_finite(native, out, views)

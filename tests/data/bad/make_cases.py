@@ -254,7 +254,7 @@ def _(root):
     write(root, "images/back.png", data[: len(data) // 2])
 
 
-@case("png_corrupt_crc", "one byte of back.png's IDAT chunk flipped (the chunk CRC no longer matches)",
+@case("png_corrupt_crc", "one byte of back.png's IDAT chunk flipped (broken zlib data, chunk CRC no longer matches)",
       "images/back.png", "images/back.png: cannot decode image", pixels_only=True)
 def _(root):
     data = bytearray(read(root, "images/back.png", "rb"))

@@ -40,9 +40,9 @@ def test_missing_scene(cli, tmp_path):
     assert r.returncode == 1 and "scene folder not found" in r.stderr
 
 
-def test_unbuilt_subcommands_say_so(cli, tmp_path):
+def test_relight_without_a_decomposition(cli, tmp_path):
     r = cli("relight", tmp_path / "out", "--sun-dir", "0", "0", "1")
-    assert r.returncode == 2 and "not implemented yet" in r.stderr
+    assert r.returncode == 1 and "output folder not found" in r.stderr
     assert not (tmp_path / "out").exists()
 
 

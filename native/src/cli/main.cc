@@ -1,5 +1,5 @@
 // The `sunshift` command line: the same pipeline the Python module and the Blender add-on call.
-// Exit codes: 0 success, 1 bad input (one-line reason on stderr), 2 not implemented yet,
+// Exit codes: 0 success, 1 bad input (one-line reason on stderr), (2 was "not implemented yet"),
 // 3 internal error (a bug: please report it), 130 interrupted.
 #include <CLI/CLI.hpp>
 
@@ -13,18 +13,13 @@
 #include "pipeline/decompose.h"
 #include "pipeline/evaluate.h"
 #include "pipeline/info.h"
+#include "pipeline/relight.h"
 
 
 namespace {
 
 constexpr int kExitBadInput = 1;
-constexpr int kExitNotImplemented = 2;
 constexpr int kExitInternal = 3;
-
-int NotImplemented(const std::string& command, const std::string& issue) {
-  std::cerr << "sunshift " << command << ": not implemented yet (" << issue << ")\n";
-  return kExitNotImplemented;
-}
 
 // Progress on stderr, one line per stage and tenth, so logs stay readable in CI and pipelines.
 sunshift::Progress StderrProgress(bool quiet) {
@@ -72,7 +67,14 @@ int main(int argc, char** argv) {
   auto* dir_option = relight->add_option("--sun-dir", sun_dir, "unit vector towards the new sun")->expected(3);
   relight->add_option("--time", time, "ISO-8601 time with offset (uses the scene's latitude/longitude)")
       ->excludes(dir_option);
-  relight->add_option("--tag", tag, "name of the output folder out/relit/<tag>");
+  relight->add_option("--tag", tag, "name of the output folder out/relit/<tag> (default: el<deg>_az<deg>)");
+  std::string relight_scene, sun_radiance = "atmosphere";
+  relight->add_option("--scene", relight_scene, "scene folder (default: the one out/lighting.json names)");
+  relight->add_option("--sun-radiance", sun_radiance,
+                      "atmosphere: the sun dims and reddens with air mass; fixed: constant (like a lamp)")
+      ->check(CLI::IsMember({"atmosphere", "fixed"}))->capture_default_str();
+  bool no_preview = false;
+  relight->add_flag("--no-preview", no_preview, "do not write the sRGB .png previews");
 
   CLI::App* eval = app.add_subcommand("eval", "score a decomposition against ground truth");
   eval->add_option("SCENE", scene_dir, "scene folder with gt/")->required();
@@ -101,7 +103,26 @@ int main(int argc, char** argv) {
                 << "wrote " << out_dir << "/{lighting.json,envmap.exr,proxy_colored.ply,layers/}\n";
       return 0;
     }
-    if (*relight) return NotImplemented("relight", "casters and relighting, issue 6");
+    if (*relight) {
+      sunshift::RelightOptions options;
+      options.out_dir = out_dir;
+      options.scene_dir = relight_scene;
+      if (!sun_dir.empty()) options.sun_direction = Eigen::Vector3d(sun_dir[0], sun_dir[1], sun_dir[2]);
+      if (!time.empty()) options.time = time;
+      if (!options.sun_direction && !options.time) {
+        std::cerr << "sunshift relight: give the new sun with --sun-dir X Y Z or --time T\n";
+        return kExitBadInput;
+      }
+      options.tag = tag;
+      options.sun_radiance = sun_radiance == "fixed" ? sunshift::SunRadiance::kFixed : sunshift::SunRadiance::kAtmosphere;
+      options.previews = !no_preview;
+      const nlohmann::json report = sunshift::RelightViews(options, StderrProgress(quiet));
+      const std::string written = report["tag"].get<std::string>();
+      std::cout << "relit " << report["views"].size() << " views for sun elevation "
+                << report["sun"]["elevation_deg"].get<double>() << " deg; wrote " << out_dir << "/relit/" << written
+                << "/\n";
+      return 0;
+    }
     if (*eval) {
       const sunshift::Scene scene = sunshift::LoadScene(scene_dir, {}, StderrProgress(quiet));
       const nlohmann::json report = sunshift::Evaluate(scene, {out_dir}, StderrProgress(quiet));

@@ -13,6 +13,7 @@
 #include "intrinsic/layers.h"
 #include "io/image_io.h"
 #include "lighting/gather.h"
+#include "pipeline/relight.h"
 #include "relight/relight.h"
 
 namespace sunshift {
@@ -79,32 +80,7 @@ Mask ShadowMask(const Image& visibility) {
 
 // Layers written by decompose: out/layers/<name>.exr (or a baseline's) with named channels.
 std::optional<IntrinsicLayers> ReadLayers(const fs::path& path, int w, int h) {
-  if (!fs::exists(path)) return std::nullopt;
-  std::vector<std::string> names;
-  const Image all = ReadImageChannels(path.string(), &names);
-  if (all.width() != w || all.height() != h)
-    throw Error(Format(path.string(), ": layers are ", all.width(), "x", all.height(), ", expected ", w, "x", h));
-  auto extract = [&](const std::string& layer, int channels) {
-    Image out(w, h, channels);
-    static const char* kRgb[] = {"R", "G", "B"};
-    for (int c = 0; c < channels; ++c) {
-      const std::string name = channels == 1 ? layer + ".V" : layer + "." + kRgb[c];
-      const auto it = std::find(names.begin(), names.end(), name);
-      if (it == names.end()) throw Error(Format(path.string(), ": missing channel '", name, "'"));
-      const int source = static_cast<int>(it - names.begin());
-      for (size_t p = 0; p < out.pixel_count(); ++p)
-        out.values()[p * channels + c] = all.values()[p * all.channels() + source];
-    }
-    return out;
-  };
-  IntrinsicLayers layers;
-  layers.reflectance = extract("reflectance", 3);
-  layers.sun_shading = extract("sun_shading", 3);
-  layers.sky_shading = extract("sky_shading", 3);
-  layers.indirect_shading = extract("indirect_shading", 3);
-  layers.visibility = extract("visibility", 1);
-  layers.shadow_label = extract("shadow_label", 1);
-  return layers;
+  return ReadLayersFile(path.string(), w, h);
 }
 
 Image LayersShading(const IntrinsicLayers& l) {
@@ -197,13 +173,22 @@ json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress
     if (!d || !(d->norm() > 0)) throw Error(Format((dir / "sun.json").string(), ": needs a non-zero 'sun_direction'"));
     tag_sun[tag] = d->normalized();
   }
-  const RayTracer tracer(scene.proxy);
-  const Points3f vertex_normals = VertexNormals(scene.proxy);
-  VertexIrradiance no_irradiance;  // geometry only: the baselines' shadings come from their files
-  no_irradiance.sky_shading = Points3f::Zero(scene.proxy.vertices.rows(), 3);
-  no_irradiance.indirect_shading = no_irradiance.sky_shading;
-  // The proxy-only baseline: decompose writes its layers and L_sun; relit here for each GT sun.
+  const auto tracer_ptr = std::make_shared<const RayTracer>(scene.proxy);
+  const RayTracer& tracer = *tracer_ptr;
+  // The method and the proxy-only baseline are relit here for each GT sun, through the same
+  // relight step (stage 9) as `sunshift relight`, from decompose's layers and lighting.json.
   const std::optional<Eigen::Vector3d> estimated_color = ReadColor(out_dir / "lighting.json", {"sun", "color"});
+  std::optional<LightingModel> model;
+  if (estimated_color) model = ReadLightingModel((out_dir / "lighting.json").string());
+  // The GT relit renders keep the Sun lamp's colour and strength for every sun (gt/relit/*/sun.json
+  // "sun_color" = gt/lighting.json's): relight with a fixed sun radiance to compare like with like.
+  const std::optional<Eigen::Vector3d> gt_capture_color = ReadColor(gt_dir / "lighting.json", {"sun_color"});
+  std::map<std::string, SunRadiance> tag_radiance;
+  for (const auto& [tag, dir] : tags) {
+    const std::optional<Eigen::Vector3d> c = ReadColor(dir / "sun.json", {"sun_color"});
+    tag_radiance[tag] = c && gt_capture_color && (*c - *gt_capture_color).norm() <= 1e-6 * gt_capture_color->norm()
+                            ? SunRadiance::kFixed : SunRadiance::kAtmosphere;
+  }
   const json pending_proxy = fs::exists(out_dir / "baselines" / "proxy_only") ? json(kMissing) : json(kPendingProxyOnly);
 
   std::vector<json> views;
@@ -255,19 +240,18 @@ json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress
     v["shadow"]["iou"] = both([&](const IntrinsicLayers& l) { return shadow_of(l).iou; }, identity_shadow.iou);
     v["shadow"]["gt_shadow_fraction"] = valid_count ? static_cast<double>(identity_shadow.false_negative) / valid_count : 0.0;
 
-    std::optional<PixelLighting> geometry;
-    if (proxy && estimated_color)
-      geometry = SplatVertexLighting(tracer, view.camera, maps, vertex_normals, no_irradiance, scene.sun_direction);
+    std::optional<ViewRelighter> method_relighter, proxy_relighter;
+    if (model && method)
+      method_relighter = MakeViewRelighter(view, scene.proxy, tracer_ptr, *model,
+                                           (out_dir / "layers" / (view.name + ".exr")).string());
+    if (model && proxy)
+      proxy_relighter = MakeViewRelighter(view, scene.proxy, tracer_ptr, *model,
+                                          (out_dir / "baselines" / "proxy_only" / (view.name + ".exr")).string());
     for (const auto& [tag, dir] : tags) {
       const Image truth = ReadRgb((dir / (view.name + ".exr")).string(), w, h);
-      const fs::path relit_path = out_dir / "relit" / tag / (view.name + ".exr");
       std::optional<Image> relit, proxy_relit;
-      if (fs::exists(relit_path)) relit = ReadRgb(relit_path.string(), w, h);
-      if (geometry) {
-        Image new_visibility, new_cosine;
-        ProxySunVisibility(tracer, *geometry, tag_sun[tag], PixelLightingOptions().ray_offset, &new_visibility, &new_cosine);
-        proxy_relit = Recombine(view.image.rgb, geometry->covered, *proxy, new_visibility, new_cosine, *estimated_color);
-      }
+      if (method_relighter) relit = method_relighter->Relight(tag_sun[tag], tag_radiance[tag]).radiance;
+      if (proxy_relighter) proxy_relit = proxy_relighter->Relight(tag_sun[tag], tag_radiance[tag]).radiance;
       for (const bool srgb : {false, true})
         v["relit"][tag][srgb ? "psnr_srgb" : "psnr_linear"] =
             Figure(relit ? json(Psnr(*relit, truth, valid, srgb)) : json(kMissing), Psnr(view.image.rgb, truth, valid, srgb),
@@ -284,6 +268,9 @@ json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress
   report["valid_pixels"] = "proxy-covered, non-sky, unclipped input";
   report["relit_tags"] = json::array();
   for (const auto& [tag, dir] : tags) report["relit_tags"].push_back(tag);
+  report["relit_sun_radiance"] = json::object();
+  for (const auto& [tag, radiance] : tag_radiance)
+    report["relit_sun_radiance"][tag] = radiance == SunRadiance::kFixed ? "fixed (the GT lamp keeps its colour)" : "atmosphere";
   const std::optional<Eigen::Vector3d> gt_color = ReadColor(gt_dir / "lighting.json", {"sun_color"});
   if (gt_color) {
     // Stage 4 has one estimate of L_sun: the method's is the proxy-only baseline's too.

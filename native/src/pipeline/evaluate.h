@@ -10,10 +10,11 @@
 
 namespace sunshift {
 
-// Methods scored beside each other. "sunshift" is out/ (missing where decompose/relight did not
-// write the file); "identity" is the input image unchanged (as reflectance with flat shading,
-// as a shadow-free visibility, and as the relit image); "proxy_only" and "gt_layers" are
-// reported as "pending" until the stages that produce them exist.
+// Methods scored beside each other. "sunshift" is out/layers (missing where decompose did not
+// write the file), relit for each GT sun by the relight stage in memory (out/relit is not read);
+// "identity" is the input image unchanged (as reflectance with flat shading, as a shadow-free
+// visibility, and as the relit image); "proxy_only" is out/baselines/proxy_only through the same
+// relight step; "gt_layers" is reported as "pending" until the GT relit layers exist.
 struct EvaluateOptions {
   std::string out_dir;
 };

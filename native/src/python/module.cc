@@ -7,6 +7,9 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <algorithm>
+#include <filesystem>
+
 #include "core/error.h"
 #include "core/image.h"
 #include "core/progress.h"
@@ -20,6 +23,7 @@
 #include "lighting/solar_position.h"
 #include "pipeline/decompose.h"
 #include "pipeline/evaluate.h"
+#include "pipeline/relight.h"
 #include "pipeline/info.h"
 
 namespace py = pybind11;
@@ -322,6 +326,92 @@ PYBIND11_MODULE(_native, m) {
           return py::module_::import("json").attr("loads")(text);
         }, py::arg("scene"), py::arg("out_dir"), py::arg("progress") = py::none(),
         "the `sunshift eval` report as a dict (scene loaded with images)");
+  // Stage 9: relight the decomposed views for a new sun.
+  auto sun_radiance_from = [](const std::string& name) {
+    if (name == "atmosphere") return SunRadiance::kAtmosphere;
+    if (name == "fixed") return SunRadiance::kFixed;
+    throw Error(Format("sun_radiance must be 'atmosphere' or 'fixed', not '", name, "'"));
+  };
+  m.def("relight", [sun_radiance_from](const std::string& out_dir, const std::optional<Eigen::Vector3d>& sun_direction,
+                                       const std::optional<std::string>& time, const std::string& tag,
+                                       const std::string& scene_dir, const std::string& sun_radiance, bool previews,
+                                       const py::object& progress) {
+          RelightOptions options;
+          options.out_dir = out_dir;
+          options.sun_direction = sun_direction;
+          options.time = time;
+          options.tag = tag;
+          options.scene_dir = scene_dir;
+          options.sun_radiance = sun_radiance_from(sun_radiance);
+          options.previews = previews;
+          const Progress p = ProgressFrom(progress);
+          std::string text;
+          {
+            py::gil_scoped_release release;
+            text = RelightViews(options, p).dump();
+          }
+          return py::module_::import("json").attr("loads")(text);
+        }, py::arg("out_dir"), py::arg("sun_direction") = py::none(), py::arg("time") = py::none(),
+        py::arg("tag") = "", py::arg("scene_dir") = "", py::arg("sun_radiance") = "atmosphere",
+        py::arg("previews") = true, py::arg("progress") = py::none(),
+        "runs `sunshift relight`: writes out/relit/<tag>/; returns the relight.json report as a dict");
+  auto weights_dict = [](const RelightWeights& w, const std::string& why) {
+    py::dict d;
+    d["sun"] = py::make_tuple(w.sun.x(), w.sun.y(), w.sun.z());
+    d["sky"] = py::make_tuple(w.sky.x(), w.sky.y(), w.sky.z());
+    d["indirect"] = py::make_tuple(w.indirect.x(), w.indirect.y(), w.indirect.z());
+    d["why"] = why;
+    return d;
+  };
+  py::class_<ViewRelighter>(m, "Relighter",
+                            "one decomposed view, relit interactively for any sun (prepared once, ~one shadow query per sun)")
+      .def(py::init([](const std::string& out_dir, const std::string& view, const std::string& scene_dir,
+                       const py::object& progress) {
+             const Progress p = ProgressFrom(progress);
+             py::gil_scoped_release release;
+             return RelightSession(out_dir, scene_dir, p).MakeViewRelighter(view);
+           }), py::arg("out_dir"), py::arg("view"), py::arg("scene_dir") = "", py::arg("progress") = py::none())
+      .def_property_readonly("name", &ViewRelighter::name)
+      .def_property_readonly("width", &ViewRelighter::width)
+      .def_property_readonly("height", &ViewRelighter::height)
+      .def_property_readonly("sun_direction", [](const ViewRelighter& r) { return r.model().sun_direction; },
+                             "the photographed sun (unit, scene frame)")
+      .def_property_readonly("sun_color", [](const ViewRelighter& r) { return r.model().sun_color; })
+      .def("relight", [sun_radiance_from](const ViewRelighter& r, const Eigen::Vector3d& sun, const std::string& radiance) {
+             const SunRadiance model = sun_radiance_from(radiance);
+             Image out;
+             {
+               py::gil_scoped_release release;
+               out = r.Relight(sun, model).radiance;
+             }
+             return ToNumpy(out);
+           }, py::arg("sun_direction"), py::arg("sun_radiance") = "atmosphere", "relit linear RGB (H, W, 3) float32")
+      .def("visibility", [](const ViewRelighter& r, const Eigen::Vector3d& sun) {
+             Image v;
+             {
+               py::gil_scoped_release release;
+               v = r.Visibility(sun);
+             }
+             return ToNumpy(v, true);
+           }, py::arg("sun_direction"), "v' (H, W) in [0, 1]")
+      .def("weights", [sun_radiance_from, weights_dict](const ViewRelighter& r, const Eigen::Vector3d& sun,
+                                                        const std::string& radiance) {
+             std::string why;
+             const RelightWeights w = r.Weights(sun, sun_radiance_from(radiance), &why);
+             return weights_dict(w, why);
+           }, py::arg("sun_direction"), py::arg("sun_radiance") = "atmosphere",
+           "w_sun, w_sky, w_ind (per channel) and how they were derived");
+  m.def("relight_view_names", [](const std::string& out_dir) {
+          std::vector<std::string> names;
+          const std::filesystem::path layers = std::filesystem::path(out_dir) / "layers";
+          std::error_code ec;
+          if (!std::filesystem::is_directory(layers, ec))
+            throw Error(Format(layers.string(), ": not found (run `sunshift decompose` first)"));
+          for (const auto& entry : std::filesystem::directory_iterator(layers))
+            if (entry.path().extension() == ".exr") names.push_back(entry.path().stem().string());
+          std::sort(names.begin(), names.end());
+          return names;
+        }, py::arg("out_dir"), "the views decompose wrote layers for (sorted)");
   m.def("describe_scene", [](const Scene& scene, bool json, const py::object& progress) {
           const Progress p = ProgressFrom(progress);
           py::gil_scoped_release release;

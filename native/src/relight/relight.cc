@@ -1,22 +1,138 @@
 #include "relight/relight.h"
 
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
 #include "core/error.h"
+#include "lighting/sky_model.h"
 
 namespace sunshift {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+// ∫ f_c(d; ω) max(0, up·d) dω_d over the upper hemisphere: midpoint rule on a (θ, φ) grid. The
+// Perez distribution is smooth apart from the circumsolar peak, which 64 × 128 cells resolve to
+// well under 1 % (RelightWeights.SkyWeightIgnoresAzimuth checks the grid against rotations).
+Eigen::Vector3d HorizontalSkyIrradiance(const LightingModel& model, const Eigen::Vector3d& sun) {
+  constexpr int kTheta = 64, kPhi = 128;
+  const Eigen::Vector3d up = model.up.normalized();
+  Eigen::Vector3d tangent = up.unitOrthogonal(), bitangent = up.cross(tangent);
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  const double d_theta = 0.5 * kPi / kTheta, d_phi = 2.0 * kPi / kPhi;
+  for (int i = 0; i < kTheta; ++i) {
+    const double theta = (i + 0.5) * d_theta;
+    const double weight = std::cos(theta) * std::sin(theta) * d_theta * d_phi;
+    for (int j = 0; j < kPhi; ++j) {
+      const double phi = (j + 0.5) * d_phi;
+      const Eigen::Vector3d d = std::sin(theta) * (std::cos(phi) * tangent + std::sin(phi) * bitangent) +
+                                std::cos(theta) * up;
+      sum += weight * PreethamSkyRgb(d, sun, up, model.turbidity);
+    }
+  }
+  return sum;
+}
+
+double Ratio(double numerator, double denominator) {
+  return denominator > 1e-12 && std::isfinite(numerator / denominator) ? numerator / denominator : 1.0;
+}
+
+std::string Vec3(const Eigen::Vector3d& v) {
+  std::ostringstream s;
+  s.precision(4);
+  s << "(" << v.x() << ", " << v.y() << ", " << v.z() << ")";
+  return s.str();
+}
+
+}  // namespace
+
+double RelativeAirMass(double elevation_rad) {
+  if (!(elevation_rad > 0.0))
+    throw Error(Format("relight: the sun is ", elevation_rad * 180.0 / kPi,
+                       "° from the horizon; a new sun must be above it"));
+  const double h_deg = std::min(elevation_rad, 0.5 * kPi) * 180.0 / kPi;
+  return 1.0 / (std::sin(h_deg * kPi / 180.0) + 0.50572 * std::pow(h_deg + 6.07995, -1.6364));
+}
+
+Eigen::Vector3d AtmosphericOpticalDepth(double turbidity) {
+  const double t = std::clamp(std::isfinite(turbidity) ? turbidity : 3.5, kMinSkyTurbidity, kMaxSkyTurbidity);
+  const double beta = 0.04608 * t - 0.04586, alpha = 1.3;
+  const Eigen::Vector3d lambda(0.610, 0.550, 0.465);  // µm, R G B
+  Eigen::Vector3d tau;
+  for (int c = 0; c < 3; ++c) {
+    const double l2 = 1.0 / (lambda[c] * lambda[c]), l4 = l2 * l2;
+    tau[c] = 0.008569 * l4 * (1.0 + 0.0113 * l2 + 0.00013 * l4) + beta * std::pow(lambda[c], -alpha);
+  }
+  return tau;
+}
+
+double SunElevation(const LightingModel& model, const Eigen::Vector3d& direction) {
+  const double n = direction.norm(), u = model.up.norm();
+  if (!(n > 0.0) || !(u > 0.0) || !std::isfinite(n)) throw Error("relight: the sun direction must be a non-zero, finite vector");
+  return std::asin(std::clamp(direction.dot(model.up) / (n * u), -1.0, 1.0));
+}
+
+RelightWeights DeriveRelightWeights(const LightingModel& model, const Eigen::Vector3d& new_sun, SunRadiance sun_radiance,
+                                    std::string* description) {
+  const double h_old = SunElevation(model, model.sun_direction), h_new = SunElevation(model, new_sun);
+  if (!(h_new > 0.0))
+    throw Error(Format("relight: the new sun is ", h_new * 180.0 / kPi,
+                       "° above the horizon; it must be above it (elevation > 0)"));
+  if (!(h_old > 0.0)) throw Error("relight: the photographed sun is below the horizon in out/lighting.json");
+  const Eigen::Vector3d omega_old = model.sun_direction.normalized(), omega_new = new_sun.normalized();
+  std::ostringstream why;
+  RelightWeights w;
+  if (sun_radiance == SunRadiance::kAtmosphere) {
+    const Eigen::Vector3d tau = AtmosphericOpticalDepth(model.turbidity);
+    const double dm = RelativeAirMass(h_new) - RelativeAirMass(h_old);
+    for (int c = 0; c < 3; ++c) w.sun[c] = std::exp(-tau[c] * dm);
+    why << "w_sun " << Vec3(w.sun) << ": transmittance ratio, air mass " << RelativeAirMass(h_old) << " -> "
+        << RelativeAirMass(h_new) << "; ";
+  } else {
+    why << "w_sun 1: fixed sun radiance; ";
+  }
+  if (model.sky_fitted) {
+    const Eigen::Vector3d e_old = HorizontalSkyIrradiance(model, omega_old);
+    const Eigen::Vector3d e_new = HorizontalSkyIrradiance(model, omega_new);
+    const Eigen::Vector3d up = model.up.normalized();
+    for (int c = 0; c < 3; ++c) {
+      w.sky[c] = Ratio(e_new[c], e_old[c]);
+      const double g_old = model.sun_color[c] * std::max(0.0, up.dot(omega_old)) + model.sky_scale[c] * e_old[c] / kPi;
+      const double g_new =
+          w.sun[c] * model.sun_color[c] * std::max(0.0, up.dot(omega_new)) + model.sky_scale[c] * e_new[c] / kPi;
+      w.indirect[c] = Ratio(g_new, g_old);
+    }
+    why << "w_sky " << Vec3(w.sky) << ": Preetham sky (T " << model.turbidity
+        << ") horizontal irradiance ratio; w_ind " << Vec3(w.indirect) << ": horizontal global irradiance ratio";
+  } else {
+    why << "w_sky 1, w_ind 1: no sky model was fitted (constant-sky fallback in stage 2)";
+  }
+  if (description) *description = why.str();
+  return w;
+}
 
 Image Recombine(const Image& input, const Mask& covered, const IntrinsicLayers& layers, const Image& new_visibility,
                 const Image& new_cosine, const Eigen::Vector3d& sun_color, const RelightWeights& weights) {
-  if (!input.SameSize(layers.reflectance) || !input.SameSize(new_visibility) || !input.SameSize(new_cosine))
+  if (!input.SameSize(layers.reflectance) || !input.SameSize(new_visibility) || !input.SameSize(new_cosine) ||
+      !input.SameSize(covered))
     throw InternalError("Recombine: inputs differ in size");
   Image out = input;
-  for (size_t p = 0; p < input.pixel_count(); ++p) {
+  const Eigen::Vector3f sun = (weights.sun.cwiseProduct(sun_color)).cast<float>();
+  const Eigen::Vector3f sky = weights.sky.cast<float>(), indirect = weights.indirect.cast<float>();
+  const size_t n = input.pixel_count();
+  const float* r = layers.reflectance.values().data();
+  const float* s_sky = layers.sky_shading.values().data();
+  const float* s_ind = layers.indirect_shading.values().data();
+  const float* v = new_visibility.values().data();
+  const float* cosine = new_cosine.values().data();
+  float* o = out.values().data();
+  for (size_t p = 0; p < n; ++p) {
     if (!covered.values()[p]) continue;
-    const double sun = weights.sun * new_visibility.values()[p] * new_cosine.values()[p];
+    const float direct = v[p] * cosine[p];
     for (int c = 0; c < 3; ++c) {
       const size_t i = p * 3 + c;
-      const double shading = weights.indirect * layers.indirect_shading.values()[i] +
-                             weights.sky[c] * layers.sky_shading.values()[i] + sun * sun_color[c];
-      out.values()[i] = static_cast<float>(layers.reflectance.values()[i] * shading);
+      o[i] = r[i] * (indirect[c] * s_ind[i] + sky[c] * s_sky[i] + direct * sun[c]);
     }
   }
   return out;

@@ -1,9 +1,32 @@
-// Stage 9's shading formula (DESIGN.md): out = R·(w_ind·S_ind + w_sky·S_sky + w_sun·v'·S_sun').
-// The weights' derivation from the sun elevation (thesis Alg. 1) and the caster-based v' come with
-// the relighting stage; this is the recombination both the method and the baselines go through.
+// Stage 9's shading (DESIGN.md, thesis 4.1.3 and Algorithm 1):
+//   out = R ⊙ (w_ind ⊙ S_ind + w_sky ⊙ S_sky + w_sun ⊙ v' · S_sun'),   S_sun' = L_sun · max(0, n·ω')
+// and the weights for a new sun ω', derived from the atmosphere instead of Algorithm 1's clock
+// arithmetic (whose time differences do not even have consistent units). All weights are per
+// channel and equal 1 for ω' = ω, so relighting with the photographed sun returns the photo.
+//
+//  - w_sun: the sun's radiance after the atmosphere, relative to the photographed one. Beer–Lambert
+//    along the air mass m(h) of Kasten & Young 1989, m = 1 / (sin h + 0.50572 (h° + 6.07995)^-1.6364),
+//    with per-channel optical depth τ_c = Rayleigh τ_R(λ_c) + aerosol τ_A(λ_c):
+//      τ_R(λ) = 0.008569 λ^-4 (1 + 0.0113 λ^-2 + 0.00013 λ^-4)      (λ in µm; Hansen & Travis 1974)
+//      τ_A(λ) = β λ^-α, α = 1.3, β = 0.04608 T − 0.04586           (Preetham et al. 1999, T turbidity)
+//    at λ = 0.610, 0.550, 0.465 µm for R, G, B:  w_sun,c = exp(−τ_c (m(h') − m(h))).
+//    The sun dims and reddens towards the horizon — Algorithm 1's intent, from physics. The per-pixel
+//    cosine max(0, n·ω') is in S_sun', not in w_sun (Algorithm 1 had no normals; we do).
+//  - w_sky: horizontal sky irradiance of the fitted Perez/Preetham sky (turbidity T from stage 2)
+//    for ω' over that for ω, per channel: E_c(ω) = ∫ f_c(d; ω) max(0, up·d) dω_d. The fitted scale k
+//    cancels. This replaces Algorithm 1's "(1, α, 0.8α)" reddening with the model the decomposition
+//    fitted; it reddens and darkens the sky as the sun sets.
+//  - w_ind: indirect light is sun and sky light bounced once by the surroundings, so it follows the
+//    horizontal global irradiance: w_ind,c = G_c(ω') / G_c(ω), G_c = w_sun,c L_sun,c max(0, up·ω)
+//    + k_c E_c(ω) / π (shading units: irradiance / π).
+//  - Sky pixels of the photo are recoloured by the model's radiance ratio f(d; ω') / f(d; ω) in
+//    their own direction d (thesis: "change their colour near the horizon").
+// Without a fitted sky (stage 2 fell back to a constant sky) w_sky = w_ind = 1 and sky pixels keep
+// their colour; the report says so.
 #pragma once
 
 #include <Eigen/Core>
+#include <string>
 
 #include "core/image.h"
 #include "intrinsic/layers.h"
@@ -11,13 +34,45 @@
 namespace sunshift {
 
 struct RelightWeights {
-  double sun = 1.0;                                   // w_sun
-  Eigen::Vector3d sky = Eigen::Vector3d::Ones();      // w_sky (per channel: reddening)
-  double indirect = 1.0;                              // w_ind
+  Eigen::Vector3d sun = Eigen::Vector3d::Ones();       // w_sun
+  Eigen::Vector3d sky = Eigen::Vector3d::Ones();       // w_sky
+  Eigen::Vector3d indirect = Eigen::Vector3d::Ones();  // w_ind
 };
 
-// new_visibility, new_cosine: v' and max(0, n·ω') per pixel (1 channel); sun_color: L_sun.
-// Pixels the proxy does not cover (`covered` = 0: sky, unreconstructed) keep the input radiance.
+// What the decomposition measured about the light (out/lighting.json).
+struct LightingModel {
+  Eigen::Vector3d sun_direction = Eigen::Vector3d::UnitZ();  // photographed sun, unit
+  Eigen::Vector3d sun_color = Eigen::Vector3d::Ones();       // L_sun
+  Eigen::Vector3d up = Eigen::Vector3d::UnitZ();             // horizon normal (the main plane's)
+  bool sky_fitted = false;                                   // false: constant-sky fallback
+  double turbidity = 3.5;
+  Eigen::Vector3d sky_scale = Eigen::Vector3d::Zero();       // k: sky radiance = k ⊙ PreethamSkyRgb
+};
+
+// How the sun's own radiance follows its elevation.
+enum class SunRadiance {
+  kAtmosphere,  // Beer–Lambert through the air mass (the real sun: default)
+  kFixed,       // w_sun = 1: a lamp of constant colour and strength (e.g. the GT renders' Sun lamp)
+};
+
+// Air mass relative to the zenith for a sun `elevation_rad` above the horizon (Kasten & Young
+// 1989): 1 at the zenith, ≈ 38 at the horizon. Throws Error below the horizon.
+double RelativeAirMass(double elevation_rad);
+
+// τ_c for turbidity T (clamped to Preetham's [1.7, 10]).
+Eigen::Vector3d AtmosphericOpticalDepth(double turbidity);
+
+// Weights for a new sun; throws Error (naming the elevation) if `new_sun` is at or below the
+// horizon. `description`, if given, receives how each weight was derived.
+RelightWeights DeriveRelightWeights(const LightingModel& model, const Eigen::Vector3d& new_sun, SunRadiance sun_radiance,
+                                    std::string* description = nullptr);
+
+// Elevation of a direction above the model's horizon, radians (negative below it).
+double SunElevation(const LightingModel& model, const Eigen::Vector3d& direction);
+
+// The recombination both the method and the baselines go through. new_visibility and new_cosine
+// are v' and max(0, n·ω') per pixel (1 channel); pixels the proxy does not cover (`covered` = 0:
+// sky, unreconstructed) keep the input radiance.
 Image Recombine(const Image& input, const Mask& covered, const IntrinsicLayers& layers, const Image& new_visibility,
                 const Image& new_cosine, const Eigen::Vector3d& sun_color, const RelightWeights& weights = {});
 

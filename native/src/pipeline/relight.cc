@@ -1,0 +1,257 @@
+#include "pipeline/relight.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <sstream>
+
+#include "core/error.h"
+#include "geometry/view_maps.h"
+#include "io/atomic_file.h"
+#include "io/image_io.h"
+#include "lighting/gather.h"
+
+namespace sunshift {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+constexpr double kPi = 3.14159265358979323846;
+
+const json& Field(const json& doc, const std::vector<std::string>& keys, const std::string& path) {
+  const json* node = &doc;
+  std::string dotted;
+  for (const std::string& key : keys) {
+    dotted += (dotted.empty() ? "" : ".") + key;
+    if (!node->is_object() || !node->contains(key)) throw Error(Format(path, ": missing '", dotted, "'"));
+    node = &(*node)[key];
+  }
+  return *node;
+}
+
+Eigen::Vector3d Vector(const json& doc, const std::vector<std::string>& keys, const std::string& path) {
+  const json& v = Field(doc, keys, path);
+  if (!v.is_array() || v.size() != 3 || !v[0].is_number() || !v[1].is_number() || !v[2].is_number())
+    throw Error(Format(path, ": '", keys.back(), "' must be an array of 3 numbers"));
+  const Eigen::Vector3d out(v[0].get<double>(), v[1].get<double>(), v[2].get<double>());
+  if (!out.allFinite()) throw Error(Format(path, ": '", keys.back(), "' is not finite"));
+  return out;
+}
+
+json Vec(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
+
+// The scene folder decompose recorded; relative paths are taken relative to the working directory
+// (older outputs) and then to the out folder's parent.
+std::string ResolveScene(const std::string& recorded, const fs::path& out_dir) {
+  std::error_code ec;
+  const fs::path p(recorded);
+  if (p.is_absolute() || fs::exists(p / "scene.json", ec)) return recorded;
+  const fs::path beside = out_dir.parent_path() / p;
+  if (fs::exists(beside / "scene.json", ec)) return beside.string();
+  return recorded;
+}
+
+}  // namespace
+
+LightingModel ReadLightingModel(const std::string& path, std::string* scene_root) {
+  std::ifstream file(path);
+  if (!file) throw Error(Format(path, ": not found (run `sunshift decompose` first)"));
+  json doc;
+  try {
+    doc = json::parse(file);
+  } catch (const json::parse_error& e) {
+    throw Error(Format(path, ": invalid JSON: ", e.what()));
+  }
+  LightingModel model;
+  model.sun_direction = Vector(doc, {"sun", "direction"}, path);
+  model.sun_color = Vector(doc, {"sun", "color"}, path);
+  if (!(model.sun_direction.norm() > 0)) throw Error(Format(path, ": 'sun.direction' is zero"));
+  model.sun_direction.normalize();
+  if ((model.sun_color.array() < 0).any()) throw Error(Format(path, ": 'sun.color' has a negative channel"));
+  model.up = Vector(doc, {"main_plane", "normal"}, path);
+  if (!(model.up.norm() > 0)) throw Error(Format(path, ": 'main_plane.normal' is zero"));
+  model.up.normalize();
+  const json& sky = Field(doc, {"sky"}, path);
+  const bool perez = sky.value("model", std::string()) == "perez-preetham";
+  const json t = sky.value("turbidity", json(nullptr));
+  const json k = sky.value("scale", json(nullptr));
+  if (perez && t.is_number() && k.is_array()) {
+    model.sky_fitted = true;
+    model.turbidity = t.get<double>();
+    model.sky_scale = Vector(doc, {"sky", "scale"}, path);
+    if (!(std::isfinite(model.turbidity) && model.turbidity >= 1.7 && model.turbidity <= 10.0))
+      throw Error(Format(path, ": 'sky.turbidity' ", model.turbidity, " is outside [1.7, 10]"));
+  }
+  if (scene_root) *scene_root = Field(doc, {"scene"}, path).get<std::string>();
+  return model;
+}
+
+std::optional<IntrinsicLayers> ReadLayersFile(const std::string& path, int w, int h) {
+  std::error_code ec;
+  if (!fs::exists(path, ec)) return std::nullopt;
+  std::vector<std::string> names;
+  const Image all = ReadImageChannels(path, &names);
+  if (all.width() != w || all.height() != h)
+    throw Error(Format(path, ": layers are ", all.width(), "x", all.height(), ", expected ", w, "x", h));
+  auto extract = [&](const std::string& layer, int channels) {
+    Image out(w, h, channels);
+    static const char* kRgb[] = {"R", "G", "B"};
+    for (int c = 0; c < channels; ++c) {
+      const std::string name = channels == 1 ? layer + ".V" : layer + "." + kRgb[c];
+      const auto it = std::find(names.begin(), names.end(), name);
+      if (it == names.end()) throw Error(Format(path, ": missing channel '", name, "'"));
+      const int source = static_cast<int>(it - names.begin());
+      for (size_t p = 0; p < out.pixel_count(); ++p) {
+        const float value = all.values()[p * all.channels() + source];
+        out.values()[p * channels + c] = std::isfinite(value) ? value : 0.0f;  // never propagate NaN
+      }
+    }
+    return out;
+  };
+  IntrinsicLayers layers;
+  layers.reflectance = extract("reflectance", 3);
+  layers.sun_shading = extract("sun_shading", 3);
+  layers.sky_shading = extract("sky_shading", 3);
+  layers.indirect_shading = extract("indirect_shading", 3);
+  layers.visibility = extract("visibility", 1);
+  layers.shadow_label = extract("shadow_label", 1);
+  return layers;
+}
+
+RelightSession::RelightSession(const std::string& out_dir, const std::string& scene_dir, const Progress& progress)
+    : out_dir_(out_dir) {
+  std::error_code ec;
+  if (!fs::is_directory(out_dir, ec)) throw Error(Format(out_dir, ": output folder not found"));
+  std::string recorded;
+  model_ = ReadLightingModel((fs::path(out_dir) / "lighting.json").string(), &recorded);
+  const std::string root = scene_dir.empty() ? ResolveScene(recorded, fs::path(out_dir)) : scene_dir;
+  scene_ = LoadScene(root, {}, progress);
+  proxy_ = std::make_shared<const RayTracer>(scene_.proxy);
+}
+
+ViewRelighter MakeViewRelighter(const View& view, const Mesh& proxy_mesh, std::shared_ptr<const RayTracer> proxy,
+                                const LightingModel& model, const std::string& layers_path) {
+  const int w = view.camera.width(), h = view.camera.height();
+  if (view.image.rgb.width() != w || view.image.rgb.height() != h)
+    throw InternalError("MakeViewRelighter needs the view's photo loaded");
+  std::optional<IntrinsicLayers> layers = ReadLayersFile(layers_path, w, h);
+  if (!layers) throw Error(Format(layers_path, ": not found (run `sunshift decompose` first)"));
+
+  // The pixels' points and normals, as decompose computed them (interpolated vertex normals).
+  const ViewMaps maps = RenderViewMaps(*proxy, view.camera);
+  VertexIrradiance no_irradiance;
+  no_irradiance.sky_shading = Points3f::Zero(proxy_mesh.vertices.rows(), 3);
+  no_irradiance.indirect_shading = no_irradiance.sky_shading;
+  auto geometry = std::make_shared<PixelLighting>(SplatVertexLighting(
+      *proxy, view.camera, maps, VertexNormals(proxy_mesh), no_irradiance, model.sun_direction));
+
+  RelightViewInputs inputs{view.name, view.camera, view.image.rgb, std::move(*layers), geometry->covered,
+                           geometry->normal_world};
+  // v' from the proxy's shadow. (The shadow casters of stage 8 replace this where they have data.)
+  VisibilityFunction visibility = [proxy, geometry](const Eigen::Vector3d& sun) {
+    Image v, cosine;
+    ProxySunVisibility(*proxy, *geometry, sun, PixelLightingOptions().ray_offset, &v, &cosine);
+    return v;
+  };
+  return ViewRelighter(std::move(inputs), model, std::move(visibility));
+}
+
+ViewRelighter RelightSession::MakeViewRelighter(const std::string& view_name) const {
+  const auto it = std::find_if(scene_.views.begin(), scene_.views.end(),
+                               [&](const View& v) { return v.name == view_name; });
+  if (it == scene_.views.end()) throw Error(Format(scene_.root, ": no view named '", view_name, "'"));
+  return sunshift::MakeViewRelighter(*it, scene_.proxy, proxy_, model_,
+                                     (fs::path(out_dir_) / "layers" / (it->name + ".exr")).string());
+}
+
+Eigen::Vector3d RelightSession::SunFromTime(const std::string& time) const {
+  if (scene_.sun.kind != SunSpec::Kind::kSolarPosition)
+    throw Error(Format(scene_.root, "/scene.json: relight --time needs the sun given as latitude/longitude/time "
+                                    "in scene.json; use --sun-dir instead"));
+  SunSpec spec = scene_.sun;
+  spec.time = time;
+  return ResolveSunDirection(spec, scene_.up, "relight --time");
+}
+
+std::string DefaultRelitTag(const LightingModel& model, const Eigen::Vector3d& sun) {
+  const Eigen::Vector3d up = model.up.normalized();
+  // Azimuth clockwise from the horizon frame's "north" (+Y projected), as the generator counts it.
+  Eigen::Vector3d north = Eigen::Vector3d::UnitY() - Eigen::Vector3d::UnitY().dot(up) * up;
+  if (north.norm() < 1e-6) north = up.unitOrthogonal();
+  north.normalize();
+  const Eigen::Vector3d east = north.cross(up);
+  const Eigen::Vector3d s = sun.normalized();
+  const double elevation = std::asin(std::clamp(s.dot(up), -1.0, 1.0)) * 180.0 / kPi;
+  double azimuth = std::atan2(s.dot(east), s.dot(north)) * 180.0 / kPi;
+  if (azimuth < 0) azimuth += 360.0;
+  std::ostringstream tag;
+  tag << std::fixed << std::setprecision(1) << "el" << elevation << "_az" << azimuth;
+  return tag.str();
+}
+
+json RelightViews(const RelightOptions& options, const Progress& progress) {
+  const auto start = std::chrono::steady_clock::now();
+  const RelightSession session(options.out_dir, options.scene_dir, progress);
+  Eigen::Vector3d sun;
+  if (options.sun_direction) {
+    sun = *options.sun_direction;
+  } else if (options.time) {
+    sun = session.SunFromTime(*options.time);
+  } else {
+    throw Error("relight: give the new sun as a direction or a time");
+  }
+  if (!sun.allFinite() || !(sun.norm() > 0)) throw Error("relight: the sun direction must be a non-zero, finite vector");
+  sun.normalize();
+  const double elevation = SunElevation(session.model(), sun);
+  if (!(elevation > 0.0))
+    throw Error(Format("relight: the new sun is ", elevation * 180.0 / kPi, "° above the horizon (",
+                       sun.x(), ", ", sun.y(), ", ", sun.z(), "); it must be above it"));
+  const std::string tag = options.tag.empty() ? DefaultRelitTag(session.model(), sun) : options.tag;
+  if (tag.find('/') != std::string::npos || tag.find('\\') != std::string::npos || tag == "." || tag == "..")
+    throw Error(Format("relight: tag '", tag, "' must be a plain folder name"));
+  const fs::path folder = fs::path(options.out_dir) / "relit" / tag;
+  fs::create_directories(folder);
+
+  json views = json::array();
+  std::string weights_why;
+  RelightWeights weights;
+  double relight_s = 0;
+  const auto& scene_views = session.scene().views;
+  for (size_t k = 0; k < scene_views.size(); ++k) {
+    progress.Report("relight", static_cast<double>(k) / scene_views.size());
+    const ViewRelighter relighter = session.MakeViewRelighter(scene_views[k].name);
+    const auto t0 = std::chrono::steady_clock::now();
+    const RelightResult result = relighter.Relight(sun, options.sun_radiance);
+    relight_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    WriteImage((folder / (relighter.name() + ".exr")).string(), result.radiance, {}, false);
+    if (options.previews) WritePreviewPng((folder / (relighter.name() + ".png")).string(), result.radiance);
+    weights = result.weights;
+    weights_why = result.weights_why;
+    views.push_back({{"name", relighter.name()},
+                     {"shadow_fraction", result.shadow_fraction},
+                     {"sky_pixels_recoloured", result.sky_pixels},
+                     {"visibility", "proxy shadow rays"}});
+  }
+  progress.Report("relight", 1.0);
+  json report;
+  report["format"] = "sunshift-relight/1";
+  report["tag"] = tag;
+  report["sun"] = {{"direction", Vec(sun)},
+                   {"elevation_deg", elevation * 180.0 / kPi},
+                   {"photographed_direction", Vec(session.model().sun_direction)},
+                   {"radiance_model", options.sun_radiance == SunRadiance::kAtmosphere ? "atmosphere" : "fixed"}};
+  if (options.time) report["sun"]["time"] = *options.time;
+  report["weights"] = {{"sun", Vec(weights.sun)}, {"sky", Vec(weights.sky)}, {"indirect", Vec(weights.indirect)},
+                       {"why", weights_why}};
+  report["views"] = views;
+  report["timings"] = {{"relight_s", relight_s},
+                       {"total_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count()}};
+  WriteTextAtomically((folder / "relight.json").string(), report.dump(2) + "\n");
+  return report;
+}
+
+}  // namespace sunshift

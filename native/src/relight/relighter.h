@@ -1,0 +1,68 @@
+// One view, relit for any new sun (stage 9). Everything that does not depend on the sun — the
+// layers, the pixels' points and normals, the sky pixels and their directions, the shadow
+// geometry — is prepared once, so a new sun costs one shadow query and one pass over the pixels:
+// the Blender add-on calls this on every turn of the Sun lamp.
+#pragma once
+
+#include <Eigen/Core>
+#include <functional>
+#include <string>
+
+#include "core/image.h"
+#include "geometry/camera.h"
+#include "intrinsic/layers.h"
+#include "relight/relight.h"
+
+namespace sunshift {
+
+// v' per pixel (1 channel, [0,1], 1 where the proxy does not cover) for a unit sun direction.
+using VisibilityFunction = std::function<Image(const Eigen::Vector3d& sun)>;
+
+struct RelightViewInputs {
+  std::string name;
+  Camera camera;
+  Image photo;              // linear RGB: uncovered pixels are taken from it
+  IntrinsicLayers layers;   // out/layers/<name>.exr
+  Mask covered;             // 1 where the proxy is seen
+  Image normal_world;       // 3 ch, unit, the normals the layers' S_sun was computed with
+};
+
+struct RelightResult {
+  Image radiance;           // 3 ch linear
+  Image visibility;         // v', 1 ch
+  RelightWeights weights;
+  std::string weights_why;
+  size_t sky_pixels = 0;    // recoloured sky pixels
+  double shadow_fraction = 0;  // of covered pixels with v' < 0.5
+};
+
+class ViewRelighter {
+ public:
+  // `sky_min_blue_fraction`: the environment stage's colour sky detector (EnvMapOptions).
+  ViewRelighter(RelightViewInputs inputs, LightingModel model, VisibilityFunction visibility,
+                double sky_min_blue_fraction = 0.345);
+
+  // Throws Error for a sun at or below the horizon, or a zero / non-finite direction.
+  RelightResult Relight(const Eigen::Vector3d& sun_direction, SunRadiance sun_radiance = SunRadiance::kAtmosphere) const;
+  Image Visibility(const Eigen::Vector3d& sun_direction) const;
+  RelightWeights Weights(const Eigen::Vector3d& sun_direction, SunRadiance sun_radiance,
+                         std::string* why = nullptr) const;
+
+  const std::string& name() const { return inputs_.name; }
+  int width() const { return inputs_.photo.width(); }
+  int height() const { return inputs_.photo.height(); }
+  const LightingModel& model() const { return model_; }
+  const RelightViewInputs& inputs() const { return inputs_; }
+
+ private:
+  Eigen::Vector3d CheckedSun(const Eigen::Vector3d& sun_direction) const;
+  void RecolourSky(const Eigen::Vector3d& sun, Image* radiance) const;
+
+  RelightViewInputs inputs_;
+  LightingModel model_;
+  VisibilityFunction visibility_;
+  std::vector<int> sky_pixels_;                  // pixel indices of the photo's sky
+  std::vector<Eigen::Vector2f> sky_coordinates_;  // their view directions in the sky table's (θ, φ) cells
+};
+
+}  // namespace sunshift

@@ -1,0 +1,158 @@
+"""sunshift relight (stage 9) on the fixture scene: the photographed sun returns the photo, a new
+sun writes finite relit views, previews and a report; bad suns and folders get clear errors; the
+module's Relighter gives the CLI's pixels; outputs are deterministic and inputs untouched."""
+import hashlib
+import json
+import os
+import subprocess
+import math
+import pathlib
+
+import numpy as np
+import pytest
+
+from conftest import FIXTURE_SCENE, SOURCE_DIR
+
+VIEWS = ("front", "side", "back")
+
+
+@pytest.fixture(scope="module")
+def decomposed(tmp_path_factory):
+    cli = os.environ.get("SUNSHIFT_CLI", os.path.join(SOURCE_DIR, "build", "bin", "sunshift"))
+    out = tmp_path_factory.mktemp("relight") / "out"
+    r = subprocess.run([cli, "-q", "decompose", FIXTURE_SCENE, "-o", out], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def lighting(out):
+    return json.loads((out / "lighting.json").read_text())
+
+
+def layers(native, path):
+    data, names = native.read_channels(str(path))
+    return {n: data[..., i] for i, n in enumerate(names)}
+
+
+def rgb(layer, name):
+    return np.stack([layer[f"{name}.{c}"] for c in "RGB"], -1)
+
+
+def digest(folder):
+    folder = pathlib.Path(folder)
+    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def rotate_about_z(v, degrees):
+    a = math.radians(degrees)
+    return [v[0] * math.cos(a) - v[1] * math.sin(a), v[0] * math.sin(a) + v[1] * math.cos(a), v[2]]
+
+
+def test_photographed_sun_returns_the_photo(cli, native, decomposed):
+    sun = lighting(decomposed)["sun"]["direction"]
+    r = cli("-q", "relight", decomposed, "--sun-dir", *sun, "--tag", "same", "--sun-radiance", "fixed")
+    assert r.returncode == 0, r.stderr
+    scene = native.load_scene(str(FIXTURE_SCENE))
+    for view in scene.views:
+        relit, _ = native.read_channels(str(decomposed / "relit" / "same" / f"{view.name}.exr"))
+        photo = view.image
+        reflectance = rgb(layers(native, decomposed / "layers" / f"{view.name}.exr"), "reflectance")
+        # Where R was clamped to [0, 1] the layers cannot reproduce the photo; elsewhere exactly.
+        exact = ((reflectance > 0) & (reflectance < 1)).all(-1)
+        assert exact.sum() > 0.2 * exact.size
+        err = np.abs(relit - photo).max(-1) / np.maximum(photo.max(-1), 1e-3)
+        assert err[exact].max() < 1e-4, view.name
+    report = json.loads((decomposed / "relit" / "same" / "relight.json").read_text())
+    for key in ("sun", "sky", "indirect"):
+        assert report["weights"][key] == pytest.approx([1, 1, 1], abs=1e-9)
+
+
+def test_new_sun_writes_finite_views_previews_and_report(cli, native, decomposed):
+    sun = rotate_about_z(lighting(decomposed)["sun"]["direction"], 25)
+    r = cli("-q", "relight", decomposed, "--sun-dir", *sun)
+    assert r.returncode == 0, r.stderr
+    folders = [p for p in (decomposed / "relit").iterdir() if p.name.startswith("el")]
+    assert len(folders) == 1, "default tag el<deg>_az<deg>"
+    folder = folders[0]
+    report = json.loads((folder / "relight.json").read_text())
+    assert report["format"] == "sunshift-relight/1" and report["tag"] == folder.name
+    assert report["sun"]["direction"] == pytest.approx(np.array(sun) / np.linalg.norm(sun))
+    assert [v["name"] for v in report["views"]] == list(VIEWS)
+    assert "w_sun" in report["weights"]["why"]
+    for name in VIEWS:
+        relit, _ = native.read_channels(str(folder / f"{name}.exr"))
+        assert relit.shape[-1] == 3 and np.isfinite(relit).all() and (relit >= 0).all()
+        assert (folder / f"{name}.png").stat().st_size > 0
+
+
+def test_module_relighter_matches_cli(cli, native, decomposed):
+    sun = rotate_about_z(lighting(decomposed)["sun"]["direction"], -15)
+    r = cli("-q", "relight", decomposed, "--sun-dir", *sun, "--tag", "cli")
+    assert r.returncode == 0, r.stderr
+    relighter = native.Relighter(str(decomposed), "side")
+    assert (relighter.name, relighter.width, relighter.height) == ("side", *native.load_scene(str(FIXTURE_SCENE)).views[1].image.shape[1::-1])
+    ours = relighter.relight(sun)
+    theirs, _ = native.read_channels(str(decomposed / "relit" / "cli" / "side.exr"))
+    np.testing.assert_array_equal(ours, theirs)
+    v = relighter.visibility(sun)
+    assert v.shape == ours.shape[:2] and ((v == 0) | (v == 1)).all()
+    w = relighter.weights(relighter.sun_direction)
+    assert w["sun"] == pytest.approx((1, 1, 1)) and w["sky"] == pytest.approx((1, 1, 1))
+    with pytest.raises(ValueError, match="sun_radiance"):
+        relighter.relight(sun, "bright")
+    with pytest.raises(ValueError, match="above the horizon"):
+        relighter.relight((0.0, 1.0, -0.1))
+    with pytest.raises(ValueError, match="no view named 'nope'"):
+        native.Relighter(str(decomposed), "nope")
+    assert native.relight_view_names(str(decomposed)) == sorted(VIEWS)
+
+
+def test_deterministic_and_inputs_untouched(cli, decomposed):
+    before_layers = digest(decomposed / "layers")
+    before_scene = digest(FIXTURE_SCENE)
+    sun = rotate_about_z(lighting(decomposed)["sun"]["direction"], 40)
+    hashes = []
+    for tag in ("det1", "det2"):
+        r = cli("-q", "relight", decomposed, "--sun-dir", *sun, "--tag", tag)
+        assert r.returncode == 0, r.stderr
+        hashes.append({k: v for k, v in digest(decomposed / "relit" / tag).items() if k != "relight.json"})
+    assert hashes[0] == hashes[1]
+    assert digest(decomposed / "layers") == before_layers and digest(FIXTURE_SCENE) == before_scene
+
+
+def test_grazing_sun_is_finite(cli, native, decomposed):
+    r = cli("-q", "relight", decomposed, "--sun-dir", 1, 0, 0.01, "--tag", "grazing")
+    assert r.returncode == 0, r.stderr
+    for name in VIEWS:
+        relit, _ = native.read_channels(str(decomposed / "relit" / "grazing" / f"{name}.exr"))
+        assert np.isfinite(relit).all() and (relit >= 0).all()
+    weights = json.loads((decomposed / "relit" / "grazing" / "relight.json").read_text())["weights"]
+    assert max(weights["sun"]) < 0.5  # through ~35 air masses
+
+
+@pytest.mark.parametrize("args, message", [
+    (("--sun-dir", 0, 0, -1), "above the horizon"),
+    (("--sun-dir", 1, 0, 0), "above the horizon"),
+    (("--sun-dir", 0, 0, 0), "non-zero"),
+    (("--sun-dir", 0, 0, 1, "--tag", "a/b"), "plain folder name"),
+    (("--time", "2026-06-21T12:00:00+02:00"), "latitude/longitude"),
+])
+def test_bad_suns_are_clear_errors(cli, decomposed, args, message):
+    before = sorted(p.name for p in (decomposed / "relit").iterdir()) if (decomposed / "relit").exists() else []
+    r = cli("-q", "relight", decomposed, *args)
+    assert r.returncode == 1 and message in r.stderr, r.stderr
+    after = sorted(p.name for p in (decomposed / "relit").iterdir()) if (decomposed / "relit").exists() else []
+    assert after == before  # nothing written
+
+
+def test_missing_or_broken_out_folder(cli, tmp_path, decomposed):
+    r = cli("-q", "relight", tmp_path / "nope", "--sun-dir", 0, 0, 1)
+    assert r.returncode == 1 and "output folder not found" in r.stderr
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    (broken / "lighting.json").write_text("{not json")
+    r = cli("-q", "relight", broken, "--sun-dir", 0, 0, 1)
+    assert r.returncode == 1 and "lighting.json" in r.stderr and "invalid JSON" in r.stderr
+    r = cli("-q", "relight", decomposed)
+    assert r.returncode == 1 and "--sun-dir" in r.stderr

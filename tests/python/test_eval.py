@@ -23,10 +23,10 @@ def write_perfect_layers(native, out):
         layers += [v, (v > 0.5).astype(np.float32)]
         names += ["visibility.V", "shadow_label.V"]
         native.write_image(str(out / "layers" / f"{name}.exr"), np.concatenate(layers, axis=2), names, half=False)
-        relit, _ = native.read_channels(os.path.join(GT, "relit", "alt", f"{name}.exr"))
-        native.write_image(str(out / "relit" / "alt" / f"{name}.exr"), relit, half=False)
+    gt = json.load(open(os.path.join(GT, "lighting.json")))
     with open(out / "lighting.json", "w") as fh:
-        json.dump({"sun": {"color": [1.0, 0.95, 0.85]}}, fh)
+        json.dump({"scene": FIXTURE_SCENE, "sun": {"direction": gt["sun_direction"], "color": gt["sun_color"]},
+                   "main_plane": {"normal": [0, 0, 1]}, "sky": {"model": "constant (mean observed sky)"}}, fh)
 
 
 def test_perfect_estimate_scores_perfectly(native, tmp_path):
@@ -37,7 +37,12 @@ def test_perfect_estimate_scores_perfectly(native, tmp_path):
     assert s["reflectance"]["lmse"]["sunshift"] == pytest.approx(0, abs=1e-12)
     assert s["shading"]["lmse"]["sunshift"] == pytest.approx(0, abs=1e-12)
     assert s["shadow"]["f1"]["sunshift"] == 1.0
-    assert s["relit"]["alt"]["psnr_linear"]["sunshift"] == 100.0
+    # Eval relights the layers itself (stage 9, in memory). With the exact layers the remaining
+    # error is the relight model's own: the fixture's box is shaded with face normals, the relight
+    # uses the proxy's interpolated vertex normals for the new cosine (as decompose does).
+    relit = s["relit"]["alt"]["psnr_linear"]
+    assert relit["sunshift"] > relit["identity"] + 3, relit
+    assert report["relit_sun_radiance"] == {"alt": "fixed (the GT lamp keeps its colour)"}
     assert report["sun_color"]["relative_error"]["sunshift"] == pytest.approx(0, abs=1e-12)
     assert s["reflectance"]["lmse"]["proxy_only"].startswith("pending")
 

@@ -161,7 +161,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
 
   json report;
   report["format"] = "sunshift-lighting/1";
-  report["scene"] = scene.root;
+  report["scene"] = fs::absolute(scene.root).lexically_normal().string();  // relight finds the scene from anywhere
   report["sun"] = {{"direction", Vec(scene.sun_direction)}, {"color", Vec(sun_color)}, {"estimate", sun_report}};
   report["main_plane"] = {{"normal", Vec(plane.normal)}, {"offset", plane.offset},
                           {"inlier_area_fraction", plane.inlier_area_fraction}, {"found", plane.found}};

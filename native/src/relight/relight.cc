@@ -13,10 +13,10 @@ namespace {
 constexpr double kPi = 3.14159265358979323846;
 
 // ∫ f_c(d; ω) max(0, up·d) dω_d over the upper hemisphere: midpoint rule on a (θ, φ) grid. The
-// Perez distribution is smooth apart from the circumsolar peak, which 64 × 128 cells resolve to
+// Perez distribution is smooth apart from the circumsolar peak, which 32 × 64 cells resolve to
 // well under 1 % (RelightWeights.SkyWeightIgnoresAzimuth checks the grid against rotations).
 Eigen::Vector3d HorizontalSkyIrradiance(const LightingModel& model, const Eigen::Vector3d& sun) {
-  constexpr int kTheta = 64, kPhi = 128;
+  constexpr int kTheta = 32, kPhi = 64;
   const Eigen::Vector3d up = model.up.normalized();
   Eigen::Vector3d tangent = up.unitOrthogonal(), bitangent = up.cross(tangent);
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
@@ -73,43 +73,54 @@ double SunElevation(const LightingModel& model, const Eigen::Vector3d& direction
   return std::asin(std::clamp(direction.dot(model.up) / (n * u), -1.0, 1.0));
 }
 
-RelightWeights DeriveRelightWeights(const LightingModel& model, const Eigen::Vector3d& new_sun, SunRadiance sun_radiance,
-                                    std::string* description) {
-  const double h_old = SunElevation(model, model.sun_direction), h_new = SunElevation(model, new_sun);
+RelightWeightModel::RelightWeightModel(const LightingModel& model) : model_(model) {
+  elevation_ = SunElevation(model_, model_.sun_direction);
+  if (!(elevation_ > 0.0)) throw Error("relight: the photographed sun is below the horizon in out/lighting.json");
+  model_.sun_direction.normalize();
+  model_.up.normalize();
+  if (model_.sky_fitted) sky_irradiance_ = HorizontalSkyIrradiance(model_, model_.sun_direction);
+}
+
+RelightWeights RelightWeightModel::Derive(const Eigen::Vector3d& new_sun, SunRadiance sun_radiance,
+                                          std::string* description) const {
+  const double h_new = SunElevation(model_, new_sun);
   if (!(h_new > 0.0))
     throw Error(Format("relight: the new sun is ", h_new * 180.0 / kPi,
                        "° above the horizon; it must be above it (elevation > 0)"));
-  if (!(h_old > 0.0)) throw Error("relight: the photographed sun is below the horizon in out/lighting.json");
-  const Eigen::Vector3d omega_old = model.sun_direction.normalized(), omega_new = new_sun.normalized();
+  const Eigen::Vector3d omega_old = model_.sun_direction, omega_new = new_sun.normalized();
   std::ostringstream why;
   RelightWeights w;
   if (sun_radiance == SunRadiance::kAtmosphere) {
-    const Eigen::Vector3d tau = AtmosphericOpticalDepth(model.turbidity);
-    const double dm = RelativeAirMass(h_new) - RelativeAirMass(h_old);
-    for (int c = 0; c < 3; ++c) w.sun[c] = std::exp(-tau[c] * dm);
-    why << "w_sun " << Vec3(w.sun) << ": transmittance ratio, air mass " << RelativeAirMass(h_old) << " -> "
-        << RelativeAirMass(h_new) << "; ";
+    const Eigen::Vector3d tau = AtmosphericOpticalDepth(model_.turbidity);
+    const double m_old = RelativeAirMass(elevation_), m_new = RelativeAirMass(h_new);
+    for (int c = 0; c < 3; ++c) w.sun[c] = std::exp(-tau[c] * (m_new - m_old));
+    why << "w_sun " << Vec3(w.sun) << ": transmittance ratio, air mass " << m_old << " -> " << m_new << "; ";
   } else {
     why << "w_sun 1: fixed sun radiance; ";
   }
-  if (model.sky_fitted) {
-    const Eigen::Vector3d e_old = HorizontalSkyIrradiance(model, omega_old);
-    const Eigen::Vector3d e_new = HorizontalSkyIrradiance(model, omega_new);
-    const Eigen::Vector3d up = model.up.normalized();
+  if (model_.sky_fitted) {
+    const Eigen::Vector3d& e_old = sky_irradiance_;
+    const Eigen::Vector3d e_new = HorizontalSkyIrradiance(model_, omega_new);
+    const Eigen::Vector3d& up = model_.up;
     for (int c = 0; c < 3; ++c) {
       w.sky[c] = Ratio(e_new[c], e_old[c]);
-      const double g_old = model.sun_color[c] * std::max(0.0, up.dot(omega_old)) + model.sky_scale[c] * e_old[c] / kPi;
+      const double g_old = model_.sun_color[c] * std::max(0.0, up.dot(omega_old)) + model_.sky_scale[c] * e_old[c] / kPi;
       const double g_new =
-          w.sun[c] * model.sun_color[c] * std::max(0.0, up.dot(omega_new)) + model.sky_scale[c] * e_new[c] / kPi;
+          w.sun[c] * model_.sun_color[c] * std::max(0.0, up.dot(omega_new)) + model_.sky_scale[c] * e_new[c] / kPi;
       w.indirect[c] = Ratio(g_new, g_old);
     }
-    why << "w_sky " << Vec3(w.sky) << ": Preetham sky (T " << model.turbidity
+    why << "w_sky " << Vec3(w.sky) << ": Preetham sky (T " << model_.turbidity
         << ") horizontal irradiance ratio; w_ind " << Vec3(w.indirect) << ": horizontal global irradiance ratio";
   } else {
     why << "w_sky 1, w_ind 1: no sky model was fitted (constant-sky fallback in stage 2)";
   }
   if (description) *description = why.str();
   return w;
+}
+
+RelightWeights DeriveRelightWeights(const LightingModel& model, const Eigen::Vector3d& new_sun, SunRadiance sun_radiance,
+                                    std::string* description) {
+  return RelightWeightModel(model).Derive(new_sun, sun_radiance, description);
 }
 
 Image Recombine(const Image& input, const Mask& covered, const IntrinsicLayers& layers, const Image& new_visibility,

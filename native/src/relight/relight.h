@@ -62,8 +62,23 @@ double RelativeAirMass(double elevation_rad);
 // τ_c for turbidity T (clamped to Preetham's [1.7, 10]).
 Eigen::Vector3d AtmosphericOpticalDepth(double turbidity);
 
-// Weights for a new sun; throws Error (naming the elevation) if `new_sun` is at or below the
-// horizon. `description`, if given, receives how each weight was derived.
+// Weights for new suns, with what depends only on the photographed sun (its sky irradiance)
+// computed once: an interactive relight derives weights on every turn of the lamp.
+class RelightWeightModel {
+ public:
+  // Throws Error if the photographed sun is at or below the horizon.
+  explicit RelightWeightModel(const LightingModel& model);
+  // Throws Error (naming the elevation) if `new_sun` is at or below the horizon. `description`, if
+  // given, receives how each weight was derived.
+  RelightWeights Derive(const Eigen::Vector3d& new_sun, SunRadiance sun_radiance, std::string* description = nullptr) const;
+
+ private:
+  LightingModel model_;
+  double elevation_ = 0;
+  Eigen::Vector3d sky_irradiance_ = Eigen::Vector3d::Zero();  // E_c(ω) of the photographed sun
+};
+
+// RelightWeightModel(model).Derive(new_sun, ...).
 RelightWeights DeriveRelightWeights(const LightingModel& model, const Eigen::Vector3d& new_sun, SunRadiance sun_radiance,
                                     std::string* description = nullptr);
 

@@ -1,6 +1,10 @@
 #include "relight/relighter.h"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 
 #include "core/error.h"
@@ -27,11 +31,15 @@ struct SkyFrame {
   }
 };
 
+Eigen::Vector3d SkyCellDirection(const SkyFrame& frame, int i, int j) {
+  return frame.Direction((i + 0.5) / kSkyTheta * 0.5 * kPi, (j + 0.5) / kSkyPhi * 2.0 * kPi);
+}
+
 }  // namespace
 
 ViewRelighter::ViewRelighter(RelightViewInputs inputs, LightingModel model, VisibilityFunction visibility,
                              double sky_min_blue_fraction)
-    : inputs_(std::move(inputs)), model_(std::move(model)), visibility_(std::move(visibility)) {
+    : inputs_(std::move(inputs)), model_(std::move(model)), weight_model_(model_), visibility_(std::move(visibility)) {
   const Image& photo = inputs_.photo;
   const int w = photo.width(), h = photo.height();
   if (w != inputs_.camera.width() || h != inputs_.camera.height() || !photo.SameSize(inputs_.layers.reflectance) ||
@@ -59,6 +67,14 @@ ViewRelighter::ViewRelighter(RelightViewInputs inputs, LightingModel model, Visi
       sky_coordinates_.emplace_back(static_cast<float>(theta / (0.5 * kPi) * kSkyTheta - 0.5),
                                     static_cast<float>(phi / (2.0 * kPi) * kSkyPhi - 0.5));
     }
+  if (model_.sky_fitted && !sky_pixels_.empty()) {
+    sky_before_.resize(static_cast<size_t>(kSkyTheta) * kSkyPhi);
+    const Eigen::Vector3d old_sun = model_.sun_direction.normalized();
+    for (int i = 0; i < kSkyTheta; ++i)
+      for (int j = 0; j < kSkyPhi; ++j)
+        sky_before_[static_cast<size_t>(i) * kSkyPhi + j] =
+            PreethamSkyRgb(SkyCellDirection(frame, i, j), old_sun, frame.up, model_.turbidity).cast<float>();
+  }
 }
 
 Eigen::Vector3d ViewRelighter::CheckedSun(const Eigen::Vector3d& sun_direction) const {
@@ -74,7 +90,7 @@ Eigen::Vector3d ViewRelighter::CheckedSun(const Eigen::Vector3d& sun_direction) 
 
 RelightWeights ViewRelighter::Weights(const Eigen::Vector3d& sun_direction, SunRadiance sun_radiance,
                                       std::string* why) const {
-  return DeriveRelightWeights(model_, CheckedSun(sun_direction), sun_radiance, why);
+  return weight_model_.Derive(CheckedSun(sun_direction), sun_radiance, why);
 }
 
 Image ViewRelighter::Visibility(const Eigen::Vector3d& sun_direction) const {
@@ -84,19 +100,19 @@ Image ViewRelighter::Visibility(const Eigen::Vector3d& sun_direction) const {
 }
 
 void ViewRelighter::RecolourSky(const Eigen::Vector3d& sun, Image* radiance) const {
-  if (!model_.sky_fitted || sky_pixels_.empty()) return;
+  if (sky_before_.empty()) return;
   const SkyFrame frame(model_.up);
-  const Eigen::Vector3d old_sun = model_.sun_direction.normalized();
   std::vector<Eigen::Vector3f> table(static_cast<size_t>(kSkyTheta) * kSkyPhi);
   for (int i = 0; i < kSkyTheta; ++i)
     for (int j = 0; j < kSkyPhi; ++j) {
-      const Eigen::Vector3d d = frame.Direction((i + 0.5) / kSkyTheta * 0.5 * kPi, (j + 0.5) / kSkyPhi * 2.0 * kPi);
-      const Eigen::Vector3d before = PreethamSkyRgb(d, old_sun, frame.up, model_.turbidity);
-      const Eigen::Vector3d after = PreethamSkyRgb(d, sun, frame.up, model_.turbidity);
+      const size_t cell = static_cast<size_t>(i) * kSkyPhi + j;
+      const Eigen::Vector3d after = PreethamSkyRgb(SkyCellDirection(frame, i, j), sun, frame.up, model_.turbidity);
       Eigen::Vector3f ratio;
-      for (int c = 0; c < 3; ++c)
-        ratio[c] = before[c] > 1e-9 ? std::min(kMaxSkyRatio, static_cast<float>(after[c] / before[c])) : 1.0f;
-      table[static_cast<size_t>(i) * kSkyPhi + j] = ratio;
+      for (int c = 0; c < 3; ++c) {
+        const float before = sky_before_[cell][c];
+        ratio[c] = before > 1e-9f ? std::min(kMaxSkyRatio, static_cast<float>(after[c] / before)) : 1.0f;
+      }
+      table[cell] = ratio;
     }
   for (size_t k = 0; k < sky_pixels_.size(); ++k) {
     // Bilinear: θ clamps at the zenith and the horizon rows, φ wraps around.
@@ -118,27 +134,43 @@ void ViewRelighter::RecolourSky(const Eigen::Vector3d& sun, Image* radiance) con
 RelightResult ViewRelighter::Relight(const Eigen::Vector3d& sun_direction, SunRadiance sun_radiance) const {
   const Eigen::Vector3d sun = CheckedSun(sun_direction);
   RelightResult result;
-  result.weights = DeriveRelightWeights(model_, sun, sun_radiance, &result.weights_why);
+  result.weights = weight_model_.Derive(sun, sun_radiance, &result.weights_why);
   result.visibility = Visibility(sun);
+  // One pass over the pixels, in parallel rows: out = R ⊙ (w_ind S_ind + w_sky S_sky + w_sun v' L_sun
+  // max(0, n·ω')) on covered pixels (Recombine's formula), the photo elsewhere.
   const int w = width(), h = height();
-  Image cosine(w, h, 1, 0.0f);
+  result.radiance = inputs_.photo;
   const Eigen::Vector3f omega = sun.cast<float>();
-  size_t covered = 0, shadow = 0;
-  for (size_t p = 0; p < cosine.pixel_count(); ++p) {
-    if (!inputs_.covered.values()[p]) continue;
-    const float c = Eigen::Map<const Eigen::Vector3f>(inputs_.normal_world.values().data() + 3 * p).dot(omega);
-    cosine.values()[p] = std::max(0.0f, c);
-    ++covered;
-    shadow += result.visibility.values()[p] < 0.5f;
-  }
-  result.shadow_fraction = covered ? static_cast<double>(shadow) / covered : 0.0;
-  result.radiance = Recombine(inputs_.photo, inputs_.covered, inputs_.layers, result.visibility, cosine,
-                              model_.sun_color, result.weights);
+  const Eigen::Vector3f sun_rgb = result.weights.sun.cwiseProduct(model_.sun_color).cast<float>();
+  const Eigen::Vector3f w_sky = result.weights.sky.cast<float>(), w_ind = result.weights.indirect.cast<float>();
+  const uint8_t* covered = inputs_.covered.values().data();
+  const float* normal = inputs_.normal_world.values().data();
+  const float* v = result.visibility.values().data();
+  const float* r = inputs_.layers.reflectance.values().data();
+  const float* s_sky = inputs_.layers.sky_shading.values().data();
+  const float* s_ind = inputs_.layers.indirect_shading.values().data();
+  float* out = result.radiance.values().data();
+  const size_t covered_count = static_cast<size_t>(std::count(inputs_.covered.values().begin(), inputs_.covered.values().end(), 1));
+  std::atomic<size_t> shadow{0};
+  tbb::parallel_for(tbb::blocked_range<int>(0, h), [&](const tbb::blocked_range<int>& rows) {
+    size_t local_shadow = 0;
+    for (int y = rows.begin(); y < rows.end(); ++y)
+      for (size_t p = static_cast<size_t>(y) * w, end = p + w; p < end; ++p) {
+        if (!covered[p]) continue;
+        const float cosine = std::max(0.0f, Eigen::Map<const Eigen::Vector3f>(normal + 3 * p).dot(omega));
+        const float direct = v[p] * cosine;
+        local_shadow += v[p] < 0.5f;
+        for (int c = 0; c < 3; ++c) {
+          const size_t i = p * 3 + c;
+          const float value = r[i] * (w_ind[c] * s_ind[i] + w_sky[c] * s_sky[i] + direct * sun_rgb[c]);
+          out[i] = std::isfinite(value) ? value : 0.0f;  // a corrupt layer value never becomes a NaN pixel
+        }
+      }
+    shadow += local_shadow;
+  });
+  result.shadow_fraction = covered_count ? static_cast<double>(shadow.load()) / covered_count : 0.0;
   RecolourSky(sun, &result.radiance);
-  result.sky_pixels = model_.sky_fitted ? sky_pixels_.size() : 0;
-  // No NaN ever leaves: a non-finite layer value (a corrupt layers file) becomes 0.
-  for (size_t i = 0; i < result.radiance.values().size(); ++i)
-    if (!std::isfinite(result.radiance.values()[i])) result.radiance.values()[i] = 0.0f;
+  result.sky_pixels = sky_before_.empty() ? 0 : sky_pixels_.size();
   return result;
 }
 

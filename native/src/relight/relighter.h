@@ -7,6 +7,7 @@
 #include <Eigen/Core>
 #include <functional>
 #include <string>
+#include <vector>
 
 #include "core/image.h"
 #include "geometry/camera.h"
@@ -60,6 +61,8 @@ class ViewRelighter {
 
   RelightViewInputs inputs_;
   LightingModel model_;
+  RelightWeightModel weight_model_;
+  std::vector<Eigen::Vector3f> sky_before_;      // the sky table's model radiance for the photographed sun
   VisibilityFunction visibility_;
   std::vector<int> sky_pixels_;                  // pixel indices of the photo's sky
   std::vector<Eigen::Vector2f> sky_coordinates_;  // their view directions in the sky table's (θ, φ) cells

@@ -22,23 +22,44 @@ COS_MIN = 1e-3  # below this the sun grazes the surface: v is undefined, DESIGN 
 def layers_from_passes(a, b, sun_dir, sun_color):
     """The GT layers of one view from render A (full) and B (sun only); see module doc."""
     sky = a["Depth"] >= SKY_DEPTH_M
-    n = a["Normal"]
+    sun_shading, visibility = _sun_layers(a["Normal"], b["DiffDir"], sky, sun_dir, sun_color)
+    layers = {
+        "reflectance": a["DiffCol"],
+        "sun_shading": sun_shading,
+        "sky_shading": a["DiffDir"] - b["DiffDir"],
+        "indirect_shading": a["DiffInd"],
+        "visibility": visibility,
+    }
+    return _fill_sky(layers, sky)
+
+
+def sun_layers_from_sun_render(b, sun_dir, sun_color):
+    """{"sun_shading", "visibility"} of one view for another sun, from its sun-only render B' alone.
+
+    Same formulas and sky convention as layers_from_passes, with n = Normal(B') and sky = Depth(B'):
+    the Normal and Depth passes come from the camera rays, which do not depend on the lighting.
+    Used for gt/relit/<tag>/<name>/ (make_scene.render_relit_gt_layers).
+    """
+    sky = b["Depth"] >= SKY_DEPTH_M
+    sun_shading, visibility = _sun_layers(b["Normal"], b["DiffDir"], sky, sun_dir, sun_color)
+    return _fill_sky({"sun_shading": sun_shading, "visibility": visibility}, sky)
+
+
+def _sun_layers(n, direct_sun, sky, sun_dir, sun_color):
+    """(S_sun unshadowed, v_sun) from a Normal pass and the sun-only DiffDir; sky not yet filled."""
     cos = n @ np.asarray(sun_dir, np.float32)
     # The Normal pass is pixel-filtered: renormalise so the cosine is that of a unit normal.
     cos = cos / np.maximum(np.linalg.norm(n, axis=-1), 1e-6)
     cos = np.where(sky, 0.0, np.maximum(cos, 0.0))
     sun_shading = cos[..., None] * np.asarray(sun_color, np.float32)
-    direct_sun = b["DiffDir"]
     lum = sun_shading.sum(-1)
     ratio = direct_sun.sum(-1) / np.maximum(lum, 1e-12)
     visibility = np.where(cos > COS_MIN, np.clip(ratio, 0.0, 1.0), 0.0)
-    layers = {
-        "reflectance": a["DiffCol"],
-        "sun_shading": sun_shading,
-        "sky_shading": a["DiffDir"] - direct_sun,
-        "indirect_shading": a["DiffInd"],
-        "visibility": visibility,
-    }
+    return sun_shading, visibility
+
+
+def _fill_sky(layers, sky):
+    """Sky pixels: every shading and reflectance 0, visibility 1; adds sky_mask; float32."""
     for k in layers:
         fill = 1.0 if k == "visibility" else 0.0
         mask = sky if layers[k].ndim == 2 else sky[..., None]

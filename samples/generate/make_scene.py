@@ -36,6 +36,9 @@ SCENE_FORMAT = "sunshift-scene/1"
 SUN_COLOR = (1.0, 0.95, 0.88)
 SUN_STRENGTH = 4.5  # W/m²; lit paving ~0.5, sunlit walls up to ~1
 SKY_STRENGTH = {"nishita": 0.1, "hosek": 2.0}
+# Sun-only renders B' of the relit GT layers. Measured (README "Relit ground truth"): v' noise
+# RMS 0.013 at 64 spp (0.026 at 16), below that of the 128-spp relit renders it explains.
+RELIT_GT_SAMPLES = 64
 RELIT = {"az+10": (0.0, 10.0), "az+40": (0.0, 40.0), "el-15": (-15.0, 0.0), "el+15": (15.0, 0.0)}
 
 
@@ -55,7 +58,61 @@ def parse_args(argv):
     p.add_argument("--sky", choices=("nishita", "hosek"), default="nishita")
     p.add_argument("--turbidity", type=float, default=3.0, help="Hosek-Wilkie turbidity (--sky hosek)")
     p.add_argument("--threads", type=int, default=2)
-    return p.parse_args(argv)
+    p.add_argument("--relit-gt-samples", type=int, default=RELIT_GT_SAMPLES,
+                   help="spp of the sun-only renders B' behind gt/relit/<tag>/<name>/ (README: measured noise)")
+    p.add_argument("--only-relit-gt-layers", action="store_true",
+                   help="add gt/relit/<tag>/<name>/ to the existing scene --out, rebuilt from the settings it "
+                        "records; writes nothing else")
+    args = p.parse_args(argv)
+    if args.only_relit_gt_layers:
+        given = sorted({a.split("=")[0] for a in argv if a.split("=")[0] in SCENE_DEFINING})
+        if given:
+            p.error(f"--only-relit-gt-layers reads {', '.join(given)} from the scene in --out; do not pass them")
+    return args
+
+
+# The options a scene records (gt/validation.json, gt/lighting.json): --only-relit-gt-layers reads them.
+SCENE_DEFINING = ("--seed", "--views", "--width", "--height", "--degradation", "--samples", "--relit-samples",
+                  "--no-relit", "--sun-elevation", "--sun-azimuth", "--sky", "--turbidity")
+
+
+def settings_from_scene(args):
+    """Fill `args` with the settings the existing scene in args.out was generated with.
+
+    seed, size and spp from gt/validation.json `settings`, views from `views`, the level from `proxy`,
+    the sky from gt/lighting.json, the capture sun from its direction (rounded to 1e-9 degree, which
+    gives back the decimal typed on the command line). Checked against every gt/relit/<tag>/sun.json:
+    the relit suns recomputed from these settings must equal the recorded ones exactly.
+    """
+    gt = os.path.join(args.out, "gt")
+    try:
+        with open(os.path.join(gt, "validation.json")) as f:
+            val = json.load(f)
+        with open(os.path.join(gt, "lighting.json")) as f:
+            light = json.load(f)
+        st = val["settings"]
+        args.seed, args.width, args.height = int(st["seed"]), int(st["width"]), int(st["height"])
+        args.samples, args.relit_samples = int(st["samples"]), int(st["relit_samples"])
+        args.views, args.degradation = len(val["views"]), int(val["proxy"]["level"])
+        x, y, z = (float(c) for c in light["sun_direction"])
+        args.sky = {"nishita": "nishita", "hosek_wilkie": "hosek"}[light["sky"]["type"]]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise SystemExit(f"make_scene: {args.out} holds no complete generated scene ({type(e).__name__}: {e})")
+    args.turbidity = float(light["turbidity"]) if light["turbidity"] is not None else 3.0
+    args.sun_elevation = round(math.degrees(math.asin(max(-1.0, min(1.0, z)))), 9)
+    args.sun_azimuth = round(math.degrees(math.atan2(x, y)) % 360.0, 9)
+    args.no_relit = False
+    for tag, el, az in relit_suns(args):
+        path = os.path.join(gt, "relit", tag, "sun.json")
+        try:
+            with open(path) as f:
+                sun = json.load(f)
+        except (OSError, ValueError) as e:
+            raise SystemExit(f"make_scene: {path}: {e}")
+        if (sun.get("elevation_deg"), sun.get("azimuth_deg"), sun.get("tag")) != (el, az, tag):
+            raise SystemExit(f"make_scene: {path} records elevation {sun.get('elevation_deg')}, azimuth "
+                             f"{sun.get('azimuth_deg')}; the settings read from {gt} give {el}, {az}")
+    return args
 
 
 def prepare_out(out):
@@ -98,8 +155,9 @@ def build(args):
     return scene, objects, lamp, world, sun_dir, views
 
 
-def write_cameras(scene, args, views):
-    """sparse/ COLMAP model; returns the worst COLMAP-vs-Blender projection difference (px)."""
+def write_cameras(scene, args, views, sparse_dir=None):
+    """sparse/ COLMAP model (or into `sparse_dir`); returns the worst COLMAP-vs-Blender projection
+    difference (px)."""
     poses = []
     for name, cam, _ in views:
         r, t = cameras.colmap_pose(cam)
@@ -107,7 +165,7 @@ def write_cameras(scene, args, views):
         q = q if q.w >= 0 else -q
         poses.append((name + ".exr", (q.w, q.x, q.y, q.z), tuple(t)))
     intr = cameras.colmap_intrinsics(views[0][1], args.width, args.height)
-    writers.write_colmap(os.path.join(args.out, "sparse"), args.width, args.height, intr, poses)
+    writers.write_colmap(sparse_dir or os.path.join(args.out, "sparse"), args.width, args.height, intr, poses)
     check_rng = random.Random(args.seed + 1000)
     return max(cameras.projection_check(scene, cam, check_rng) for _, cam, _ in views)
 
@@ -127,11 +185,25 @@ def render_capture(scene, args, views, sun_dir, sun_color, tmp):
     return up_masks, scales
 
 
+def relit_suns(args):
+    """(tag, elevation, azimuth) of every relit sun, in degrees."""
+    for tag, (d_el, d_az) in RELIT.items():
+        yield tag, args.sun_elevation + d_el, (args.sun_azimuth + d_az) % 360.0
+
+
+def render_relit_gt_layers(scene, args, name, cam, tmp, sun_dir, folder):
+    """gt/relit/<tag>/<name>/{sun_shading,visibility}.exr from a sun-only render B' at --relit-gt-samples.
+
+    The one code path of both a full run and --only-relit-gt-layers: same lamp, seed and spp."""
+    b = render_gt.render_sun_only(scene, cam, os.path.join(tmp, name + "_relit_B.exr"), args.relit_gt_samples)
+    layers = gt_layers.sun_layers_from_sun_render(b, sun_dir, lighting.sun_color_shading(SUN_COLOR, SUN_STRENGTH))
+    render_gt.write_relit_gt_layers(os.path.join(folder, name), layers)
+
+
 def render_relit(scene, args, views, lamp, world, tmp):
     """gt/relit/<tag>/: the same cameras under other suns (sky follows); restores the capture sun."""
     scene.cycles.samples = args.relit_samples
-    for tag, (d_el, d_az) in RELIT.items():
-        el, az = args.sun_elevation + d_el, (args.sun_azimuth + d_az) % 360.0
+    for tag, el, az in relit_suns(args):
         d = lighting.aim(lamp, world, el, az)
         folder = os.path.join(args.out, "gt", "relit", tag)
         os.makedirs(folder, exist_ok=True)
@@ -141,13 +213,65 @@ def render_relit(scene, args, views, lamp, world, tmp):
         for name, cam, _ in views:
             passes = render_gt.render_passes(scene, cam, os.path.join(tmp, name + "_relit.exr"))
             render_gt.write_rgb(os.path.join(folder, name + ".exr"), passes["Combined"][..., :3], render_gt.RELIT_BITS)
+            render_relit_gt_layers(scene, args, name, cam, tmp, d, folder)
         log(f"relit {tag}")
     lighting.aim(lamp, world, args.sun_elevation, args.sun_azimuth)
     scene.cycles.samples = args.samples
 
 
+def same_bytes(a, b):
+    with open(a, "rb") as fa, open(b, "rb") as fb:
+        return fa.read() == fb.read()
+
+
+def add_relit_gt_layers(args):
+    """--only-relit-gt-layers: rebuild the scene in args.out from its recorded settings, check that
+    it is the same scene (COLMAP files byte-identical, one relit render byte-identical), then render
+    only the sun-only B' of every relit sun and view through render_relit_gt_layers, the function a
+    full run uses. Writes gt/relit/<tag>/<name>/ and gt/relit/validation.json, nothing else."""
+    t_start = time.time()
+    settings_from_scene(args)
+    scene, _, lamp, world, _, views = build(args)
+    log(f"scene rebuilt from {args.out}: seed {args.seed}, {len(views)} views, {args.width}x{args.height}")
+    tmp = tempfile.mkdtemp(prefix=".render_tmp_", dir=args.out)
+    try:
+        write_cameras(scene, args, views, os.path.join(tmp, "sparse"))
+        for f in ("cameras.txt", "images.txt", "points3D.txt"):
+            if not same_bytes(os.path.join(tmp, "sparse", f), os.path.join(args.out, "sparse", f)):
+                raise SystemExit(f"make_scene: rebuilt cameras differ from {args.out}/sparse/{f}: not the same scene")
+        tags = [tag for tag, _, _ in relit_suns(args)]
+        # One relit Combined render, compared byte for byte: same geometry, materials, sky and sampling.
+        tag, el, az = next(relit_suns(args))
+        lighting.aim(lamp, world, el, az)
+        name, cam, _ = views[0]
+        scene.cycles.samples = args.relit_samples
+        passes = render_gt.render_passes(scene, cam, os.path.join(tmp, name + "_relit.exr"))
+        render_gt.write_rgb(os.path.join(tmp, "check.exr"), passes["Combined"][..., :3], render_gt.RELIT_BITS)
+        if not same_bytes(os.path.join(tmp, "check.exr"), os.path.join(args.out, "gt", "relit", tag, name + ".exr")):
+            raise SystemExit(f"make_scene: re-rendered gt/relit/{tag}/{name}.exr differs from the file: not the same scene")
+        log(f"same scene: sparse/ and gt/relit/{tag}/{name}.exr reproduced byte for byte")
+        for tag, el, az in relit_suns(args):
+            d = lighting.aim(lamp, world, el, az)
+            folder = os.path.join(args.out, "gt", "relit", tag)
+            for name, cam, _ in views:
+                render_relit_gt_layers(scene, args, name, cam, tmp, d, folder)
+            log(f"relit GT layers {tag}")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    write_relit_validation(args, [name for name, _, _ in views], tags)
+    log(f"done in {time.time() - t_start:.0f}s")
+
+
+def write_relit_validation(args, names, tags):
+    report = validation.validate_relit(args.out, names, tags)
+    report["settings"] = {"relit_gt_samples": args.relit_gt_samples, "seed": args.seed}
+    writers.write_json(os.path.join(args.out, "gt", "relit", "validation.json"), report)
+
+
 def main(argv):
     args = parse_args(argv)
+    if args.only_relit_gt_layers:
+        return add_relit_gt_layers(args)
     t_start = time.time()
     prepare_out(args.out)
     scene, objects, lamp, world, sun_dir, views = build(args)
@@ -192,6 +316,8 @@ def main(argv):
                      "relit_samples": args.relit_samples, "seed": args.seed, "threads": args.threads},
     })
     writers.write_json(os.path.join(args.out, "gt", "validation.json"), report)
+    if not args.no_relit:
+        write_relit_validation(args, names, [tag for tag, _, _ in relit_suns(args)])
     writers.write_json(os.path.join(args.out, "scene.json"), {
         "format": SCENE_FORMAT, "images": "images", "colmap": "sparse", "proxy": "proxy.ply",
         "up": [0, 0, 1], "color_space": "linear", "sun": {"direction": list(sun_dir)}, "gt": "gt"})

@@ -109,6 +109,25 @@ def write_layers(view_dir, layers):
         exr_io.write_exr(os.path.join(view_dir, k + ".exr"), {"V": layers[k]})
 
 
+def write_relit_gt_layers(view_dir, layers):
+    """gt/relit/<tag>/<name>/: sun_shading (R, G, B) and visibility (V), full half precision like
+    their capture counterparts (no sky or indirect light in them: see README "Relit ground truth")."""
+    os.makedirs(view_dir, exist_ok=True)
+    write_rgb(os.path.join(view_dir, "sun_shading.exr"), layers["sun_shading"])
+    exr_io.write_exr(os.path.join(view_dir, "visibility.exr"), {"V": layers["visibility"]})
+
+
+def render_sun_only(scene, camera, path, samples):
+    """Render B for the lamp's current direction at `samples` spp (restored after); returns its passes."""
+    saved = scene.cycles.samples
+    scene.cycles.samples = samples
+    try:
+        with SunOnly(scene):
+            return render_passes(scene, camera, path)
+    finally:
+        scene.cycles.samples = saved
+
+
 def render_view_gt(scene, camera, tmp_dir, sun_dir, sun_color):
     """Renders A and B for one view; returns (Combined RGB, layers, up-facing mask, sun scale)."""
     a = render_passes(scene, camera, os.path.join(tmp_dir, camera.name + "_A.exr"))

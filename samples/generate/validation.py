@@ -94,3 +94,55 @@ def validate(scene_dir, names, up_facing_masks):
         "shadow_ratio_ground_luminance_mean": float(np.mean(ratios)) if ratios else None,
         "views": per_view,
     }
+
+
+def read_relit_gt_view(scene_dir, tag, name):
+    """The relit GT of one view for sun `tag`: image (relit Combined), sun_shading, visibility."""
+    folder = os.path.join(scene_dir, "gt", "relit", tag)
+    return {"image": read_rgb(os.path.join(folder, name + ".exr")),
+            "sun_shading": read_rgb(os.path.join(folder, name, "sun_shading.exr")),
+            "visibility": exr_io.read_exr(os.path.join(folder, name, "visibility.exr"))["V"]}
+
+
+def relit_consistency(capture, relit, min_reflectance=0.05):
+    """How well v' and S_sun' explain the relit render, on interior non-sky pixels with R >= 0.05.
+
+    The relit image is I' = R·(v'·S_sun' + S_sky' + S_ind'); the sky and indirect light of the new sun
+    are not rendered, so the check is on what v' leaves for them: rest' = I'/R - v'·S_sun' (mean of
+    R, G, B). It must be >= 0 (light cannot be negative: v' too high would make it negative) and,
+    where the pixel is in the new shadow, much smaller than where it is lit (v' too low leaves the
+    sun in rest'). Returns the arrays used (for the tests) and the summary numbers."""
+    sky = capture["sky_mask"] > 0.5
+    ok = ~_dilate(sky) & (capture["reflectance"].min(-1) >= min_reflectance)
+    r = capture["reflectance"][ok]
+    v, s_sun = relit["visibility"][ok], relit["sun_shading"][ok].mean(-1)
+    shading = (relit["image"][ok] / r).mean(-1)  # R >= 0.05: the division is guarded by the mask
+    rest = shading - v * s_sun
+    rest_capture = (capture["sky_shading"] + capture["indirect_shading"])[ok].mean(-1)
+    lit_sun = s_sun > 0.2  # the sun term is large enough to be told apart from sky + indirect
+    shadow, lit = lit_sun & (v < 0.02), lit_sun & (v > 0.98)
+    summary = {
+        "pixels": int(ok.sum()),
+        "shadow_fraction": float((relit["visibility"][~sky] < 0.5).mean()) if (~sky).any() else 0.0,
+        "rest_negative_fraction": float((rest < -0.02).mean()) if rest.size else 0.0,
+        "rest_over_capture_median": float(np.median(rest / np.maximum(rest_capture, 1e-3))) if rest.size else None,
+        "shadow_lit_shading_ratio": float(shading[shadow].mean() / shading[lit].mean())
+        if shadow.sum() >= 20 and lit.sum() >= 20 else None,
+    }
+    return summary
+
+
+def validate_relit(scene_dir, names, tags):
+    """gt/relit/validation.json: relit_consistency per relit sun and view, and the worst of each."""
+    gt = os.path.join(scene_dir, "gt")
+    captures = {name: read_gt_view(gt, name) for name in names}
+    out = {}
+    for tag in tags:
+        views = {name: relit_consistency(captures[name], read_relit_gt_view(scene_dir, tag, name)) for name in names}
+        ratios = [v["shadow_lit_shading_ratio"] for v in views.values() if v["shadow_lit_shading_ratio"] is not None]
+        out[tag] = {
+            "rest_negative_fraction_max": max(v["rest_negative_fraction"] for v in views.values()),
+            "shadow_lit_shading_ratio_max": max(ratios) if ratios else None,
+            "views": views,
+        }
+    return {"relit": out}

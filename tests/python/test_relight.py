@@ -156,3 +156,22 @@ def test_missing_or_broken_out_folder(cli, tmp_path, decomposed):
     assert r.returncode == 1 and "lighting.json" in r.stderr and "invalid JSON" in r.stderr
     r = cli("-q", "relight", decomposed)
     assert r.returncode == 1 and "--sun-dir" in r.stderr
+
+
+def test_eval_on_the_sample_reports_the_gt_layer_bound(cli, tmp_path):
+    """The bundled sample has GT layers for its relit suns: eval scores the GT-layer upper bound
+    and the moved shadows; the bound is above the proxy-only relight for every sun."""
+    sample = os.path.join(SOURCE_DIR, "samples", "courtyard")
+    out = tmp_path / "out"
+    r = cli("-q", "decompose", sample, "-o", out)
+    assert r.returncode == 0, r.stderr
+    r = cli("-q", "eval", sample, out, "--json", tmp_path / "report.json")
+    assert r.returncode == 0, r.stderr
+    report = json.loads((tmp_path / "report.json").read_text())
+    relit = report["summary"]["relit"]
+    assert sorted(relit) == ["az+10", "az+40", "el+15", "el-15"]
+    for tag, figures in relit.items():
+        psnr = figures["psnr_linear"]
+        assert isinstance(psnr["gt_layers"], float) and psnr["gt_layers"] > psnr["proxy_only"] + 3, (tag, psnr)
+        assert 0 < figures["shadow_f1"]["sunshift"] <= 1 and 0 < figures["shadow_f1"]["identity"] <= 1
+    assert all(v == "fixed (the GT lamp keeps its colour)" for v in report["relit_sun_radiance"].values())

@@ -23,7 +23,7 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 constexpr const char* kPendingProxyOnly = "pending (lighting stage, issue 4)";
-constexpr const char* kPendingGtLayers = "pending (relighting stage, issue 6)";
+constexpr const char* kPendingGtLayers = "pending (no gt/relit/<tag>/<view>/ layers in this scene)";
 constexpr const char* kMissing = "missing";
 
 struct GtLayers {
@@ -87,9 +87,10 @@ Image LayersShading(const IntrinsicLayers& l) {
   return TotalShading(l.visibility, l.sun_shading, l.sky_shading, l.indirect_shading);
 }
 
-json Figure(const json& sunshift_value, double identity, const json& proxy_only, bool has_gt_layers_bound = false) {
+// `gt_layers`: the GT-layer upper bound where the figure has one (relit views), else null.
+json Figure(const json& sunshift_value, double identity, const json& proxy_only, const json& gt_layers = nullptr) {
   json f = {{"sunshift", sunshift_value}, {"identity", identity}, {"proxy_only", proxy_only}};
-  if (has_gt_layers_bound) f["gt_layers"] = kPendingGtLayers;
+  if (!gt_layers.is_null()) f["gt_layers"] = gt_layers;
   return f;
 }
 
@@ -249,13 +250,50 @@ json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress
                                           (out_dir / "baselines" / "proxy_only" / (view.name + ".exr")).string());
     for (const auto& [tag, dir] : tags) {
       const Image truth = ReadRgb((dir / (view.name + ".exr")).string(), w, h);
-      std::optional<Image> relit, proxy_relit;
-      if (method_relighter) relit = method_relighter->Relight(tag_sun[tag], tag_radiance[tag]).radiance;
-      if (proxy_relighter) proxy_relit = proxy_relighter->Relight(tag_sun[tag], tag_radiance[tag]).radiance;
+      std::optional<RelightResult> relit, proxy_relit;
+      if (method_relighter) relit = method_relighter->Relight(tag_sun[tag], tag_radiance[tag]);
+      if (proxy_relighter) proxy_relit = proxy_relighter->Relight(tag_sun[tag], tag_radiance[tag]);
+      // The GT-layer upper bound (DESIGN.md): GT reflectance and shadings of the capture with the GT
+      // new visibility and sun shading (gt/relit/<tag>/<view>/), through the same weights. What it
+      // misses is the relight model's own error (the weights' sky and indirect approximations).
+      const fs::path gt_new = dir / view.name;
+      std::optional<Image> bound;
+      std::optional<Mask> gt_new_shadow;
+      if (fs::exists(gt_new / "visibility.exr") && fs::exists(gt_new / "sun_shading.exr")) {
+        const Image v_new = ReadFirstChannel((gt_new / "visibility.exr").string(), w, h);
+        const Image s_new = ReadRgb((gt_new / "sun_shading.exr").string(), w, h);
+        const RelightWeights weights =
+            model ? RelightWeightModel(*model).Derive(tag_sun[tag], tag_radiance[tag]) : RelightWeights();
+        Image out = view.image.rgb;
+        for (size_t p = 0; p < out.pixel_count(); ++p) {
+          if (!valid.values()[p]) continue;
+          for (int c = 0; c < 3; ++c) {
+            const size_t k = p * 3 + c;
+            out.values()[k] = static_cast<float>(
+                gt.reflectance.values()[k] * (weights.indirect[c] * gt.indirect_shading.values()[k] +
+                                              weights.sky[c] * gt.sky_shading.values()[k] +
+                                              weights.sun[c] * v_new.values()[p] * s_new.values()[k]));
+          }
+        }
+        bound = std::move(out);
+        gt_new_shadow = ShadowMask(v_new);
+      }
       for (const bool srgb : {false, true})
         v["relit"][tag][srgb ? "psnr_srgb" : "psnr_linear"] =
-            Figure(relit ? json(Psnr(*relit, truth, valid, srgb)) : json(kMissing), Psnr(view.image.rgb, truth, valid, srgb),
-                   proxy_relit ? json(Psnr(*proxy_relit, truth, valid, srgb)) : pending_proxy, true);
+            Figure(relit ? json(Psnr(relit->radiance, truth, valid, srgb)) : json(kMissing),
+                   Psnr(view.image.rgb, truth, valid, srgb),
+                   proxy_relit ? json(Psnr(proxy_relit->radiance, truth, valid, srgb)) : pending_proxy,
+                   bound ? json(Psnr(*bound, truth, valid, srgb)) : json(kPendingGtLayers));
+      // The moved shadows themselves, against the GT new visibility: "identity" keeps the photo's
+      // shadows where they were (GT capture visibility).
+      if (gt_new_shadow) {
+        auto f1 = [&](const Image& visibility) { return ScoreMasks(ShadowMask(visibility), *gt_new_shadow, valid); };
+        const MaskScores unmoved = ScoreMasks(gt_shadow, *gt_new_shadow, valid);
+        v["relit"][tag]["shadow_f1"] = Figure(relit ? json(f1(relit->visibility).f1) : json(kMissing), unmoved.f1,
+                                              proxy_relit ? json(f1(proxy_relit->visibility).f1) : pending_proxy);
+        v["relit"][tag]["shadow_iou"] = Figure(relit ? json(f1(relit->visibility).iou) : json(kMissing), unmoved.iou,
+                                               proxy_relit ? json(f1(proxy_relit->visibility).iou) : pending_proxy);
+      }
     }
     views.push_back(std::move(v));
   }

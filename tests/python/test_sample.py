@@ -40,7 +40,8 @@ def test_eval_runs_with_baselines(cli, tmp_path):
     for tag in report["relit_tags"]:
         figure = report["summary"]["relit"][tag]["psnr_linear"]
         assert 10 < figure["identity"] < 60
-        assert figure["gt_layers"].startswith("pending")
+        # No decomposition in out/: the GT-layer bound still exists (weights 1 without lighting.json).
+        assert figure["gt_layers"] > figure["identity"] + 3
 
 
 # Relit ground truth for the new suns (issue 6 item 4, issue 3): gt/relit/<tag>/<name>/sun_shading.exr

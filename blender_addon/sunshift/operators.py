@@ -1,11 +1,12 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Operators. Each one reports errors as an operator ERROR and returns CANCELLED: an artist never
 sees an uncaught exception, and a failed operator leaves the .blend as it was."""
+import os
 import traceback
 
 import bpy
 
-from . import importer, native, sun
+from . import compositor, decompose, importer, native, sun
 
 
 def _report_errors(op, action):
@@ -188,6 +189,165 @@ class SUNSHIFT_OT_sun_from_time(bpy.types.Operator):
         return _report_errors(self, action)
 
 
+# The one decompose running in this Blender session (modal), or None: a second one is refused.
+_running_job = None
+
+
+def _loaded_layers(context, out_dir, views=None):
+    """Loads the layers of out_dir as images and makes them the scene's decomposed views."""
+    images = decompose.load_layers(out_dir, views)
+    settings = context.scene.sunshift
+    settings.decomposed_path = out_dir
+    current = settings.view
+    settings.views.clear()
+    for image in images:
+        settings.views.add().name = image[decompose.PROP_VIEW]
+    names = [image[decompose.PROP_VIEW] for image in images]
+    settings.view = current if current in names else names[0]  # update: shows it
+    return images
+
+
+class SUNSHIFT_OT_decompose(bpy.types.Operator):
+    """Run the Sunshift decomposition on the scene folder into the output folder (a few seconds to
+    minutes; Esc cancels), then load the layers of every view as images"""
+    bl_idname = "sunshift.decompose"
+    bl_label = "Decompose"
+    bl_options = {"REGISTER"}
+
+    @classmethod
+    def poll(cls, context):
+        return _running_job is None
+
+    def _start(self, context):
+        """The started job, or None after reporting why it could not start."""
+        started = []
+
+        def action():
+            settings = context.scene.sunshift
+            scene_dir, out_dir = decompose.resolve_folders(settings)
+            started.append(decompose.DecomposeJob(scene_dir, out_dir, settings.rays_per_vertex).start())
+            return {"FINISHED"}
+        _report_errors(self, action)
+        return started[0] if started else None
+
+    def _finish(self, context, job):
+        """Runs on the UI thread once the job ended: reports, and on success loads the layers."""
+        def action():
+            if job.cancelled:
+                context.scene.sunshift.status = "Decompose cancelled"
+                self.report({"WARNING"}, "Sunshift: decompose cancelled (files it had already "
+                            f"completed stay in {job.out_dir})")
+                return {"CANCELLED"}
+            if job.error is not None:
+                raise job.error
+            images = _loaded_layers(context, job.out_dir)
+            sun_color = job.report["sun"]["color"]
+            status = (f"Decomposed {len(images)} views into {job.out_dir}; sun colour "
+                      "({:.3f}, {:.3f}, {:.3f})".format(*sun_color))
+            context.scene.sunshift.status = status
+            self.report({"INFO"}, f"Sunshift: {status}")
+            return {"FINISHED"}
+        return _report_errors(self, action)
+
+    def execute(self, context):
+        """Blocking: scripts and background mode (which has no timer events for a modal)."""
+        job = self._start(context)
+        if job is None:
+            return {"CANCELLED"}
+        job.wait()
+        return self._finish(context, job)
+
+    def invoke(self, context, event):
+        global _running_job
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        self._job = self._start(context)
+        if self._job is None:
+            return {"CANCELLED"}
+        _running_job = self._job
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(0.2, window=context.window)
+        wm.progress_begin(0, 100)
+        wm.modal_handler_add(self)
+        context.workspace.status_text_set("Sunshift decompose: starting (Esc to cancel)")
+        return {"RUNNING_MODAL"}
+
+    def _stop(self, context):
+        global _running_job
+        _running_job = None
+        wm = context.window_manager
+        wm.event_timer_remove(self._timer)
+        wm.progress_end()
+        context.workspace.status_text_set(None)
+
+    def modal(self, context, event):
+        job = self._job
+        if event.type == "ESC" and event.value == "PRESS" and not job.cancel_requested:
+            job.cancel()  # the native side stops at its next progress report
+            context.workspace.status_text_set("Sunshift decompose: cancelling...")
+            return {"RUNNING_MODAL"}
+        if event.type != "TIMER":
+            return {"PASS_THROUGH"}  # the UI stays usable while it runs
+        if not job.done:
+            stage, fraction = job.progress()
+            context.window_manager.progress_update(int(100 * fraction))
+            if not job.cancel_requested:
+                context.workspace.status_text_set(
+                    f"Sunshift decompose: {stage} {100 * fraction:.0f}% (Esc to cancel)")
+            return {"RUNNING_MODAL"}
+        self._stop(context)
+        return self._finish(context, job)
+
+    def cancel(self, context):
+        """Blender ends the modal (file closed, window gone): stop the native run and wait for it."""
+        self._job.cancel()
+        self._job.wait()
+        self._stop(context)
+
+
+class SUNSHIFT_OT_load_layers(bpy.types.Operator):
+    """Load the layers of an earlier decomposition in the output folder as images"""
+    bl_idname = "sunshift.load_layers"
+    bl_label = "Load Layers"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        def action():
+            settings = context.scene.sunshift
+            if not settings.output_path.strip():
+                raise ValueError("no output folder set: choose one in the Sunshift panel")
+            out_dir = os.path.abspath(bpy.path.abspath(settings.output_path))
+            images = _loaded_layers(context, out_dir)
+            settings.status = f"Loaded the layers of {len(images)} views from {out_dir}"
+            return {"FINISHED"}
+        return _report_errors(self, action)
+
+
+class SUNSHIFT_OT_build_compositor(bpy.types.Operator):
+    """Show the active view's layers through the "Sunshift Relight" node group in the compositor
+    (weights as group inputs: grade live)"""
+    bl_idname = "sunshift.build_compositor"
+    bl_label = "Build Compositor"
+    bl_options = {"REGISTER", "UNDO"}
+
+    view: bpy.props.StringProperty(name="View", description="View to show; empty: the active view")
+
+    def execute(self, context):
+        def action():
+            settings = context.scene.sunshift
+            view = self.view or settings.view
+            image = bpy.data.images.get(decompose.layer_image_name(view)) if view else None
+            if image is None:
+                raise ValueError(f"no layers loaded for view '{view}': run Decompose or Load Layers first"
+                                 if view else "no layers loaded: run Decompose or Load Layers first")
+            compositor.build_tree(context.scene, image)
+            if settings.view != view:
+                settings.view = view
+            settings.status = f"Compositor shows '{view}' through '{compositor.GROUP_NAME}'"
+            return {"FINISHED"}
+        return _report_errors(self, action)
+
+
 classes = (
     SUNSHIFT_OT_check_scene,
     SUNSHIFT_OT_import_scene,
@@ -196,6 +356,9 @@ classes = (
     SUNSHIFT_OT_store_cursor,
     SUNSHIFT_OT_sun_from_points,
     SUNSHIFT_OT_sun_from_time,
+    SUNSHIFT_OT_decompose,
+    SUNSHIFT_OT_load_layers,
+    SUNSHIFT_OT_build_compositor,
 )
 
 

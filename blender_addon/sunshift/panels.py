@@ -43,6 +43,17 @@ class SUNSHIFT_PT_main(bpy.types.Panel):
         col.prop(settings, "time")
         col.operator("sunshift.sun_from_time", icon="TIME")
 
+        box = layout.box()
+        box.label(text="Decompose", icon="NODE_COMPOSITING")
+        box.prop(settings, "output_path", text="")
+        box.prop(settings, "rays_per_vertex")
+        row = box.row(align=True)
+        row.operator("sunshift.decompose", icon="PLAY")
+        row.operator("sunshift.load_layers", icon="FILE_IMAGE")
+        if len(settings.views):
+            box.prop_search(settings, "view", settings, "views", icon="OUTLINER_OB_CAMERA")
+            box.operator("sunshift.build_compositor", icon="NODETREE")
+
         if settings.status:
             layout.label(text=settings.status)
 

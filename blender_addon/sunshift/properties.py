@@ -3,6 +3,16 @@
 import bpy
 
 
+class SunshiftView(bpy.types.PropertyGroup):
+    """One decomposed view (its name is the view name); listed for the view switcher."""
+
+
+def _view_changed(settings, context):
+    # Late import: properties are registered before the modules that use them.
+    from . import compositor
+    compositor.show_view(context.scene, settings.view)
+
+
 class SunshiftSettings(bpy.types.PropertyGroup):
     scene_path: bpy.props.StringProperty(
         name="Scene folder", subtype="DIR_PATH",
@@ -10,6 +20,17 @@ class SunshiftSettings(bpy.types.PropertyGroup):
     output_path: bpy.props.StringProperty(
         name="Output folder", subtype="DIR_PATH", default="//sunshift_out",
         description="Where decompose writes layers, lighting.json, casters and relit plates")
+    rays_per_vertex: bpy.props.IntProperty(
+        name="Rays per vertex", default=256, min=1, max=65536,
+        description="Hemisphere rays per proxy vertex for the sky and indirect shading (stage 3)")
+    views: bpy.props.CollectionProperty(type=SunshiftView, name="Views",
+                                        description="The views decomposed into the output folder")
+    view: bpy.props.StringProperty(
+        name="View", update=_view_changed,
+        description="The view the compositor shows (and the scene camera, if that camera was imported)")
+    decomposed_path: bpy.props.StringProperty(
+        name="Decomposed folder", subtype="DIR_PATH",
+        description="The absolute output folder whose layers are loaded (set by Decompose / Load Layers)")
     status: bpy.props.StringProperty(
         name="Status", description="What the last successful Sunshift operation did")
     scene_up: bpy.props.FloatVectorProperty(
@@ -38,7 +59,7 @@ class SunshiftSettings(bpy.types.PropertyGroup):
         description="Local date and time in ISO-8601 with its UTC offset")
 
 
-classes = (SunshiftSettings,)
+classes = (SunshiftView, SunshiftSettings)
 
 
 def register():

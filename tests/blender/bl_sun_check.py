@@ -186,8 +186,10 @@ operators = [entry[1] for entry in log if entry[0] == "operator"]
 props = [entry[1] for entry in log if entry[0] == "prop"]
 assert operators == ["sunshift.check_scene", "sunshift.import_scene", "sunshift.use_view",
                      "sunshift.set_sun", "sunshift.store_cursor", "sunshift.store_cursor",
-                     "sunshift.sun_from_points", "sunshift.sun_from_time"], operators
-assert props == ["scene_path", "shadow_point", "caster_point", "latitude_deg", "longitude_deg", "time"], props
+                     "sunshift.sun_from_points", "sunshift.sun_from_time",
+                     "sunshift.decompose", "sunshift.load_layers"], operators
+assert props == ["scene_path", "shadow_point", "caster_point", "latitude_deg", "longitude_deg", "time",
+                 "output_path", "rays_per_vertex"], props
 assert ("label", settings.status) in log and settings.status.startswith("Sun from place and time"), settings.status
 
 addon_utils.disable("sunshift", default_set=True)

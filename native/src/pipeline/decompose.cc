@@ -177,7 +177,10 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                                {"observed_texels", env.observed_texels},
                                {"observed_sky_texels", env.observed_sky_texels},
                                {"diffusion_iterations", env.diffusion_iterations},
-                               {"diffusion_residual", Number(env.diffusion_residual)}};
+                               {"diffusion_residual", Number(env.diffusion_residual)},
+                               // Columns tangent, bitangent, up: texel (x, y) looks along frame ·
+                               // (sinθ cosφ, sinθ sinφ, cosθ), φ = 2π(x+½)/W − π, θ = π(y+½)/H, row 0 on top.
+                               {"frame", {Vec(env.frame.col(0)), Vec(env.frame.col(1)), Vec(env.frame.col(2))}}};
   report["gather"] = {{"vertices", scene.proxy.vertex_count()}, {"seen_vertices", gathered.seen_vertices},
                       {"proxy_colored_white", white}};
   report["irradiance"] = {{"rays_per_vertex", options.irradiance.rays_per_vertex},

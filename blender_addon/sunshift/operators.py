@@ -6,7 +6,7 @@ import traceback
 
 import bpy
 
-from . import compositor, decompose, importer, native, sun
+from . import authoring, compositor, decompose, importer, native, sun
 
 
 def _report_errors(op, action):
@@ -348,6 +348,62 @@ class SUNSHIFT_OT_build_compositor(bpy.types.Operator):
         return _report_errors(self, action)
 
 
+def _decomposed_path(context):
+    path = context.scene.sunshift.decomposed_path
+    if not path:
+        raise ValueError("no decomposition loaded: run Decompose or Load Layers first")
+    return path
+
+
+class SUNSHIFT_OT_light_like_plates(bpy.types.Operator):
+    """Set the Sun lamp (direction, colour, strength) and the World (environment map) from the
+    decomposition, so that inserted CG objects are lit like the photos"""
+    bl_idname = "sunshift.light_like_plates"
+    bl_label = "Light Like Plates"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        def action():
+            lamp, _ = authoring.light_like_plates(context, _decomposed_path(context))
+            status = ("Sun {:.3f} W/m2, colour ({:.3f}, {:.3f}, {:.3f}); World from the environment "
+                      "map").format(lamp.data.energy, *lamp.data.color)
+            context.scene.sunshift.status = status
+            self.report({"INFO"}, f"Sunshift: {status}")
+            return {"FINISHED"}
+        return _report_errors(self, action)
+
+
+class SUNSHIFT_OT_project_plate(bpy.types.Operator):
+    """Project the plate of the imported camera nearest to the scene camera (or a named one) onto
+    the proxy with the "Sunshift Projection" material, for previews from new viewpoints"""
+    bl_idname = "sunshift.project_plate"
+    bl_label = "Project Nearest Plate"
+    bl_options = {"REGISTER", "UNDO"}
+
+    camera: bpy.props.StringProperty(
+        name="Camera", description="Imported camera to project from; empty: the one nearest to the "
+                                   "scene camera (the 3D cursor if there is no scene camera)")
+
+    def execute(self, context):
+        def action():
+            scene = context.scene
+            if self.camera:
+                camera = bpy.data.objects.get(self.camera)
+            else:
+                where = scene.camera.matrix_world.translation if scene.camera else scene.cursor.location
+                camera = authoring.nearest_camera(where)
+            proxies = authoring.proxy_objects()
+            if not proxies:
+                raise ValueError("no proxy imported by Sunshift: run Import Scene first")
+            image = authoring.plate_image(context, camera)
+            material = authoring.projection_material(camera, image)
+            for proxy in proxies:
+                authoring.assign_material(proxy, material)
+            scene.sunshift.status = f"Proxy shows '{image.name}' projected from '{camera.name}'"
+            return {"FINISHED"}
+        return _report_errors(self, action)
+
+
 classes = (
     SUNSHIFT_OT_check_scene,
     SUNSHIFT_OT_import_scene,
@@ -359,6 +415,8 @@ classes = (
     SUNSHIFT_OT_decompose,
     SUNSHIFT_OT_load_layers,
     SUNSHIFT_OT_build_compositor,
+    SUNSHIFT_OT_light_like_plates,
+    SUNSHIFT_OT_project_plate,
 )
 
 

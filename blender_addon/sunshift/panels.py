@@ -53,6 +53,9 @@ class SUNSHIFT_PT_main(bpy.types.Panel):
         if len(settings.views):
             box.prop_search(settings, "view", settings, "views", icon="OUTLINER_OB_CAMERA")
             box.operator("sunshift.build_compositor", icon="NODETREE")
+            row = box.row(align=True)
+            row.operator("sunshift.light_like_plates", icon="WORLD")
+            row.operator("sunshift.project_plate", icon="MOD_UVPROJECT")
 
         if settings.status:
             layout.label(text=settings.status)

@@ -26,14 +26,16 @@ except ImportError:
 
 
 def register():
-    from . import operators, panels, properties
+    from . import operators, panels, properties, relight
     properties.register()
     operators.register()
     panels.register()
+    relight.register()
 
 
 def unregister():
-    from . import operators, panels, properties
+    from . import operators, panels, properties, relight
+    relight.unregister()
     panels.unregister()
     operators.unregister()
     properties.unregister()

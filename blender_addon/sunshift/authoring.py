@@ -20,7 +20,7 @@ import bpy
 import numpy as np
 from mathutils import Matrix
 
-from . import colmap_blender, importer, sun
+from . import colmap_blender, importer, relight, sun
 
 WORLD_NAME = "Sunshift World"
 ENVMAP_IMAGE = "Sunshift envmap"
@@ -234,9 +234,13 @@ def projection_material(camera, image):
 
 
 def plate_image(context, camera):
-    """The image to project from `camera`: its photo (the camera's background image)."""
+    """The image to project from `camera`: its live relit plate ("Sunshift <view> relit") if there
+    is one, else its photo (the camera's background image)."""
     if camera is None or camera.type != "CAMERA" or importer.PROP_RESOLUTION not in camera:
         raise ValueError("select a camera imported by Sunshift")
+    relit = bpy.data.images.get(relight.relit_image_name(camera[importer.PROP_VIEW]))
+    if relit is not None:
+        return relit
     for background in camera.data.background_images:
         if background.image is not None:
             return background.image

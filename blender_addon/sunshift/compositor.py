@@ -6,7 +6,9 @@ The group recombines the layers of out/layers/<view>.exr with the relight weight
 
     out = R · (w_ind · S_ind + w_sky · S_sky + w_sun · V · S_sun)
 
-w_sun and w_ind are scalars, w_sky is RGB (the reddening near sunrise and sunset). The layers are
+The weights are RGB (the native relight derives each per channel: the sun and the sky redden near
+sunrise and sunset); all 1 and the layers' own V and S_sun give back the photo. For a new sun ω',
+V and S_sun are v' and L_sun·max(0, n·ω'): the live relight feeds them as images. The layers are
 linear shadings (irradiance / π), so the group works on linear values; the multilayer image's passes
 reach the compositor without any colour transform.
 """
@@ -19,6 +21,8 @@ IMAGE_NODE = "Sunshift Layers"   # names of the nodes this module owns in scene.
 GROUP_NODE = "Sunshift Relight"
 COMPOSITE_NODE = "Sunshift Composite"
 VIEWER_NODE = "Sunshift Viewer"
+NEW_VISIBILITY_NODE = "Sunshift New Visibility"     # v' for a new sun (live relight)
+NEW_SUN_SHADING_NODE = "Sunshift New Sun Shading"   # S_sun' for a new sun (live relight)
 
 # (socket name, socket type, default): the layer inputs, then the weights.
 LAYER_INPUTS = (("Reflectance", "NodeSocketColor", (1.0, 1.0, 1.0, 1.0)),
@@ -26,9 +30,9 @@ LAYER_INPUTS = (("Reflectance", "NodeSocketColor", (1.0, 1.0, 1.0, 1.0)),
                 ("Sky Shading", "NodeSocketColor", (0.0, 0.0, 0.0, 1.0)),
                 ("Indirect Shading", "NodeSocketColor", (0.0, 0.0, 0.0, 1.0)),
                 ("Visibility", "NodeSocketFloat", 1.0))
-WEIGHT_INPUTS = (("w_sun", "NodeSocketFloat", 1.0),
+WEIGHT_INPUTS = (("w_sun", "NodeSocketColor", (1.0, 1.0, 1.0, 1.0)),
                  ("w_sky", "NodeSocketColor", (1.0, 1.0, 1.0, 1.0)),
-                 ("w_ind", "NodeSocketFloat", 1.0))
+                 ("w_ind", "NodeSocketColor", (1.0, 1.0, 1.0, 1.0)))
 # Group input -> the multilayer image's pass (decompose.RGB_LAYERS / VALUE_LAYERS).
 PASS_OF_INPUT = {"Reflectance": "reflectance", "Sun Shading": "sun_shading", "Sky Shading": "sky_shading",
                  "Indirect Shading": "indirect_shading", "Visibility": "visibility"}
@@ -52,9 +56,10 @@ def relight_group():
     """The node group "Sunshift Relight", created once (re-created if its interface was edited
     away). Returns the group."""
     group = bpy.data.node_groups.get(GROUP_NAME)
-    wanted = [name for name, _, _ in LAYER_INPUTS + WEIGHT_INPUTS]
+    wanted = [(name, socket_type) for name, socket_type, _ in LAYER_INPUTS + WEIGHT_INPUTS]
     if group is not None and group.bl_idname == "CompositorNodeTree" and \
-            [s.name for s in group.inputs] == wanted and [s.name for s in group.outputs] == ["Image"]:
+            [(s.name, s.bl_socket_idname) for s in group.inputs] == wanted and \
+            [s.name for s in group.outputs] == ["Image"]:
         return group
     if group is not None:  # a stale or foreign group of that name: replace its contents
         group.name = GROUP_NAME + " (old)"
@@ -132,11 +137,34 @@ def build_tree(scene, image):
     return group_node
 
 
+def _rgba(value):
+    values = [float(value)] * 3 if isinstance(value, (int, float)) else [float(c) for c in value]
+    return (*values, 1.0)
+
+
 def set_weights(group_node, w_sun, w_sky, w_ind):
-    """Sets the weight inputs of a "Sunshift Relight" group node (w_sky: RGB)."""
-    group_node.inputs["w_sun"].default_value = float(w_sun)
-    group_node.inputs["w_sky"].default_value = (*(float(c) for c in w_sky), 1.0)
-    group_node.inputs["w_ind"].default_value = float(w_ind)
+    """Sets the weight inputs of a "Sunshift Relight" group node (each a number or RGB)."""
+    for name, value in (("w_sun", w_sun), ("w_sky", w_sky), ("w_ind", w_ind)):
+        group_node.inputs[name].default_value = _rgba(value)
+
+
+def has_tree(scene):
+    """True if the scene's compositor holds the Sunshift nodes (Build Compositor ran)."""
+    tree = scene.node_tree if scene.use_nodes else None
+    return tree is not None and tree.nodes.get(GROUP_NODE) is not None and tree.nodes.get(IMAGE_NODE) is not None
+
+
+def use_new_sun(scene, visibility_image, sun_shading_image, weights):
+    """Feeds the group the new sun's v' and S_sun' images instead of the layers' V and S_sun, and
+    the native weights (dict sun / sky / indirect, RGB each)."""
+    tree = scene.node_tree
+    group_node = tree.nodes[GROUP_NODE]
+    for name, image, socket, y in ((NEW_VISIBILITY_NODE, visibility_image, "Visibility", -350),
+                                   (NEW_SUN_SHADING_NODE, sun_shading_image, "Sun Shading", -550)):
+        node = _node(tree, name, "CompositorNodeImage", (-400, y))
+        node.image = image
+        tree.links.new(node.outputs["Image"], group_node.inputs[socket])
+    set_weights(group_node, weights["sun"], weights["sky"], weights["indirect"])
 
 
 def show_view(scene, view):

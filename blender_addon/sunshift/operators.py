@@ -6,7 +6,7 @@ import traceback
 
 import bpy
 
-from . import authoring, compositor, decompose, importer, native, sun
+from . import authoring, compositor, decompose, importer, native, relight, sun
 
 
 def _report_errors(op, action):
@@ -196,6 +196,7 @@ _running_job = None
 def _loaded_layers(context, out_dir, views=None):
     """Loads the layers of out_dir as images and makes them the scene's decomposed views."""
     images = decompose.load_layers(out_dir, views)
+    relight.forget_relighters()  # they hold the previous layers of this folder
     settings = context.scene.sunshift
     settings.decomposed_path = out_dir
     current = settings.view
@@ -404,6 +405,30 @@ class SUNSHIFT_OT_project_plate(bpy.types.Operator):
         return _report_errors(self, action)
 
 
+class SUNSHIFT_OT_bake_relit(bpy.types.Operator):
+    """Relight every decomposed view for the Sun lamp's direction into out/relit/<tag>/ (EXR and an
+    sRGB PNG preview per view) and load the EXRs as images"""
+    bl_idname = "sunshift.bake_relit"
+    bl_label = "Bake Relit Plates"
+    bl_options = {"REGISTER"}
+
+    def execute(self, context):
+        def action():
+            wm = context.window_manager
+            wm.progress_begin(0, 100)
+            try:
+                report = relight.bake(context.scene, context.scene.sunshift.relight_tag,
+                                      progress=lambda stage, f: wm.progress_update(int(100 * f)))
+            finally:
+                wm.progress_end()
+            folder = os.path.join(context.scene.sunshift.decomposed_path, "relit", report["tag"])
+            status = f"Baked {len(report['views'])} relit plates into {folder}"
+            context.scene.sunshift.status = status
+            self.report({"INFO"}, f"Sunshift: {status}")
+            return {"FINISHED"}
+        return _report_errors(self, action)
+
+
 classes = (
     SUNSHIFT_OT_check_scene,
     SUNSHIFT_OT_import_scene,
@@ -417,6 +442,7 @@ classes = (
     SUNSHIFT_OT_build_compositor,
     SUNSHIFT_OT_light_like_plates,
     SUNSHIFT_OT_project_plate,
+    SUNSHIFT_OT_bake_relit,
 )
 
 

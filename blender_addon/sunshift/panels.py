@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The Sunshift tab in the 3D Viewport's sidebar: scene folder, import, sun, status."""
+"""The Sunshift tab in the 3D Viewport's sidebar: scene folder, import, sun, decompose, compositor,
+authoring, relight, status."""
 import bpy
 
 
@@ -56,6 +57,13 @@ class SUNSHIFT_PT_main(bpy.types.Panel):
             row = box.row(align=True)
             row.operator("sunshift.light_like_plates", icon="WORLD")
             row.operator("sunshift.project_plate", icon="MOD_UVPROJECT")
+
+            box = layout.box()
+            box.label(text="Relight", icon="LIGHT_SUN")
+            box.prop(settings, "live_relight")
+            row = box.row(align=True)
+            row.prop(settings, "relight_tag")
+            row.operator("sunshift.bake_relit", icon="RENDER_STILL")
 
         if settings.status:
             layout.label(text=settings.status)

@@ -8,9 +8,17 @@ class SunshiftView(bpy.types.PropertyGroup):
 
 
 def _view_changed(settings, context):
-    # Late import: properties are registered before the modules that use them.
-    from . import compositor
+    # Late imports: properties are registered before the modules that use them.
+    from . import compositor, relight
     compositor.show_view(context.scene, settings.view)
+    if settings.live_relight:
+        relight.relight_now(context.scene)
+
+
+def _live_relight_changed(settings, context):
+    from . import relight
+    if settings.live_relight:
+        relight.relight_now(context.scene)
 
 
 class SunshiftSettings(bpy.types.PropertyGroup):
@@ -28,6 +36,12 @@ class SunshiftSettings(bpy.types.PropertyGroup):
     view: bpy.props.StringProperty(
         name="View", update=_view_changed,
         description="The view the compositor shows (and the scene camera, if that camera was imported)")
+    live_relight: bpy.props.BoolProperty(
+        name="Live Relight", default=False, update=_live_relight_changed,
+        description="Relight the active view whenever the Sun lamp turns or the frame changes")
+    relight_tag: bpy.props.StringProperty(
+        name="Tag", description="Folder name under out/relit/ for Bake Relit Plates; empty: "
+                                "el<elevation>_az<azimuth> of the lamp's sun")
     decomposed_path: bpy.props.StringProperty(
         name="Decomposed folder", subtype="DIR_PATH",
         description="The absolute output folder whose layers are loaded (set by Decompose / Load Layers)")

@@ -394,6 +394,21 @@ PYBIND11_MODULE(_native, m) {
              }
              return ToNumpy(v, true);
            }, py::arg("sun_direction"), "v' (H, W) in [0, 1]")
+      // For the Blender compositor group, which recombines the layers itself: the per-pixel cosine
+      // max(0, n·ω') of S_sun' = L_sun · cosine, with the normals Relight uses; 0 where not covered.
+      .def("sun_cosine", [](const ViewRelighter& r, const Eigen::Vector3d& sun) {
+             if (!sun.allFinite() || sun.norm() <= 0.0) throw Error("sun_direction must be a finite non-zero vector");
+             const Eigen::Vector3f omega = sun.normalized().cast<float>();
+             const RelightViewInputs& in = r.inputs();
+             Image cosine(r.width(), r.height(), 1, 0.0f);
+             for (size_t p = 0; p < cosine.pixel_count(); ++p)
+               if (in.covered.values()[p])
+                 cosine.values()[p] = std::max(0.0f, Eigen::Map<const Eigen::Vector3f>(in.normal_world.values().data() + 3 * p).dot(omega));
+             return ToNumpy(cosine, true);
+           }, py::arg("sun_direction"), "max(0, n·ω') (H, W), 0 where the proxy does not cover")
+      .def_property_readonly("covered", [](const ViewRelighter& r) {
+             return ToNumpy(r.inputs().covered, true).attr("astype")("bool");
+           }, "(H, W) bool: pixels the proxy covers (the others keep the photo, sky pixels recoloured)")
       .def("weights", [sun_radiance_from, weights_dict](const ViewRelighter& r, const Eigen::Vector3d& sun,
                                                         const std::string& radiance) {
              std::string why;

@@ -139,5 +139,6 @@ def load_layers(out_dir, views=None):
             image.filepath = path
             image.reload()
         image[PROP_OUT], image[PROP_VIEW], image[PROP_RESOLUTION] = out_dir, view, resolution
+        image.use_fake_user = True  # kept in the .blend while no node shows it
         images.append(image)
     return images

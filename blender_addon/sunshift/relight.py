@@ -173,6 +173,7 @@ def bake(scene, tag, progress=None):
             image.filepath = path
             image.reload()
         image.colorspace_settings.name = "Non-Color"
+        image.use_fake_user = True  # kept in the .blend while nothing uses it
     return report
 
 

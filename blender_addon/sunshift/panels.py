@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The Sunshift tab in the 3D Viewport's sidebar: scene folder, import, sun, status."""
+"""The Sunshift tab in the 3D Viewport's sidebar: scene folder, import, sun, decompose, compositor,
+authoring, relight, status."""
 import bpy
 
 
@@ -42,6 +43,27 @@ class SUNSHIFT_PT_main(bpy.types.Panel):
         col.prop(settings, "longitude_deg")
         col.prop(settings, "time")
         col.operator("sunshift.sun_from_time", icon="TIME")
+
+        box = layout.box()
+        box.label(text="Decompose", icon="NODE_COMPOSITING")
+        box.prop(settings, "output_path", text="")
+        box.prop(settings, "rays_per_vertex")
+        row = box.row(align=True)
+        row.operator("sunshift.decompose", icon="PLAY")
+        row.operator("sunshift.load_layers", icon="FILE_IMAGE")
+        if len(settings.views):
+            box.prop_search(settings, "view", settings, "views", icon="OUTLINER_OB_CAMERA")
+            box.operator("sunshift.build_compositor", icon="NODETREE")
+            row = box.row(align=True)
+            row.operator("sunshift.light_like_plates", icon="WORLD")
+            row.operator("sunshift.project_plate", icon="MOD_UVPROJECT")
+
+            box = layout.box()
+            box.label(text="Relight", icon="LIGHT_SUN")
+            box.prop(settings, "live_relight")
+            row = box.row(align=True)
+            row.prop(settings, "relight_tag")
+            row.operator("sunshift.bake_relit", icon="RENDER_STILL")
 
         if settings.status:
             layout.label(text=settings.status)

@@ -31,3 +31,11 @@ if(SUNSHIFT_BUILD_TESTS)
   target_compile_definitions(sunshift_tests PRIVATE SUNSHIFT_TEST_DATA="${PROJECT_SOURCE_DIR}/tests/data")
   gtest_discover_tests(sunshift_tests PROPERTIES LABELS cpp DISCOVERY_TIMEOUT 60)
 endif()
+
+# Measurement harness of the caster and the new-sun visibility (bench/caster_bench.cc): reports,
+# never asserts; built with the tests so CI compiles it.
+if(SUNSHIFT_BUILD_TESTS)
+  add_executable(caster_bench ${PROJECT_SOURCE_DIR}/bench/caster_bench.cc)
+  target_link_libraries(caster_bench PRIVATE sunshift_core)
+  set_target_properties(caster_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
+endif()

@@ -1,0 +1,245 @@
+// Measures the shadow caster (stage 8) and the new-sun visibility v' (stage 9) on a scene with
+// ground truth (the bundled samples/courtyard):
+//
+//   build/bin/caster_bench samples/courtyard [--repeat 5]
+//
+// 1. Speed: one view's pose re-imaged as a synthetic 1000x1000 pinhole view of the proxy; the
+//    caster from the proxy's own visibility; ms per call of BuildViewCaster, of the per-view
+//    precomputation and of NewSunVisibility::Compute (rays / morphology / blur), minimum of
+//    --repeat runs, beside ProxySunVisibility (the proxy-only v', rtcOccluded1M streams) in the
+//    same run. Times are for comparison within one run: the machine is shared.
+// 2. Accuracy, per GT relit sun: IoU of the relit shadow (v' < 0.5) against the GT relit shadow,
+//    with casters built from the GT visibility (upper bound: perfect labels) and from the proxy's
+//    visibility, beside the proxy-only v' and the unmoved GT shadow. The GT relit shadow is not
+//    stored, so it is read off the GT relit image: with the GT reflectance R and environment
+//    shading E, q = lum(I') / lum(R·E) is ~1 in shadow and 1 + L·cos/E lit; a pixel is shadow when q
+//    is below the midpoint, on pixels where that gap is large (cos' >= 0.25). The same estimator on
+//    the input image is scored against the GT visibility to say how far it can be trusted.
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "core/error.h"
+#include "geometry/view_maps.h"
+#include "intrinsic/layers.h"
+#include "io/image_io.h"
+#include "io/scene.h"
+#include "lighting/gather.h"
+#include "relight/caster.h"
+
+namespace fs = std::filesystem;
+using namespace sunshift;
+
+namespace {
+
+double TimeMs(const std::function<void()>& f, int repeat) {
+  double best = 1e300;
+  for (int i = 0; i < repeat; ++i) {
+    const auto start = std::chrono::steady_clock::now();
+    f();
+    best = std::min(best, std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count());
+  }
+  return best;
+}
+
+PixelLighting Lighting(const RayTracer& tracer, const Camera& camera, const Points3f& normals, const Eigen::Vector3d& sun) {
+  const ViewMaps maps = RenderViewMaps(tracer, camera);
+  VertexIrradiance irradiance;
+  irradiance.sky_shading = Points3f::Zero(static_cast<Eigen::Index>(tracer.mesh().vertex_count()), 3);
+  irradiance.indirect_shading = irradiance.sky_shading;
+  return SplatVertexLighting(tracer, camera, maps, normals, irradiance, sun);
+}
+
+float Luminance(const float* rgb) { return 0.2126f * rgb[0] + 0.7152f * rgb[1] + 0.0722f * rgb[2]; }
+
+Image ReadGt(const fs::path& path, int channels) {
+  std::vector<std::string> names;
+  const Image image = ReadImageChannels(path.string(), &names);
+  if (image.channels() < channels) throw Error(path.string() + ": too few channels");
+  Image out(image.width(), image.height(), channels);
+  for (size_t p = 0; p < image.pixel_count(); ++p)
+    for (int c = 0; c < channels; ++c) out.values()[p * channels + c] = image.values()[p * image.channels() + c];
+  return out;
+}
+
+struct Iou {
+  size_t both = 0, either = 0;
+  void Add(bool a, bool b) { both += a && b; either += a || b; }
+  double Value() const { return either ? static_cast<double>(both) / either : 1.0; }
+};
+
+}  // namespace
+
+int main(int argc, char** argv) try {
+  if (argc < 2) {
+    std::fprintf(stderr, "usage: caster_bench SCENE [--repeat N]\n");
+    return 1;
+  }
+  const std::string folder = argv[1];
+  int repeat = 5;
+  for (int i = 2; i + 1 < argc; ++i)
+    if (std::string(argv[i]) == "--repeat") repeat = std::max(1, std::atoi(argv[i + 1]));
+  const Scene scene = LoadScene(folder);
+  const RayTracer proxy(scene.proxy);
+  const Points3f normals = VertexNormals(scene.proxy);
+  const Eigen::Vector3d sun = scene.sun_direction;
+  const fs::path gt = scene.gt_path ? fs::path(*scene.gt_path) : fs::path(folder) / "gt";
+
+  std::map<std::string, Eigen::Vector3d> relit_suns;
+  for (const auto& entry : fs::directory_iterator(gt / "relit")) {
+    std::ifstream file(entry.path() / "sun.json");
+    const nlohmann::json j = nlohmann::json::parse(file);
+    relit_suns[entry.path().filename().string()] =
+        Eigen::Vector3d(j["sun_direction"][0], j["sun_direction"][1], j["sun_direction"][2]).normalized();
+  }
+
+  // ---- 1. speed on a 1000x1000 view ---------------------------------------------------------
+  {
+    const Camera& c0 = scene.views[0].camera;
+    const double scale = 1000.0 / std::max(c0.width(), c0.height());
+    const Camera camera(CameraModel::kPinhole, 1000, 1000,
+                        {c0.focal_x() * scale, c0.focal_y() * scale, 500.0, 500.0},
+                        c0.camera_from_world_quaternion(), c0.camera_from_world_translation());
+    const PixelLighting lighting = Lighting(proxy, camera, normals, sun);
+    const Image labels(1000, 1000, 1, 0.5f);
+    const CasterInput input{camera, lighting, lighting.visibility, labels, proxy, sun, scene.up};
+    ViewCaster caster;
+    const double build_ms = TimeMs([&] { caster = BuildViewCaster(input); }, repeat);
+    std::unique_ptr<NewSunVisibility> relight;
+    const double setup_ms = TimeMs(
+        [&] { relight = std::make_unique<NewSunVisibility>(camera, lighting, proxy, caster.mesh, sun, scene.up); },
+        repeat);
+    size_t covered = 0;
+    for (const uint8_t m : lighting.covered.values()) covered += m;
+    std::printf("speed: %s re-imaged at 1000x1000, %zu covered pixels, proxy %zu triangles, caster %zu triangles, "
+                "%zu proxy triangles without caster data\n",
+                scene.views[0].name.c_str(), covered, scene.proxy.triangle_count(), caster.mesh.triangle_count(),
+                relight->proxy_triangles_without_data());
+    const CasterCounts& k = caster.counts;
+    std::printf("  caster counts: shadow %zu, attached %zu, proxy hits %zu, nearest-filled %zu, standing %zu, clusters %zu "
+                "(small %zu, unsupported-standing %zu), moved to light %zu, triangles %zu built / %zu removed by %zu lit rays\n",
+                k.shadow_pixels, k.attached_pixels, k.proxy_hits, k.filled_nearest, k.filled_standing, k.clusters,
+                k.clusters_removed_small, k.clusters_standing, k.pixels_moved_to_light, k.triangles_built,
+                k.triangles_removed_lit, k.lit_rays);
+    std::printf("  BuildViewCaster %.1f ms, NewSunVisibility setup %.1f ms (min of %d)\n", build_ms, setup_ms, repeat);
+    for (const auto& [tag, new_sun] : relit_suns) {
+      NewSunStats best;
+      best.rays_ms = best.morphology_ms = best.blur_ms = 1e300;
+      const double total = TimeMs([&] {
+        NewSunStats s;
+        relight->Compute(new_sun, &s);
+        best.rays_ms = std::min(best.rays_ms, s.rays_ms);
+        best.morphology_ms = std::min(best.morphology_ms, s.morphology_ms);
+        best.blur_ms = std::min(best.blur_ms, s.blur_ms);
+        best.rays = s.rays;
+      }, repeat);
+      Image v, cosine;
+      const double baseline = TimeMs([&] { ProxySunVisibility(proxy, lighting, new_sun, 1e-4, &v, &cosine); }, repeat);
+      std::printf("  v' %-6s: %.1f ms total (rays %.1f for %zu rays, morphology %.1f, blur %.1f) | "
+                  "baseline ProxySunVisibility %.1f ms\n",
+                  tag.c_str(), total, best.rays_ms, best.rays, best.morphology_ms, best.blur_ms, baseline);
+    }
+  }
+
+  // ---- 2. accuracy against the GT relit suns ------------------------------------------------
+  std::map<std::string, std::map<std::string, Iou>> iou;  // method -> tag -> IoU
+  Iou estimator;
+  size_t counts_standing = 0, counts_clusters = 0;
+  for (const View& view : scene.views) {
+    const Camera& camera = view.camera;
+    const int w = camera.width(), h = camera.height();
+    const PixelLighting lighting = Lighting(proxy, camera, normals, sun);
+    const fs::path dir = gt / view.name;
+    const Image gt_vis = ReadGt(dir / "visibility.exr", 1);
+    const Image reflectance = ReadGt(dir / "reflectance.exr", 3);
+    const Image sky = ReadGt(dir / "sky_shading.exr", 3), ind = ReadGt(dir / "indirect_shading.exr", 3);
+    const Image sky_mask = ReadGt(dir / "sky_mask.exr", 1);
+    std::vector<float> re(static_cast<size_t>(w) * h, 0.0f);  // lum(R · E)
+    for (size_t p = 0; p < re.size(); ++p) {
+      float rgb[3];
+      for (int c = 0; c < 3; ++c)
+        rgb[c] = reflectance.values()[3 * p + c] * (sky.values()[3 * p + c] + ind.values()[3 * p + c]);
+      re[p] = Luminance(rgb);
+    }
+    // L_sun from the GT: lum of sun_shading / cos on lit pixels is L; use the scene's GT lighting.
+    std::ifstream lfile(gt / "lighting.json");
+    const nlohmann::json lj = nlohmann::json::parse(lfile);
+    const float sun_lum = 0.2126f * lj["sun_color"][0].get<float>() + 0.7152f * lj["sun_color"][1].get<float>() +
+                          0.0722f * lj["sun_color"][2].get<float>();
+    // GT shadow mask of an image under sun `omega` by the ratio estimator (valid: returns 0/1, -1 invalid).
+    auto gt_shadow = [&](const Image& image, const Eigen::Vector3d& omega) {
+      std::vector<int> mask(re.size(), -1);
+      for (size_t p = 0; p < re.size(); ++p) {
+        if (!lighting.covered.values()[p] || sky_mask.values()[p] > 0.5f || re[p] < 1e-4f) continue;
+        const float cosine = Eigen::Map<const Eigen::Vector3f>(lighting.normal_world.data() + 3 * p).dot(omega.cast<float>());
+        if (cosine < 0.25f) continue;
+        float rgb_r[3];
+        for (int c = 0; c < 3; ++c) rgb_r[c] = reflectance.values()[3 * p + c];
+        const float q = Luminance(image.data() + 3 * p) / re[p];
+        const float lit_q = 1.0f + Luminance(rgb_r) * sun_lum * cosine / re[p];
+        mask[p] = q < 0.5f * (1.0f + lit_q) ? 1 : 0;
+      }
+      return mask;
+    };
+    {
+      const std::vector<int> m = gt_shadow(view.image.rgb, sun);
+      for (size_t p = 0; p < m.size(); ++p)
+        if (m[p] >= 0) estimator.Add(m[p] == 1, gt_vis.values()[p] < 0.5f);
+    }
+    const Image labels(w, h, 1, 0.5f);
+    std::map<std::string, std::unique_ptr<NewSunVisibility>> methods;
+    for (const auto& [name, vis] : std::vector<std::pair<std::string, const Image*>>{
+             {"caster(GT v)", &gt_vis}, {"caster(proxy v)", &lighting.visibility}}) {
+      for (const auto policy : {UnsupportedClusters::kStanding, UnsupportedClusters::kToLight}) {
+        CasterOptions options;
+        options.unsupported_clusters = policy;
+        const ViewCaster caster = BuildViewCaster({camera, lighting, *vis, labels, proxy, sun, scene.up}, options);
+        if (vis == &gt_vis && policy == UnsupportedClusters::kStanding) {
+          counts_standing += caster.counts.clusters_standing;
+          counts_clusters += caster.counts.clusters;
+        }
+        const std::string key = name + (policy == UnsupportedClusters::kStanding ? " standing" : " to-light");
+        methods[key] = std::make_unique<NewSunVisibility>(camera, lighting, proxy, caster.mesh, sun, scene.up);
+      }
+    }
+    for (const auto& [tag, new_sun] : relit_suns) {
+      const Image relit = ReadImageRgb((gt / "relit" / tag / (view.name + ".exr")).string(), ColorSpace::kLinear, w, h).rgb;
+      const std::vector<int> truth = gt_shadow(relit, new_sun);
+      auto score = [&](const std::string& method, const std::function<bool(size_t)>& shadow) {
+        for (size_t p = 0; p < truth.size(); ++p)
+          if (truth[p] >= 0) iou[method][tag].Add(shadow(p), truth[p] == 1);
+      };
+      for (const auto& [key, relight] : methods) {
+        const Image v = relight->Compute(new_sun);
+        score(key, [&](size_t p) { return v.values()[p] < 0.5f; });
+      }
+      Image pv, pc;
+      ProxySunVisibility(proxy, lighting, new_sun, 1e-4, &pv, &pc);
+      score("proxy-only v'", [&](size_t p) { return pv.values()[p] < 0.5f; });
+      score("GT v unmoved", [&](size_t p) { return gt_vis.values()[p] < 0.5f; });
+    }
+  }
+  std::printf("\naccuracy: relit shadow IoU (v' < 0.5) against the GT relit shadow, all %zu views\n", scene.views.size());
+  std::printf("  (GT relit shadow read off the GT relit image; the same estimator on the input image scores IoU %.3f "
+              "against the GT visibility; %zu of %zu GT-visibility clusters used the standing prior)\n",
+              estimator.Value(), counts_standing, counts_clusters);
+  std::printf("  %-26s", "method");
+  for (const auto& [tag, s] : relit_suns) std::printf(" %8s", tag.c_str());
+  std::printf("\n");
+  for (const auto& [method, tags] : iou) {
+    std::printf("  %-26s", method.c_str());
+    for (const auto& [tag, s] : relit_suns) std::printf(" %8.3f", tags.at(tag).Value());
+    std::printf("\n");
+  }
+  return 0;
+} catch (const std::exception& e) {
+  std::fprintf(stderr, "caster_bench: %s\n", e.what());
+  return 1;
+}

@@ -1,0 +1,755 @@
+#include "relight/caster.h"
+
+#include <embree3/rtcore.h>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <deque>
+#include <limits>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/error.h"
+
+namespace sunshift {
+namespace {
+
+using Vec3f = Eigen::Vector3f;
+
+double BboxDiagonal(const Mesh& mesh) {
+  if (mesh.vertices.rows() == 0) return 1.0;
+  return std::max(
+      static_cast<double>((mesh.vertices.colwise().maxCoeff() - mesh.vertices.colwise().minCoeff()).norm()), 1e-6);
+}
+
+// Unit sun direction, or Error: zero, non-finite, or at/below the horizon.
+Eigen::Vector3d CheckedSun(const Eigen::Vector3d& sun, const Eigen::Vector3d& up, const char* what) {
+  const double norm = sun.norm();
+  if (!std::isfinite(norm) || norm < 1e-9)
+    throw Error(Format(what, ": sun direction must be a finite non-zero vector, got (", sun.x(), ", ", sun.y(),
+                       ", ", sun.z(), ")"));
+  const Eigen::Vector3d unit = sun / norm;
+  if (!(unit.dot(up.normalized()) > 0.0))
+    throw Error(Format(what, ": sun is at or below the horizon (up · ω = ", unit.dot(up.normalized()),
+                       "): it casts no usable shadows"));
+  return unit;
+}
+
+void CheckSize(const char* what, int w, int h, int channels, int want_w, int want_h, int want_channels) {
+  if (w != want_w || h != want_h || channels != want_channels)
+    throw Error(Format("caster: ", what, " is ", w, "x", h, "x", channels, ", expected ", want_w, "x", want_h, "x",
+                       want_channels, " (the camera's size)"));
+}
+
+Vec3f Pixel3(const Image& image, int x, int y) { return Eigen::Map<const Vec3f>(image.pixel(x, y)); }
+
+constexpr int kDx[8] = {-1, 0, 1, -1, 1, -1, 0, 1};
+constexpr int kDy[8] = {-1, -1, -1, 0, 0, 1, 1, 1};
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// Stage 8: the per-view caster
+// ---------------------------------------------------------------------------------------------
+
+ViewCaster BuildViewCaster(const CasterInput& in, const CasterOptions& options) {
+  const int w = in.camera.width(), h = in.camera.height();
+  const PixelLighting& L = in.lighting;
+  CheckSize("covered mask", L.covered.width(), L.covered.height(), L.covered.channels(), w, h, 1);
+  CheckSize("position map", L.position_world.width(), L.position_world.height(), L.position_world.channels(), w, h, 3);
+  CheckSize("normal map", L.normal_world.width(), L.normal_world.height(), L.normal_world.channels(), w, h, 3);
+  CheckSize("visibility", in.visibility.width(), in.visibility.height(), in.visibility.channels(), w, h, 1);
+  CheckSize("shadow labels", in.shadow_label.width(), in.shadow_label.height(), in.shadow_label.channels(), w, h, 1);
+  if (!(in.up.norm() > 1e-9) || !in.up.allFinite()) throw Error("caster: the up vector must be finite and non-zero");
+  const Eigen::Vector3d up = in.up.normalized();
+  const Eigen::Vector3d sun = CheckedSun(in.sun_direction, up, "caster");
+  const Vec3f omega = sun.cast<float>();
+  const double diagonal = BboxDiagonal(in.proxy.mesh());
+  const float offset = static_cast<float>(options.ray_offset * diagonal);
+  const size_t n_pixels = static_cast<size_t>(w) * h;
+  const auto at = [w](int x, int y) { return static_cast<size_t>(y) * w + x; };
+
+  ViewCaster out;
+  CasterCounts& counts = out.counts;
+  out.shadow_mask.Resize(w, h, 1, 0);
+  out.moved_to_light.Resize(w, h, 1, 0);
+  out.caster_distance.Resize(w, h, 1, 0.0f);
+
+  // Ray origins (point + offset along the normal) and camera depths of covered pixels.
+  std::vector<Vec3f> origin(n_pixels, Vec3f::Zero());
+  std::vector<float> depth(n_pixels, 0.0f);
+  const Eigen::Matrix3f rotation = in.camera.camera_from_world_rotation().cast<float>();
+  const Vec3f translation = in.camera.camera_from_world_translation().cast<float>();
+  Mask& shadow = out.shadow_mask;
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      if (!L.covered.at(x, y)) continue;
+      ++counts.covered_pixels;
+      const Vec3f p = Pixel3(L.position_world, x, y), n = Pixel3(L.normal_world, x, y);
+      if (!p.allFinite() || !n.allFinite())
+        throw Error(Format("caster: non-finite position or normal at covered pixel (", x, ", ", y, ")"));
+      origin[at(x, y)] = p + offset * n;
+      depth[at(x, y)] = (rotation * p + translation).z();
+      if (n.dot(omega) <= 0.0f) {
+        ++counts.attached_pixels;  // attached shadow: the relight's n · ω' test handles it
+        continue;
+      }
+      const float v = in.visibility.at(x, y), label = in.shadow_label.at(x, y);
+      // Label 0 is shadow (0.5 unlabelled, 1 light); v < τ_s adds what the binary labels missed.
+      if (label < 0.25f || v < static_cast<float>(options.shadow_visibility)) shadow.at(x, y) = 1;
+    }
+
+  // One sun ray per shadow pixel against the proxy: the caster distance where it hits.
+  std::vector<size_t> shadow_pixels;
+  for (size_t p = 0; p < n_pixels; ++p)
+    if (shadow.values()[p]) shadow_pixels.push_back(p);
+  counts.shadow_pixels = shadow_pixels.size();
+  std::vector<float> distance(n_pixels, -1.0f);  // < 0: unknown
+  {
+    RayBatch rays;
+    rays.origins.resize(static_cast<Eigen::Index>(shadow_pixels.size()), 3);
+    rays.directions.resize(rays.origins.rows(), 3);
+    for (size_t i = 0; i < shadow_pixels.size(); ++i) {
+      rays.origins.row(static_cast<Eigen::Index>(i)) = origin[shadow_pixels[i]].transpose();
+      rays.directions.row(static_cast<Eigen::Index>(i)) = omega.transpose();
+    }
+    const HitBatch hits = in.proxy.Intersect(rays);
+    for (size_t i = 0; i < shadow_pixels.size(); ++i)
+      if (std::isfinite(hits.t[i])) {
+        distance[shadow_pixels[i]] = hits.t[i];
+        ++counts.proxy_hits;
+      }
+  }
+
+  // 8-connected shadow clusters, labelled in scan order (deterministic).
+  std::vector<int> cluster(n_pixels, -1);
+  std::vector<std::vector<size_t>> members;
+  for (const size_t seed : shadow_pixels) {
+    if (cluster[seed] >= 0) continue;
+    const int id = static_cast<int>(members.size());
+    members.emplace_back();
+    std::deque<size_t> queue{seed};
+    cluster[seed] = id;
+    while (!queue.empty()) {
+      const size_t p = queue.front();
+      queue.pop_front();
+      members[id].push_back(p);
+      const int x = static_cast<int>(p % w), y = static_cast<int>(p / w);
+      for (int k = 0; k < 8; ++k) {
+        const int nx = x + kDx[k], ny = y + kDy[k];
+        if (nx < 0 || ny < 0 || nx >= w || ny >= h) continue;
+        const size_t q = at(nx, ny);
+        if (shadow.values()[q] && cluster[q] < 0) {
+          cluster[q] = id;
+          queue.push_back(q);
+        }
+      }
+    }
+  }
+  counts.clusters = members.size();
+  enum class Fate { kNearest, kStanding, kLight };
+  std::vector<Fate> fate(members.size(), Fate::kNearest);
+  for (size_t c = 0; c < members.size(); ++c) {
+    size_t hits = 0;
+    for (const size_t p : members[c]) hits += distance[p] >= 0.0f ? 1 : 0;
+    const double support = static_cast<double>(hits) / static_cast<double>(members[c].size());
+    if (members[c].size() < static_cast<size_t>(std::max(options.min_cluster_pixels, 0))) {
+      fate[c] = Fate::kLight;
+      ++counts.clusters_removed_small;
+    } else if (support < options.min_cluster_proxy_hits) {
+      if (options.unsupported_clusters == UnsupportedClusters::kToLight) {
+        fate[c] = Fate::kLight;
+        ++counts.clusters_removed_unsupported;
+      } else {
+        fate[c] = Fate::kStanding;
+        ++counts.clusters_standing;
+      }
+    }
+    if (fate[c] == Fate::kLight)
+      for (const size_t p : members[c]) {
+        shadow.values()[p] = 0;
+        out.moved_to_light.values()[p] = 1;
+        ++counts.pixels_moved_to_light;
+      }
+  }
+
+  // Thesis fill: a pixel without a hit takes the distance of the nearest hit (8-connected geodesic
+  // distance inside its cluster, multi-source breadth-first from the hits in scan order).
+  {
+    std::deque<size_t> queue;
+    std::vector<float> filled = distance;
+    for (const size_t p : shadow_pixels)
+      if (fate[cluster[p]] == Fate::kNearest && distance[p] >= 0.0f) queue.push_back(p);
+    while (!queue.empty()) {
+      const size_t p = queue.front();
+      queue.pop_front();
+      const int x = static_cast<int>(p % w), y = static_cast<int>(p / w);
+      for (int k = 0; k < 8; ++k) {
+        const int nx = x + kDx[k], ny = y + kDy[k];
+        if (nx < 0 || ny < 0 || nx >= w || ny >= h) continue;
+        const size_t q = at(nx, ny);
+        if (cluster[q] == cluster[p] && filled[q] < 0.0f) {
+          filled[q] = filled[p];
+          ++counts.filled_nearest;
+          queue.push_back(q);
+        }
+      }
+    }
+    for (const size_t p : shadow_pixels)
+      if (fate[cluster[p]] == Fate::kNearest) distance[p] = filled[p];
+  }
+
+  // Standing-prism prior for unsupported clusters (CasterOptions::unsupported_clusters). Each
+  // pixel's run along the sun's image direction goes from its root (sun-side shadow edge) to its tip;
+  // s = |P − root| and L = |tip − root| are horizontal distances. A vertical prism of height H and
+  // chord c along the sun casts a run L = c + H·cot(el), and the pixel at s is shadowed by the prism's
+  // far side at height (s − c)·tan(el), i.e. t = (s − c) / cos(el), clamped to >= 1 px. The runs at
+  // the shadow's lateral ends have c -> 0, so H·cot(el) is a low percentile of L over the cluster.
+  const Vec3f up_f = up.cast<float>();
+  const Vec3f omega_h = omega - omega.dot(up_f) * up_f;
+  const float cos_elevation = std::max(omega_h.norm(), 1e-3f);
+  const float max_distance = static_cast<float>(2.0 * diagonal);
+  const float focal = static_cast<float>(std::max(in.camera.focal_x(), 1e-9));
+  const auto horizontal = [&](const Vec3f& d) { return (d - d.dot(up_f) * up_f).norm(); };
+  // Marches from pixel p along the image direction of +ω (sign 1) or −ω (sign −1) to the shadow's
+  // edge: the midpoint between the last shadow pixel and the first covered lit one (or the last
+  // shadow pixel at the image border / next to uncovered pixels). nullopt if the sun is at the
+  // zenith or the direction has no extent in the image.
+  const auto march = [&](size_t p, float sign) -> std::optional<Vec3f> {
+    const int x = static_cast<int>(p % w), y = static_cast<int>(p / w);
+    const float footprint = std::max(depth[p], 1e-6f) / focal;
+    // Along the receiver, towards the sun's horizontal direction (where a vertical edge's shadow
+    // runs): ω_h projected on the tangent plane.
+    const Vec3f n = Eigen::Map<const Vec3f>(L.normal_world.data() + 3 * p);
+    const Vec3f toward = omega_h - omega_h.dot(n) * n;
+    if (!(toward.norm() > 1e-4f)) return std::nullopt;
+    const auto a = in.camera.ImageFromWorld(origin[p].cast<double>());
+    const auto b = in.camera.ImageFromWorld((origin[p] + sign * 4.0f * footprint * toward.normalized()).cast<double>());
+    if (!a || !b || !((*b - *a).norm() > 1e-6)) return std::nullopt;
+    const Eigen::Vector2d step = (*b - *a).normalized();
+    size_t last = p;
+    for (int k = 1; k <= w + h; ++k) {
+      const int qx = static_cast<int>(std::floor(x + 0.5 + k * step.x()));
+      const int qy = static_cast<int>(std::floor(y + 0.5 + k * step.y()));
+      if (qx < 0 || qy < 0 || qx >= w || qy >= h) break;
+      const size_t q = at(qx, qy);
+      if (q == last) continue;
+      if (!shadow.values()[q]) {
+        if (L.covered.values()[q]) return Vec3f(0.5f * (origin[last] + origin[q]));
+        break;
+      }
+      last = q;
+    }
+    return origin[last];
+  };
+  for (size_t c = 0; c < members.size(); ++c) {
+    if (fate[c] != Fate::kStanding) continue;
+    const size_t n = members[c].size();
+    std::vector<float> s(n, 0.0f), run(n, 0.0f);
+    std::vector<uint8_t> ok(n, 0);
+    for (size_t i = 0; i < n; ++i) {
+      const size_t p = members[c][i];
+      const std::optional<Vec3f> root = march(p, 1.0f), tip = march(p, -1.0f);
+      if (!root || !tip) continue;
+      s[i] = horizontal(origin[p] - *root);
+      run[i] = horizontal(*tip - *root);
+      ok[i] = 1;
+    }
+    std::vector<float> runs;
+    for (size_t i = 0; i < n; ++i)
+      if (ok[i]) runs.push_back(run[i]);
+    float shadow_length = 0.0f;  // H · cot(el)
+    if (!runs.empty()) {
+      const size_t k = static_cast<size_t>(options.standing_run_percentile * static_cast<double>(runs.size() - 1));
+      std::nth_element(runs.begin(), runs.begin() + static_cast<std::ptrdiff_t>(k), runs.end());
+      shadow_length = runs[k];
+    }
+    for (size_t i = 0; i < n; ++i) {
+      const size_t p = members[c][i];
+      const float footprint = std::max(depth[p], 0.0f) / focal;  // metres per pixel, frontal
+      const float chord = std::max(run[i] - shadow_length, 0.0f);
+      // No direction to march (sun at the zenith, or seen end-on): the caster sits one pixel up.
+      distance[p] = ok[i] ? std::clamp((s[i] - chord) / cos_elevation, footprint, max_distance) : footprint;
+      ++counts.filled_standing;
+    }
+  }
+
+  // Vertex grid: lifted shadow pixels, and a ring of lit neighbours placed half a pixel out (the
+  // midpoint with their shadow neighbours, lifted by those), so the sheet covers whole shadow pixels
+  // and its edge passes between a boundary pixel's centre and its lit neighbour's.
+  std::vector<int32_t> vertex(n_pixels, -1);
+  std::vector<Vec3f> vertices;
+  std::vector<float> vertex_depth;
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      const size_t p = at(x, y);
+      if (!L.covered.values()[p]) continue;
+      Vec3f v = Vec3f::Zero();
+      if (shadow.values()[p]) {
+        v = origin[p] + distance[p] * omega;
+        out.caster_distance.values()[p] = distance[p];
+      } else {
+        int neighbours = 0;
+        for (int k = 0; k < 8; ++k) {
+          const int nx = x + kDx[k], ny = y + kDy[k];
+          if (nx < 0 || ny < 0 || nx >= w || ny >= h) continue;
+          const size_t q = at(nx, ny);
+          if (!shadow.values()[q]) continue;
+          if (std::abs(depth[q] - depth[p]) > options.max_depth_jump * std::max(depth[p], depth[q])) continue;
+          v += 0.5f * (origin[p] + origin[q]) + distance[q] * omega;
+          ++neighbours;
+        }
+        if (neighbours == 0) continue;
+        v /= static_cast<float>(neighbours);
+      }
+      vertex[p] = static_cast<int32_t>(vertices.size());
+      vertices.push_back(v);
+      vertex_depth.push_back(depth[p]);
+    }
+
+  // Two triangles per 2x2 block of grid vertices that holds a shadow pixel and no depth jump.
+  std::vector<Eigen::Vector3i> triangles;
+  for (int y = 0; y + 1 < h; ++y)
+    for (int x = 0; x + 1 < w; ++x) {
+      const size_t block[4] = {at(x, y), at(x + 1, y), at(x, y + 1), at(x + 1, y + 1)};
+      bool complete = true, any_shadow = false;
+      float dmin = std::numeric_limits<float>::infinity(), dmax = 0.0f;
+      for (const size_t p : block) {
+        if (vertex[p] < 0) complete = false;
+        else {
+          any_shadow = any_shadow || shadow.values()[p];
+          dmin = std::min(dmin, depth[p]);
+          dmax = std::max(dmax, depth[p]);
+        }
+      }
+      if (!complete || !any_shadow || dmax - dmin > options.max_depth_jump * dmax) continue;
+      triangles.emplace_back(vertex[block[0]], vertex[block[1]], vertex[block[3]]);
+      triangles.emplace_back(vertex[block[0]], vertex[block[3]], vertex[block[2]]);
+    }
+  counts.triangles_built = triangles.size();
+
+  // Carving: sun rays from lit pixels must not be blocked; triangles more than ε of them hit go.
+  std::vector<uint8_t> keep(triangles.size(), 1);
+  if (!triangles.empty()) {
+    Mesh sheet;
+    sheet.vertices.resize(static_cast<Eigen::Index>(vertices.size()), 3);
+    for (size_t i = 0; i < vertices.size(); ++i) sheet.vertices.row(static_cast<Eigen::Index>(i)) = vertices[i].transpose();
+    sheet.triangles.resize(static_cast<Eigen::Index>(triangles.size()), 3);
+    for (size_t i = 0; i < triangles.size(); ++i) sheet.triangles.row(static_cast<Eigen::Index>(i)) = triangles[i].transpose();
+    const RayTracer tracer(sheet);
+    std::vector<size_t> lit;
+    for (size_t p = 0; p < n_pixels; ++p)
+      if (L.covered.values()[p] && !shadow.values()[p] &&
+          Eigen::Map<const Vec3f>(L.normal_world.data() + 3 * p).dot(omega) > 0.0f)
+        lit.push_back(p);
+    counts.lit_rays = lit.size();
+    RayBatch rays;
+    rays.origins.resize(static_cast<Eigen::Index>(lit.size()), 3);
+    rays.directions.resize(rays.origins.rows(), 3);
+    for (size_t i = 0; i < lit.size(); ++i) {
+      rays.origins.row(static_cast<Eigen::Index>(i)) = origin[lit[i]].transpose();
+      rays.directions.row(static_cast<Eigen::Index>(i)) = omega.transpose();
+    }
+    const HitBatch hits = tracer.Intersect(rays);
+    std::vector<int> lit_hits(triangles.size(), 0);
+    for (const int32_t t : hits.triangle)
+      if (t >= 0) ++lit_hits[static_cast<size_t>(t)];
+    for (size_t t = 0; t < triangles.size(); ++t)
+      if (lit_hits[t] > options.max_lit_hits) {
+        keep[t] = 0;
+        ++counts.triangles_removed_lit;
+      }
+  }
+
+  // The mesh: kept triangles and the vertices they use, in grid order.
+  std::vector<int32_t> remap(vertices.size(), -1);
+  size_t kept_vertices = 0, kept_triangles = 0;
+  for (size_t t = 0; t < triangles.size(); ++t) {
+    if (!keep[t]) continue;
+    ++kept_triangles;
+    for (int k = 0; k < 3; ++k) remap[static_cast<size_t>(triangles[t][k])] = 0;
+  }
+  for (int32_t& r : remap)
+    if (r == 0) r = static_cast<int32_t>(kept_vertices++);
+  out.mesh.vertices.resize(static_cast<Eigen::Index>(kept_vertices), 3);
+  for (size_t i = 0; i < vertices.size(); ++i)
+    if (remap[i] >= 0) out.mesh.vertices.row(remap[i]) = vertices[i].transpose();
+  out.mesh.triangles.resize(static_cast<Eigen::Index>(kept_triangles), 3);
+  Eigen::Index row = 0;
+  for (size_t t = 0; t < triangles.size(); ++t) {
+    if (!keep[t]) continue;
+    for (int k = 0; k < 3; ++k) out.mesh.triangles(row, k) = remap[static_cast<size_t>(triangles[t][k])];
+    ++row;
+  }
+  return out;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Stage 9: visibility for a new sun
+// ---------------------------------------------------------------------------------------------
+
+namespace {
+
+struct DeviceErrors {
+  std::mutex mutex;
+  std::string first;
+};
+
+void OnDeviceError(void* user, RTCError code, const char* message) {
+  auto* errors = static_cast<DeviceErrors*>(user);
+  std::lock_guard<std::mutex> lock(errors->mutex);
+  if (errors->first.empty())
+    errors->first = Format("Embree error ", static_cast<int>(code), ": ", message ? message : "");
+}
+
+// Separable min (erode) or max (dilate) over a (2r+1)² square. Pixels outside `domain` (and
+// outside the image) are "don't care": they read as 1 for an erosion and 0 for a dilation, so
+// they neither erode nor grow a shadow; they come out 0.
+void MinMaxFilter(const std::vector<uint8_t>& in, const std::vector<uint8_t>& domain, int w, int h, int r,
+                  bool dilate, std::vector<uint8_t>* out) {
+  const uint8_t outside = dilate ? 0 : 1;
+  std::vector<uint8_t> rows(in.size());
+  tbb::parallel_for(tbb::blocked_range<int>(0, h, 16), [&](const tbb::blocked_range<int>& range) {
+    for (int y = range.begin(); y < range.end(); ++y) {
+      const size_t base = static_cast<size_t>(y) * w;
+      for (int x = 0; x < w; ++x) {
+        uint8_t v = dilate ? 0 : 1;
+        for (int k = std::max(0, x - r); k <= std::min(w - 1, x + r); ++k) {
+          const uint8_t s = domain[base + k] ? in[base + k] : outside;
+          v = dilate ? std::max(v, s) : std::min(v, s);
+        }
+        rows[base + x] = v;
+      }
+    }
+  });
+  out->resize(in.size());
+  tbb::parallel_for(tbb::blocked_range<int>(0, h, 16), [&](const tbb::blocked_range<int>& range) {
+    for (int y = range.begin(); y < range.end(); ++y) {
+      const size_t base = static_cast<size_t>(y) * w;
+      for (int x = 0; x < w; ++x) {
+        uint8_t v = dilate ? 0 : 1;
+        for (int k = std::max(0, y - r); k <= std::min(h - 1, y + r); ++k) {
+          const uint8_t s = rows[static_cast<size_t>(k) * w + x];
+          v = dilate ? std::max(v, s) : std::min(v, s);
+        }
+        (*out)[base + x] = domain[base + x] ? v : 0;
+      }
+    }
+  });
+}
+
+// Normalised Gaussian blur of `value` over `domain`: blur(v·m) / blur(m), separable.
+void MaskedBlur(std::vector<float>* value, const std::vector<uint8_t>& domain, int w, int h, double sigma) {
+  const int radius = static_cast<int>(std::ceil(2.0 * sigma));
+  std::vector<float> kernel(static_cast<size_t>(2 * radius + 1));
+  for (int k = -radius; k <= radius; ++k)
+    kernel[static_cast<size_t>(k + radius)] = static_cast<float>(std::exp(-0.5 * k * k / (sigma * sigma)));
+  const size_t n = value->size();
+  std::vector<float> num_rows(n), den_rows(n);
+  tbb::parallel_for(tbb::blocked_range<int>(0, h, 16), [&](const tbb::blocked_range<int>& range) {
+    for (int y = range.begin(); y < range.end(); ++y) {
+      const size_t base = static_cast<size_t>(y) * w;
+      for (int x = 0; x < w; ++x) {
+        float num = 0.0f, den = 0.0f;
+        for (int k = std::max(0, x - radius); k <= std::min(w - 1, x + radius); ++k) {
+          if (!domain[base + k]) continue;
+          const float weight = kernel[static_cast<size_t>(k - x + radius)];
+          num += weight * (*value)[base + k];
+          den += weight;
+        }
+        num_rows[base + x] = num;
+        den_rows[base + x] = den;
+      }
+    }
+  });
+  tbb::parallel_for(tbb::blocked_range<int>(0, h, 16), [&](const tbb::blocked_range<int>& range) {
+    for (int y = range.begin(); y < range.end(); ++y) {
+      const size_t base = static_cast<size_t>(y) * w;
+      for (int x = 0; x < w; ++x) {
+        if (!domain[base + x]) continue;
+        float num = 0.0f, den = 0.0f;
+        for (int k = std::max(0, y - radius); k <= std::min(h - 1, y + radius); ++k) {
+          const float weight = kernel[static_cast<size_t>(k - y + radius)];
+          num += weight * num_rows[static_cast<size_t>(k) * w + x];
+          den += weight * den_rows[static_cast<size_t>(k) * w + x];
+        }
+        // den >= the pixel's own weight (it is in the domain), so never 0; guarded all the same.
+        if (den > 1e-12f) (*value)[base + x] = std::clamp(num / den, 0.0f, 1.0f);
+      }
+    }
+  });
+}
+
+double MillisecondsSince(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+}
+
+}  // namespace
+
+struct NewSunVisibility::Embree {
+  RTCDevice device = nullptr;
+  RTCScene scene = nullptr;
+  bool empty = true;  // no caster and no proxy triangle without data: nothing can shadow
+  DeviceErrors errors;
+
+  ~Embree() {
+    if (scene) rtcReleaseScene(scene);
+    if (device) rtcReleaseDevice(device);
+  }
+  void ThrowIfError() {
+    std::lock_guard<std::mutex> lock(errors.mutex);
+    if (!errors.first.empty()) throw Error(errors.first);
+  }
+  void Attach(const Points3f& vertices, const std::vector<Eigen::Vector3i>& triangles) {
+    if (triangles.empty()) return;
+    RTCGeometry geometry = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_TRIANGLE);
+    auto* v = static_cast<float*>(rtcSetNewGeometryBuffer(geometry, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
+                                                          3 * sizeof(float), static_cast<size_t>(vertices.rows())));
+    auto* t = static_cast<uint32_t*>(rtcSetNewGeometryBuffer(geometry, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
+                                                             3 * sizeof(uint32_t), triangles.size()));
+    if (!v || !t) {
+      rtcReleaseGeometry(geometry);
+      ThrowIfError();
+      throw Error("Embree could not allocate the caster buffers");
+    }
+    std::copy(vertices.data(), vertices.data() + vertices.size(), v);
+    for (size_t i = 0; i < triangles.size(); ++i)
+      for (int k = 0; k < 3; ++k) t[3 * i + k] = static_cast<uint32_t>(triangles[i][k]);
+    rtcCommitGeometry(geometry);
+    rtcAttachGeometry(scene, geometry);
+    rtcReleaseGeometry(geometry);
+    empty = false;
+  }
+};
+
+NewSunVisibility::NewSunVisibility(const Camera& camera, const PixelLighting& lighting, const RayTracer& proxy,
+                                   const Mesh& caster, const Eigen::Vector3d& original_sun,
+                                   const Eigen::Vector3d& up, const NewSunOptions& options)
+    : width_(camera.width()), height_(camera.height()), options_(options), embree_(std::make_unique<Embree>()) {
+  const int w = width_, h = height_;
+  CheckSize("covered mask", lighting.covered.width(), lighting.covered.height(), lighting.covered.channels(), w, h, 1);
+  CheckSize("position map", lighting.position_world.width(), lighting.position_world.height(),
+            lighting.position_world.channels(), w, h, 3);
+  CheckSize("normal map", lighting.normal_world.width(), lighting.normal_world.height(),
+            lighting.normal_world.channels(), w, h, 3);
+  if (!(up.norm() > 1e-9) || !up.allFinite()) throw Error("relight: the up vector must be finite and non-zero");
+  if (caster.triangle_count() > 0) ValidateMesh(caster, "caster");
+  up_ = up.normalized();
+  const Eigen::Vector3d sun = CheckedSun(original_sun, up_, "relight (original sun)");
+  const float offset = static_cast<float>(options.ray_offset * BboxDiagonal(proxy.mesh()));
+
+  covered_ = lighting.covered;
+  const size_t n_pixels = static_cast<size_t>(w) * h;
+  origins_ = Points3f::Zero(static_cast<Eigen::Index>(n_pixels), 3);
+  normals_ = Points3f::Zero(static_cast<Eigen::Index>(n_pixels), 3);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      if (!covered_.at(x, y)) continue;
+      const Vec3f p = Pixel3(lighting.position_world, x, y), n = Pixel3(lighting.normal_world, x, y);
+      if (!p.allFinite() || !n.allFinite())
+        throw Error(Format("relight: non-finite position or normal at covered pixel (", x, ", ", y, ")"));
+      const Eigen::Index i = static_cast<Eigen::Index>(y) * w + x;
+      origins_.row(i) = (p + offset * n).transpose();
+      normals_.row(i) = n.transpose();
+    }
+
+  // Which proxy triangles the view has data about: trace their original-sun shadow (from the
+  // vertices, pulled 5 % towards the centroid so the ray leaves the triangle, and the centroid).
+  const Mesh& mesh = proxy.mesh();
+  const size_t n_tri = mesh.triangle_count();
+  constexpr int kSamples = 4;
+  RayBatch rays;
+  rays.origins.resize(static_cast<Eigen::Index>(n_tri * kSamples), 3);
+  rays.directions.resize(rays.origins.rows(), 3);
+  rays.t_near = 2.0f * offset;
+  const Vec3f down = -sun.cast<float>();
+  for (size_t t = 0; t < n_tri; ++t) {
+    const Eigen::Index ti = static_cast<Eigen::Index>(t);
+    const Vec3f a = mesh.vertices.row(mesh.triangles(ti, 0)).transpose();
+    const Vec3f b = mesh.vertices.row(mesh.triangles(ti, 1)).transpose();
+    const Vec3f c = mesh.vertices.row(mesh.triangles(ti, 2)).transpose();
+    const Vec3f centroid = (a + b + c) / 3.0f;
+    const Vec3f samples[kSamples] = {0.95f * a + 0.05f * centroid, 0.95f * b + 0.05f * centroid,
+                                     0.95f * c + 0.05f * centroid, centroid};
+    for (int k = 0; k < kSamples; ++k) {
+      rays.origins.row(ti * kSamples + k) = samples[k].transpose();
+      rays.directions.row(ti * kSamples + k) = down.transpose();
+    }
+  }
+  // The receiver is the first surface facing the sun: hits on surfaces facing away (the inside of
+  // the solid the sample belongs to, a back face) are passed through, up to kMaxCrossings times.
+  constexpr int kMaxCrossings = 8;
+  std::vector<float> receiver_t(static_cast<size_t>(rays.origins.rows()), std::numeric_limits<float>::infinity());
+  {
+    std::vector<size_t> pending(receiver_t.size());
+    for (size_t i = 0; i < pending.size(); ++i) pending[i] = i;
+    std::vector<float> travelled(receiver_t.size(), 0.0f);
+    RayBatch batch = rays;
+    for (int crossing = 0; crossing < kMaxCrossings && !pending.empty(); ++crossing) {
+      const HitBatch hits = proxy.Intersect(batch);
+      std::vector<size_t> next;
+      for (size_t j = 0; j < pending.size(); ++j) {
+        if (!std::isfinite(hits.t[j])) continue;  // the shadow falls into the void
+        const size_t i = pending[j];
+        const Vec3f n = proxy.triangle_normals().row(hits.triangle[j]).transpose();
+        travelled[i] += hits.t[j];
+        if (n.dot(-down) > 0.0f) {
+          receiver_t[i] = travelled[i];
+        } else {
+          next.push_back(i);
+        }
+      }
+      batch.origins.resize(static_cast<Eigen::Index>(next.size()), 3);
+      batch.directions.resize(batch.origins.rows(), 3);
+      for (size_t j = 0; j < next.size(); ++j) {
+        batch.origins.row(static_cast<Eigen::Index>(j)) =
+            rays.origins.row(static_cast<Eigen::Index>(next[j])) + travelled[next[j]] * down.transpose();
+        batch.directions.row(static_cast<Eigen::Index>(j)) = down.transpose();
+      }
+      pending = std::move(next);
+    }
+  }
+  const Eigen::Matrix3d rotation = camera.camera_from_world_rotation();
+  const Eigen::Vector3d translation = camera.camera_from_world_translation();
+  const double focal = std::max(camera.focal_x(), 1e-9);
+  std::vector<Eigen::Vector3i> unobserved;
+  for (size_t t = 0; t < n_tri; ++t) {
+    bool observed = false;
+    for (int k = 0; k < kSamples && !observed; ++k) {
+      const size_t i = t * kSamples + k;
+      if (!std::isfinite(receiver_t[i])) continue;  // into the void (or through too many surfaces)
+      const Eigen::Vector3d receiver =
+          (rays.origins.row(static_cast<Eigen::Index>(i)).transpose() + receiver_t[i] * down).cast<double>();
+      const double z = (rotation * receiver + translation).z();
+      const auto pixel = camera.ImageFromWorld(receiver);
+      if (!pixel || !(z > 0.0)) continue;
+      const int px = static_cast<int>(std::floor(pixel->x())), py = static_cast<int>(std::floor(pixel->y()));
+      if (px < 0 || py < 0 || px >= w || py >= h || !covered_.at(px, py)) continue;
+      const Eigen::Vector3d seen = Pixel3(lighting.position_world, px, py).cast<double>();
+      // Depth-consistent with the view's own point there (else the receiver is hidden from the view),
+      // and facing the sun (a shadow on a surface in attached shadow says nothing).
+      const double tolerance = options.observed_depth_tolerance * z + 2.0 * z / focal;
+      observed = (seen - receiver).norm() <= tolerance && Pixel3(lighting.normal_world, px, py).dot(-down) > 0.0f;
+    }
+    if (!observed) unobserved.emplace_back(mesh.triangles.row(static_cast<Eigen::Index>(t)).transpose());
+  }
+  unobserved_triangles_ = unobserved.size();
+
+  embree_->device = rtcNewDevice(nullptr);
+  if (!embree_->device) throw Error("cannot create an Embree device (unsupported CPU?)");
+  rtcSetDeviceErrorFunction(embree_->device, OnDeviceError, &embree_->errors);
+  embree_->scene = rtcNewScene(embree_->device);
+  rtcSetSceneBuildQuality(embree_->scene, RTC_BUILD_QUALITY_HIGH);
+  rtcSetSceneFlags(embree_->scene, RTC_SCENE_FLAG_ROBUST);
+  std::vector<Eigen::Vector3i> caster_triangles(caster.triangle_count());
+  for (size_t t = 0; t < caster.triangle_count(); ++t)
+    caster_triangles[t] = caster.triangles.row(static_cast<Eigen::Index>(t)).transpose();
+  embree_->Attach(caster.vertices, caster_triangles);
+  embree_->Attach(mesh.vertices, unobserved);
+  rtcCommitScene(embree_->scene);
+  embree_->ThrowIfError();
+}
+
+NewSunVisibility::~NewSunVisibility() = default;
+
+Image NewSunVisibility::Compute(const Eigen::Vector3d& sun_direction, NewSunStats* stats) const {
+  const Vec3f omega = CheckedSun(sun_direction, up_, "relight").cast<float>();
+  const int w = width_, h = height_;
+  const size_t n = static_cast<size_t>(w) * h;
+  NewSunStats local;
+  auto start = std::chrono::steady_clock::now();
+
+  // Attached shadow, and the domain where cast shadow is computed and filtered.
+  std::vector<uint8_t> domain(n, 0), attached(n, 0), cast(n, 0);
+  for (size_t p = 0; p < n; ++p) {
+    if (!covered_.values()[p]) continue;
+    const bool facing = normals_.row(static_cast<Eigen::Index>(p)).dot(omega.transpose()) > 0.0f;
+    domain[p] = facing ? 1 : 0;
+    attached[p] = facing ? 0 : 1;
+  }
+
+  // One occlusion ray per domain pixel, 16-ray packets over 4x4 tiles (coherent rays).
+  const int tiles_x = (w + 3) / 4, tiles_y = (h + 3) / 4;
+  if (!embree_->empty) {
+    tbb::parallel_for(tbb::blocked_range<int>(0, tiles_x * tiles_y, 32), [&](const tbb::blocked_range<int>& range) {
+      RTCRay16 packet;
+      alignas(64) int valid[16];
+      size_t index[16];
+      for (int tile = range.begin(); tile < range.end(); ++tile) {
+        const int x0 = (tile % tiles_x) * 4, y0 = (tile / tiles_x) * 4;
+        int any = 0;
+        for (int k = 0; k < 16; ++k) {
+          const int x = x0 + (k & 3), y = y0 + (k >> 2);
+          valid[k] = 0;
+          index[k] = 0;
+          packet.org_x[k] = packet.org_y[k] = packet.org_z[k] = 0.0f;
+          packet.dir_x[k] = omega.x();
+          packet.dir_y[k] = omega.y();
+          packet.dir_z[k] = omega.z();
+          packet.tnear[k] = 0.0f;
+          packet.tfar[k] = std::numeric_limits<float>::infinity();
+          packet.time[k] = 0.0f;
+          packet.mask[k] = 0xFFFFFFFFu;
+          packet.id[k] = static_cast<unsigned>(k);
+          packet.flags[k] = 0;
+          if (x >= w || y >= h) continue;
+          const size_t p = static_cast<size_t>(y) * w + x;
+          if (!domain[p]) continue;
+          const Eigen::Index i = static_cast<Eigen::Index>(p);
+          packet.org_x[k] = origins_(i, 0);
+          packet.org_y[k] = origins_(i, 1);
+          packet.org_z[k] = origins_(i, 2);
+          valid[k] = -1;
+          index[k] = p;
+          ++any;
+        }
+        if (!any) continue;
+        RTCIntersectContext context;
+        rtcInitIntersectContext(&context);
+        context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+        rtcOccluded16(valid, embree_->scene, &context, &packet);
+        // Embree marks an occluded ray by setting tfar to -inf.
+        for (int k = 0; k < 16; ++k)
+          if (valid[k] && packet.tfar[k] < 0.0f) cast[index[k]] = 1;
+      }
+    });
+    embree_->ThrowIfError();
+  }
+  for (size_t p = 0; p < n; ++p) {
+    local.rays += domain[p];
+    local.attached_pixels += attached[p];
+    local.cast_pixels += cast[p];
+  }
+  local.rays_ms = MillisecondsSince(start);
+
+  // Closing (fills holes between disconnected caster triangles) then opening (removes specks).
+  start = std::chrono::steady_clock::now();
+  const int r = std::max(options_.morphology_radius, 0);
+  if (r > 0) {
+    std::vector<uint8_t> tmp;
+    MinMaxFilter(cast, domain, w, h, r, /*dilate=*/true, &tmp);
+    MinMaxFilter(tmp, domain, w, h, r, /*dilate=*/false, &cast);
+    MinMaxFilter(cast, domain, w, h, r, /*dilate=*/false, &tmp);
+    MinMaxFilter(tmp, domain, w, h, r, /*dilate=*/true, &cast);
+  }
+  for (size_t p = 0; p < n; ++p) local.shadow_pixels += cast[p];
+  local.morphology_ms = MillisecondsSince(start);
+
+  start = std::chrono::steady_clock::now();
+  std::vector<float> visibility(n, 1.0f);
+  for (size_t p = 0; p < n; ++p)
+    if (domain[p]) visibility[p] = cast[p] ? 0.0f : 1.0f;
+  if (options_.blur_sigma_px > 0.0) MaskedBlur(&visibility, domain, w, h, options_.blur_sigma_px);
+  Image out(w, h, 1, 1.0f);
+  for (size_t p = 0; p < n; ++p) out.values()[p] = attached[p] ? 0.0f : visibility[p];
+  local.blur_ms = MillisecondsSince(start);
+  if (stats) *stats = local;
+  return out;
+}
+
+}  // namespace sunshift

@@ -1,0 +1,144 @@
+// Stage 8 (the shadow caster, thesis §4.1.2) and the new-sun visibility v' of stage 9 (§4.1.3).
+//
+// Per view, the shadow pixels are lifted towards the sun by their distance to the proxy along the
+// sun ray, triangulated in image space into a 2.5-D "caster" sheet that, by construction, casts
+// exactly the photographed shadow at the original sun; moving the sun moves that shadow.
+//
+// Receiver points: each pixel's point is the proxy point its camera ray hits (the view's position
+// map, PixelLighting::position_world), not the thesis' "depth of the closest projected vertex".
+// The thesis had only the MVS points; we have the dense ray-cast map, which is the same surface
+// sampled exactly at the pixel centre, where the closest-vertex depth is piecewise constant over
+// the vertex spacing and turns a smooth receiver into steps that show up as jagged moved shadows.
+#pragma once
+
+#include <Eigen/Core>
+#include <memory>
+
+#include "core/image.h"
+#include "geometry/camera.h"
+#include "geometry/mesh.h"
+#include "geometry/raytracer.h"
+#include "intrinsic/layers.h"
+
+namespace sunshift {
+
+// What a shadow cluster without proxy support (< min_cluster_proxy_hits of its rays hit the proxy)
+// becomes. The thesis drops it (its pixels go to light): a dark patch nothing explains is more
+// likely a mislabelled dark material. But a caster that multi-view stereo dropped entirely (a pole,
+// a thin rail) leaves exactly such a cluster, and dropping it erases a real shadow.
+enum class UnsupportedClusters {
+  kToLight,   // thesis §4.1.2: removed, pixels to light
+  kStanding,  // kept; caster distance from a standing-occluder prior (see CasterOptions)
+};
+
+struct CasterOptions {
+  double shadow_visibility = 0.8;   // τ_s: shadow where v_sun < τ_s (or labelled shadow), thesis §4.1.2
+  int max_lit_hits = 3;             // ε: a caster triangle hit by more lit-pixel sun rays is removed
+  int min_cluster_pixels = 100;     // smaller 8-connected shadow clusters go to light
+  double min_cluster_proxy_hits = 0.3;  // fraction of a cluster's sun rays that must hit the proxy
+  // kStanding: the occluder is taken to be a vertical prism (along `up`) of one height standing on
+  // the receiver: exact for a pole, a wall or a box on flat ground. Its shadow length H·cot(el) is
+  // this percentile of the cluster's run lengths along the sun (the lateral ends of a prism's shadow
+  // have runs of exactly that length; a low percentile, not the minimum, resists clipped runs).
+  double standing_run_percentile = 0.1;
+  UnsupportedClusters unsupported_clusters = UnsupportedClusters::kStanding;
+  // Receiver depth discontinuity: no caster triangle joins pixels whose camera depths differ by more
+  // than this fraction (a shadow on a wall next to the ground far behind it).
+  double max_depth_jump = 0.05;
+  double ray_offset = 1e-4;         // ray origins move off the surface by this × proxy bbox diagonal
+};
+
+struct CasterCounts {
+  size_t covered_pixels = 0;
+  size_t attached_pixels = 0;       // n · ω <= 0: attached, not cast, shadow; never in the caster
+  size_t shadow_pixels = 0;         // label shadow ∨ v < τ_s, covered, not attached
+  size_t proxy_hits = 0;            // shadow pixels whose sun ray hits the proxy
+  size_t filled_nearest = 0;        // no hit: distance of the nearest (8-connected, in-cluster) hit
+  size_t filled_standing = 0;       // distance from the standing-occluder prior
+  size_t clusters = 0;
+  size_t clusters_removed_small = 0;
+  size_t clusters_removed_unsupported = 0;  // kToLight only
+  size_t clusters_standing = 0;             // kStanding only
+  size_t pixels_moved_to_light = 0;
+  size_t lit_rays = 0;              // lit pixels' sun rays traced against the caster
+  size_t triangles_built = 0;
+  size_t triangles_removed_lit = 0; // hit by more than max_lit_hits lit rays
+};
+
+struct CasterInput {
+  const Camera& camera;
+  const PixelLighting& lighting;   // covered, position_world, normal_world of the view
+  const Image& visibility;         // v_sun in [0, 1] (IntrinsicLayers::visibility)
+  const Image& shadow_label;       // 0 shadow, 1 light, 0.5 unlabelled (IntrinsicLayers::shadow_label)
+  const RayTracer& proxy;
+  Eigen::Vector3d sun_direction;   // unit, towards the sun, above the horizon
+  Eigen::Vector3d up = Eigen::Vector3d::UnitZ();
+};
+
+struct ViewCaster {
+  Mesh mesh;              // the caster, world coordinates; 0 triangles for a shadow-free view
+  Mask shadow_mask;       // final cast-shadow mask (after cluster removal)
+  Mask moved_to_light;    // pixels of removed clusters: the layers should treat them as lit
+  Image caster_distance;  // metres along ω_sun from the ray origin to the caster; 0 off the mask
+  CasterCounts counts;
+};
+
+// Throws Error for mismatched image sizes, a non-finite or zero sun, or a sun at or below the horizon.
+ViewCaster BuildViewCaster(const CasterInput& input, const CasterOptions& options = {});
+
+struct NewSunOptions {
+  int morphology_radius = 1;   // closing then opening with a (2r+1)² square, thesis §4.1.3
+  double blur_sigma_px = 1.0;  // the "small Gaussian blur" (radius ceil(2σ)); 0 disables it
+  double ray_offset = 1e-4;    // as CasterOptions::ray_offset
+  // A proxy triangle "has caster data" in a view when the original-sun shadow of one of its vertices
+  // or of its centroid (traced along −ω through the surfaces that face away from the sun, i.e. out of
+  // the triangle's own solid, to the first one facing it) lands on a proxy point the view sees
+  // (inside the image, on a covered pixel facing the sun,
+  // within this fraction of the camera depth of the view's own point there): the photograph then
+  // said whether it casts a shadow there, and the caster holds that answer. Triangles without data
+  // (their shadow fell outside the image, on surfaces the view does not see, or into the sky) still
+  // shadow the new sun, as the thesis' "shadow of the proxy where the caster has no data".
+  double observed_depth_tolerance = 0.02;
+};
+
+struct NewSunStats {
+  size_t rays = 0;               // covered pixels facing ω'
+  size_t attached_pixels = 0;    // n · ω' <= 0
+  size_t cast_pixels = 0;        // blocked rays, before morphology
+  size_t shadow_pixels = 0;      // after closing and opening
+  double rays_ms = 0.0;          // wall time of the phases (reported, never asserted)
+  double morphology_ms = 0.0;
+  double blur_ms = 0.0;
+};
+
+// Everything of one view that does not depend on the new sun: the ray origins and normals of the
+// covered pixels, and one Embree scene holding the caster and the proxy triangles without caster
+// data. Compute() then costs one occlusion ray per covered pixel (16-ray packets over 4×4 tiles).
+class NewSunVisibility {
+ public:
+  NewSunVisibility(const Camera& camera, const PixelLighting& lighting, const RayTracer& proxy,
+                   const Mesh& caster, const Eigen::Vector3d& original_sun,
+                   const Eigen::Vector3d& up = Eigen::Vector3d::UnitZ(), const NewSunOptions& options = {});
+  ~NewSunVisibility();
+  NewSunVisibility(const NewSunVisibility&) = delete;
+  NewSunVisibility& operator=(const NewSunVisibility&) = delete;
+
+  // v' in [0, 1] per pixel (1 channel): 0 in cast or attached shadow, 1 lit and on uncovered pixels.
+  // Throws Error for a non-finite or zero direction or a sun at or below the horizon.
+  Image Compute(const Eigen::Vector3d& sun_direction, NewSunStats* stats = nullptr) const;
+
+  size_t proxy_triangles_without_data() const { return unobserved_triangles_; }
+
+ private:
+  struct Embree;
+  int width_ = 0, height_ = 0;
+  NewSunOptions options_;
+  Eigen::Vector3d up_;
+  Mask covered_;
+  Points3f origins_;   // per pixel (row y * width + x): point + offset · n; 0 off the proxy
+  Points3f normals_;   // per pixel unit normal; 0 off the proxy
+  size_t unobserved_triangles_ = 0;
+  std::unique_ptr<Embree> embree_;
+};
+
+}  // namespace sunshift

@@ -1,0 +1,394 @@
+#include "relight/caster.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <functional>
+
+#include "core/error.h"
+#include "geometry/view_maps.h"
+#include "lighting/gather.h"
+
+namespace sunshift {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+Eigen::Vector3d SunFrom(double azimuth_deg, double elevation_deg) {
+  const double az = azimuth_deg * kPi / 180.0, el = elevation_deg * kPi / 180.0;
+  return {std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el)};
+}
+
+// A pinhole camera at `eye` looking at `target`, world +Z up (COLMAP frame: x right, y down).
+Camera LookAt(const Eigen::Vector3d& eye, const Eigen::Vector3d& target, int w, int h, double f) {
+  const Eigen::Vector3d z = (target - eye).normalized();
+  const Eigen::Vector3d x = z.cross(Eigen::Vector3d::UnitZ()).normalized();
+  const Eigen::Vector3d y = z.cross(x);
+  Eigen::Matrix3d r;
+  r.row(0) = x.transpose();
+  r.row(1) = y.transpose();
+  r.row(2) = z.transpose();
+  return Camera(CameraModel::kPinhole, w, h, {f, f, w / 2.0, h / 2.0}, Eigen::Quaterniond(r), -r * eye);
+}
+
+// The ground square [-s, s]^2 at z = 0.
+Mesh Plane(float s) {
+  Mesh mesh;
+  mesh.vertices.resize(4, 3);
+  mesh.vertices << -s, -s, 0, s, -s, 0, s, s, 0, -s, s, 0;
+  mesh.triangles.resize(2, 3);
+  mesh.triangles << 0, 1, 2, 0, 2, 3;
+  return mesh;
+}
+
+struct Box {
+  Eigen::Vector3d lo{-0.5, -0.5, 0.0}, hi{0.5, 0.5, 1.0};
+  // Does the ray p + s ω, s > 0, pass through the box (slab test)?
+  bool Shadows(const Eigen::Vector3d& p, const Eigen::Vector3d& omega) const {
+    double near = 1e-9, far = std::numeric_limits<double>::infinity();
+    for (int a = 0; a < 3; ++a) {
+      if (std::abs(omega[a]) < 1e-12) {
+        if (p[a] < lo[a] || p[a] > hi[a]) return false;
+        continue;
+      }
+      double t0 = (lo[a] - p[a]) / omega[a], t1 = (hi[a] - p[a]) / omega[a];
+      if (t0 > t1) std::swap(t0, t1);
+      near = std::max(near, t0);
+      far = std::min(far, t1);
+    }
+    return near < far;
+  }
+  Mesh AddTo(const Mesh& base) const {
+    Mesh mesh = base;
+    const Eigen::Index v0 = mesh.vertices.rows(), t0 = mesh.triangles.rows();
+    mesh.vertices.conservativeResize(v0 + 8, 3);
+    for (int i = 0; i < 8; ++i)
+      mesh.vertices.row(v0 + i) << static_cast<float>(i & 1 ? hi.x() : lo.x()),
+          static_cast<float>(i & 2 ? hi.y() : lo.y()), static_cast<float>(i & 4 ? hi.z() : lo.z());
+    const int quads[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
+    mesh.triangles.conservativeResize(t0 + 12, 3);
+    for (int q = 0; q < 6; ++q) {
+      const auto& k = quads[q];
+      mesh.triangles.row(t0 + 2 * q) << v0 + k[0], v0 + k[1], v0 + k[2];
+      mesh.triangles.row(t0 + 2 * q + 1) << v0 + k[0], v0 + k[2], v0 + k[3];
+    }
+    return mesh;
+  }
+};
+
+// A view of the proxy: what SplatVertexLighting gives (shadings unused here).
+struct Scene {
+  Camera camera;
+  RayTracer tracer;
+  PixelLighting lighting;
+  Scene(const Camera& c, const Mesh& proxy, const Eigen::Vector3d& sun) : camera(c), tracer(proxy) {
+    const ViewMaps maps = RenderViewMaps(tracer, camera);
+    VertexIrradiance irradiance;
+    irradiance.sky_shading = Points3f::Zero(static_cast<Eigen::Index>(proxy.vertex_count()), 3);
+    irradiance.indirect_shading = irradiance.sky_shading;
+    PixelLightingOptions options;
+    options.smooth_normals = false;  // flat faces: the box's corners would average its normals
+    lighting = SplatVertexLighting(tracer, camera, maps, VertexNormals(proxy), irradiance, sun, options);
+  }
+  Eigen::Vector3d Point(int x, int y) const {
+    return Eigen::Map<const Eigen::Vector3f>(lighting.position_world.pixel(x, y)).cast<double>();
+  }
+  bool OnGround(int x, int y) const { return lighting.covered.at(x, y) && std::abs(Point(x, y).z()) < 1e-4; }
+  // 0 where `shadowed` says the ground pixel is in shadow, 1 elsewhere.
+  Image VisibilityWhere(const std::function<bool(int, int)>& shadowed) const {
+    Image v(camera.width(), camera.height(), 1, 1.0f);
+    for (int y = 0; y < camera.height(); ++y)
+      for (int x = 0; x < camera.width(); ++x)
+        if (lighting.covered.at(x, y) && shadowed(x, y)) v.at(x, y) = 0.0f;
+    return v;
+  }
+  Image BoxVisibility(const Box& box, const Eigen::Vector3d& sun) const {
+    return VisibilityWhere([&](int x, int y) { return OnGround(x, y) && box.Shadows(Point(x, y), sun); });
+  }
+  // IoU of (v' < 0.5) against the analytic box shadow, over ground pixels.
+  double BoxIoU(const Image& visibility, const Box& box, const Eigen::Vector3d& sun) const {
+    size_t both = 0, either = 0;
+    for (int y = 0; y < camera.height(); ++y)
+      for (int x = 0; x < camera.width(); ++x) {
+        if (!OnGround(x, y)) continue;
+        const bool truth = box.Shadows(Point(x, y), sun), ours = visibility.at(x, y) < 0.5f;
+        both += truth && ours;
+        either += truth || ours;
+      }
+    return either ? static_cast<double>(both) / either : 1.0;
+  }
+};
+
+Image Unlabelled(const Camera& c) { return Image(c.width(), c.height(), 1, 0.5f); }
+
+bool AllFiniteIn01(const Image& v) {
+  for (const float x : v.values())
+    if (!std::isfinite(x) || x < 0.0f || x > 1.0f) return false;
+  return true;
+}
+
+const Eigen::Vector3d kSun = SunFrom(225.0, 40.0);  // from -x -y: the box shadow falls to +x +y
+Camera ObliqueCamera() { return LookAt({3.0, -7.0, 6.0}, {0.6, 0.6, 0.0}, 480, 360, 520.0); }
+
+// The issue-6 test: the proxy is the ground alone (the box is missing from it, as a thin structure
+// MVS dropped), the shadow mask is the analytic box shadow.
+TEST(Caster, BoxMissingFromProxyReproducesAndMovesItsShadow) {
+  const Box box;
+  const Scene scene(ObliqueCamera(), Plane(20.0f), kSun);
+  const Image visibility = scene.BoxVisibility(box, kSun);
+  const Image labels = Unlabelled(scene.camera);
+  const ViewCaster caster = BuildViewCaster({scene.camera, scene.lighting, visibility, labels, scene.tracer, kSun});
+  const CasterCounts& c = caster.counts;
+  EXPECT_GT(c.shadow_pixels, 3000u);
+  EXPECT_EQ(c.proxy_hits, 0u);  // nothing above the ground
+  EXPECT_EQ(c.clusters, 1u);
+  EXPECT_EQ(c.clusters_standing, 1u);
+  EXPECT_EQ(c.filled_standing, c.shadow_pixels);
+  EXPECT_EQ(c.pixels_moved_to_light, 0u);
+  EXPECT_GT(caster.mesh.triangle_count(), c.shadow_pixels);  // ~2 per shadow pixel plus the ring
+
+  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, kSun);
+  const Image same = relight.Compute(kSun);
+  ASSERT_TRUE(AllFiniteIn01(same));
+  EXPECT_GE(scene.BoxIoU(same, box, kSun), 0.98);
+  std::printf("[ measured ] original sun IoU %.4f\n", scene.BoxIoU(same, box, kSun));
+  for (const double daz : {-10.0, 10.0}) {
+    const Eigen::Vector3d moved = SunFrom(225.0 + daz, 40.0);
+    const double iou = scene.BoxIoU(relight.Compute(moved), box, moved);
+    std::printf("[ measured ] azimuth %+.0f: caster IoU %.4f, unmoved shadow IoU %.4f\n", daz, iou,
+                scene.BoxIoU(visibility, box, moved));
+    EXPECT_GE(iou, 0.9) << "azimuth " << daz;
+    // The caster must beat leaving the shadow where it was.
+    EXPECT_GT(iou, scene.BoxIoU(visibility, box, moved) + 0.03) << "azimuth " << daz;
+  }
+  for (const double del : {-10.0, 10.0}) {
+    const Eigen::Vector3d moved = SunFrom(225.0, 40.0 + del);
+    const double iou = scene.BoxIoU(relight.Compute(moved), box, moved);
+    EXPECT_GE(iou, 0.9) << "elevation " << del;
+    std::printf("[ measured ] elevation %+.0f: caster IoU %.4f, unmoved shadow IoU %.4f\n", del, iou,
+                scene.BoxIoU(visibility, box, moved));
+  }
+}
+
+// Thesis §4.1.2 as written: a cluster with < 30 % proxy hits goes to light.
+TEST(Caster, UnsupportedClusterGoesToLightWhenAsked) {
+  const Box box;
+  const Scene scene(ObliqueCamera(), Plane(20.0f), kSun);
+  const Image visibility = scene.BoxVisibility(box, kSun);
+  CasterOptions options;
+  options.unsupported_clusters = UnsupportedClusters::kToLight;
+  const ViewCaster caster =
+      BuildViewCaster({scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, kSun}, options);
+  EXPECT_EQ(caster.counts.clusters_removed_unsupported, 1u);
+  EXPECT_EQ(caster.counts.pixels_moved_to_light, caster.counts.shadow_pixels);
+  EXPECT_EQ(caster.mesh.triangle_count(), 0u);
+  size_t moved = 0;
+  for (const uint8_t m : caster.moved_to_light.values()) moved += m;
+  EXPECT_EQ(moved, caster.counts.shadow_pixels);
+  // No caster, and the ground casts nothing: the new sun sees no shadow (no crash, finite).
+  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, kSun);
+  const Image v = relight.Compute(SunFrom(235.0, 40.0));
+  ASSERT_TRUE(AllFiniteIn01(v));
+  for (const float x : v.values()) ASSERT_EQ(x, 1.0f);
+}
+
+// With the box in the proxy, distances come from proxy hits (and the nearest fill elsewhere).
+TEST(Caster, BoxInProxyUsesProxyDistances) {
+  const Box box;
+  const Scene scene(ObliqueCamera(), box.AddTo(Plane(20.0f)), kSun);
+  const Image visibility = scene.BoxVisibility(box, kSun);
+  const ViewCaster caster =
+      BuildViewCaster({scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, kSun});
+  EXPECT_GT(caster.counts.proxy_hits, caster.counts.shadow_pixels * 95 / 100);
+  EXPECT_EQ(caster.counts.proxy_hits + caster.counts.filled_nearest, caster.counts.shadow_pixels);
+  EXPECT_EQ(caster.counts.clusters_standing, 0u);
+  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, kSun);
+  EXPECT_GE(scene.BoxIoU(relight.Compute(kSun), box, kSun), 0.98);
+  const Eigen::Vector3d moved = SunFrom(235.0, 40.0);
+  EXPECT_GE(scene.BoxIoU(relight.Compute(moved), box, moved), 0.9);
+}
+
+// Lit-pixel rays carve the caster (thesis: more than ε = 3 hits removes a triangle). In one view a
+// lit ray can only cross the sheet where the sheet joins pixels across a depth discontinuity: here
+// the box is in the proxy and hides part of its own shadow, so ground-shadow pixels far behind sit
+// next to the lit box top in the image. With the depth-jump rule off, the triangles joining them
+// hang over the box top, and the lit box-top rays must remove them.
+size_t LitRaysBlocked(const Scene& scene, const Mesh& caster, const Eigen::Vector3d& sun) {
+  if (caster.triangle_count() == 0) return 0;
+  const RayTracer sheet(caster);
+  const Mesh& proxy = scene.tracer.mesh();
+  const float offset = 1e-4f * (proxy.vertices.colwise().maxCoeff() - proxy.vertices.colwise().minCoeff()).norm();
+  std::vector<Eigen::Vector3f> origins;
+  for (int y = 0; y < scene.camera.height(); ++y)
+    for (int x = 0; x < scene.camera.width(); ++x) {
+      const Eigen::Vector3f p = Eigen::Map<const Eigen::Vector3f>(scene.lighting.position_world.pixel(x, y));
+      const Eigen::Vector3f n = Eigen::Map<const Eigen::Vector3f>(scene.lighting.normal_world.pixel(x, y));
+      if (scene.lighting.covered.at(x, y) && n.dot(sun.cast<float>()) > 0 && scene.lighting.visibility.at(x, y) > 0.5f)
+        origins.push_back(p + offset * n);
+    }
+  RayBatch rays;
+  rays.origins.resize(static_cast<Eigen::Index>(origins.size()), 3);
+  rays.directions.resize(rays.origins.rows(), 3);
+  for (size_t i = 0; i < origins.size(); ++i) {
+    rays.origins.row(static_cast<Eigen::Index>(i)) = origins[i].transpose();
+    rays.directions.row(static_cast<Eigen::Index>(i)) = sun.cast<float>().transpose();
+  }
+  size_t blocked = 0;
+  for (const uint8_t b : sheet.Occluded(rays)) blocked += b;
+  return blocked;
+}
+
+TEST(Caster, LitRaysRemoveTrianglesTheyHit) {
+  const Box box;
+  const Scene scene(ObliqueCamera(), box.AddTo(Plane(20.0f)), kSun);
+  const Image visibility = scene.BoxVisibility(box, kSun);
+  const CasterInput input{scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, kSun};
+  CasterOptions options;
+  options.max_depth_jump = 1e9;  // let triangles span the box's silhouette
+  options.max_lit_hits = 1 << 30;
+  const ViewCaster uncarved = BuildViewCaster(input, options);
+  options.max_lit_hits = 3;
+  const ViewCaster carved = BuildViewCaster(input, options);
+  EXPECT_EQ(uncarved.counts.triangles_removed_lit, 0u);
+  EXPECT_GT(carved.counts.triangles_removed_lit, 0u);
+  EXPECT_EQ(carved.counts.triangles_built - carved.counts.triangles_removed_lit, carved.mesh.triangle_count());
+  // The proxy's lit pixels (the truth here) are blocked far less once carved.
+  const size_t before = LitRaysBlocked(scene, uncarved.mesh, kSun), after = LitRaysBlocked(scene, carved.mesh, kSun);
+  EXPECT_GT(before, 20u);
+  EXPECT_LT(after, before);
+  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, carved.mesh, kSun);
+  EXPECT_GE(scene.BoxIoU(relight.Compute(kSun), box, kSun), 0.97);
+}
+
+TEST(Caster, GrazingSunStaysFiniteAndReproducesTheShadow) {
+  const Box box;
+  const Eigen::Vector3d sun = SunFrom(225.0, 4.0);  // shadow ~14 m long
+  const Scene scene(ObliqueCamera(), Plane(20.0f), sun);
+  const Image visibility = scene.BoxVisibility(box, sun);
+  const ViewCaster caster =
+      BuildViewCaster({scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, sun});
+  ASSERT_TRUE(caster.mesh.vertices.allFinite());
+  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, sun);
+  const Image same = relight.Compute(sun);
+  ASSERT_TRUE(AllFiniteIn01(same));
+  EXPECT_GE(scene.BoxIoU(same, box, sun), 0.95);
+  const Eigen::Vector3d lower = SunFrom(225.0, 1.0);
+  ASSERT_TRUE(AllFiniteIn01(relight.Compute(lower)));
+}
+
+TEST(Caster, AllShadowViewStaysInShadow) {
+  const Scene scene(ObliqueCamera(), Plane(20.0f), kSun);
+  const Image visibility(scene.camera.width(), scene.camera.height(), 1, 0.0f);
+  const ViewCaster caster =
+      BuildViewCaster({scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, kSun});
+  EXPECT_EQ(caster.counts.shadow_pixels, caster.counts.covered_pixels);
+  EXPECT_EQ(caster.counts.lit_rays, 0u);
+  ASSERT_TRUE(caster.mesh.vertices.allFinite());
+  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, kSun);
+  const Image v = relight.Compute(kSun);
+  ASSERT_TRUE(AllFiniteIn01(v));
+  size_t dark = 0, covered = 0;
+  for (size_t p = 0; p < v.pixel_count(); ++p)
+    if (scene.lighting.covered.values()[p]) {
+      ++covered;
+      dark += v.values()[p] < 0.5f;
+    }
+  EXPECT_GE(dark, covered * 99 / 100);
+}
+
+// A shadow-free view builds an empty caster. The box is in the proxy: where its original shadow
+// fell in view (the view says: no shadow there), the new sun does not bring the proxy's shadow
+// back; a view that never saw its shadow gets the proxy's shadow for the new sun.
+TEST(Caster, ShadowFreeViewUsesTheProxyOnlyWhereTheViewHasNoData) {
+  const Box box;
+  const Mesh proxy = box.AddTo(Plane(20.0f));
+  {
+    const Scene scene(ObliqueCamera(), proxy, kSun);
+    const Image lit(scene.camera.width(), scene.camera.height(), 1, 1.0f);
+    const ViewCaster caster = BuildViewCaster({scene.camera, scene.lighting, lit, Unlabelled(scene.camera), scene.tracer, kSun});
+    EXPECT_EQ(caster.counts.shadow_pixels, 0u);
+    EXPECT_EQ(caster.mesh.triangle_count(), 0u);
+    const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, kSun);
+    EXPECT_GE(relight.proxy_triangles_without_data(), 2u);  // at least the ground's own
+    EXPECT_LE(relight.proxy_triangles_without_data(), 2u + 12u - 4u);  // the box's shadow was seen
+    const Eigen::Vector3d moved = SunFrom(235.0, 40.0);
+    const Image v = relight.Compute(moved);
+    ASSERT_TRUE(AllFiniteIn01(v));
+    EXPECT_LT(scene.BoxIoU(v, box, moved), 0.1);
+  }
+  {
+    // Looking at the ground on the box's -x side: neither the box nor its original shadow
+    // (+x +y) is in view.
+    const Camera side = LookAt({-4.0, -5.0, 4.0}, {-4.0, 0.0, 0.0}, 320, 240, 400.0);
+    const Scene scene(side, proxy, kSun);
+    const Image lit(side.width(), side.height(), 1, 1.0f);
+    const ViewCaster caster = BuildViewCaster({side, scene.lighting, lit, Unlabelled(side), scene.tracer, kSun});
+    const NewSunVisibility relight(side, scene.lighting, scene.tracer, caster.mesh, kSun);
+    EXPECT_EQ(relight.proxy_triangles_without_data(), 14u);
+    const Eigen::Vector3d from_east = SunFrom(0.0, 20.0);  // the shadow now falls to -x, into view
+    const Image v = relight.Compute(from_east);
+    size_t truth = 0;
+    for (int y = 0; y < side.height(); ++y)
+      for (int x = 0; x < side.width(); ++x) truth += scene.OnGround(x, y) && box.Shadows(scene.Point(x, y), from_east);
+    ASSERT_GT(truth, 500u);
+    EXPECT_GE(scene.BoxIoU(v, box, from_east), 0.9);
+  }
+}
+
+TEST(Caster, NoProxyHitsAndNoSupportGiveFiniteEmptyOutputs) {
+  // Small specks (< 100 px) go to light whatever the policy.
+  const Scene scene(ObliqueCamera(), Plane(20.0f), kSun);
+  const Image specks = scene.VisibilityWhere([](int x, int y) { return x % 40 < 5 && y % 40 < 5; });
+  const ViewCaster caster =
+      BuildViewCaster({scene.camera, scene.lighting, specks, Unlabelled(scene.camera), scene.tracer, kSun});
+  EXPECT_GT(caster.counts.clusters, 10u);
+  EXPECT_EQ(caster.counts.clusters_removed_small, caster.counts.clusters);
+  EXPECT_EQ(caster.counts.pixels_moved_to_light, caster.counts.shadow_pixels);
+  EXPECT_EQ(caster.mesh.triangle_count(), 0u);
+  size_t left = 0;
+  for (const uint8_t m : caster.shadow_mask.values()) left += m;
+  EXPECT_EQ(left, 0u);
+}
+
+TEST(Caster, LabelledShadowCountsAsShadow) {
+  const Scene scene(ObliqueCamera(), Plane(20.0f), kSun);
+  const Image lit(scene.camera.width(), scene.camera.height(), 1, 1.0f);
+  Image labels = Unlabelled(scene.camera);
+  for (int y = 100; y < 200; ++y)
+    for (int x = 100; x < 200; ++x) labels.at(x, y) = 0.0f;
+  const ViewCaster caster = BuildViewCaster({scene.camera, scene.lighting, lit, labels, scene.tracer, kSun});
+  EXPECT_EQ(caster.counts.shadow_pixels, 100u * 100u);
+}
+
+TEST(Caster, BadInputsThrowErrors) {
+  const Scene scene(ObliqueCamera(), Plane(20.0f), kSun);
+  const Image lit(scene.camera.width(), scene.camera.height(), 1, 1.0f);
+  const Image labels = Unlabelled(scene.camera);
+  const Image small(10, 10, 1, 1.0f);
+  EXPECT_THROW(BuildViewCaster({scene.camera, scene.lighting, small, labels, scene.tracer, kSun}), Error);
+  EXPECT_THROW(BuildViewCaster({scene.camera, scene.lighting, lit, labels, scene.tracer, SunFrom(0, -5)}), Error);
+  EXPECT_THROW(BuildViewCaster({scene.camera, scene.lighting, lit, labels, scene.tracer, Eigen::Vector3d::Zero()}), Error);
+  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, Mesh(), kSun);
+  EXPECT_THROW(relight.Compute(SunFrom(10.0, -1.0)), Error);
+  EXPECT_THROW(relight.Compute(Eigen::Vector3d(NAN, 0.0, 1.0)), Error);
+  const Image v = relight.Compute(Eigen::Vector3d(0.0, 0.0, 2.0));  // not unit: normalised
+  EXPECT_TRUE(AllFiniteIn01(v));
+}
+
+TEST(Caster, SameInputSameBytes) {
+  const Box box;
+  const Scene scene(ObliqueCamera(), Plane(20.0f), kSun);
+  const Image visibility = scene.BoxVisibility(box, kSun);
+  const Image labels = Unlabelled(scene.camera);
+  const ViewCaster a = BuildViewCaster({scene.camera, scene.lighting, visibility, labels, scene.tracer, kSun});
+  const ViewCaster b = BuildViewCaster({scene.camera, scene.lighting, visibility, labels, scene.tracer, kSun});
+  ASSERT_EQ(a.mesh.vertices.rows(), b.mesh.vertices.rows());
+  EXPECT_TRUE(a.mesh.vertices == b.mesh.vertices);
+  EXPECT_TRUE(a.mesh.triangles == b.mesh.triangles);
+  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, a.mesh, kSun);
+  EXPECT_EQ(relight.Compute(SunFrom(230.0, 35.0)).values(), relight.Compute(SunFrom(230.0, 35.0)).values());
+}
+
+}  // namespace
+}  // namespace sunshift

@@ -1,7 +1,7 @@
 // Measures the shadow caster (stage 8) and the new-sun visibility v' (stage 9) on a scene with
 // ground truth (the bundled samples/courtyard):
 //
-//   build/bin/caster_bench samples/courtyard [--repeat 5]
+//   build/bin/caster_bench samples/courtyard [--repeat 5] [--threads N] [--speed-only]
 //
 // 1. Speed: one view's pose re-imaged as a synthetic 1000x1000 pinhole view of the proxy; the
 //    caster from the proxy's own visibility; ms per call of BuildViewCaster, of the per-view
@@ -15,9 +15,12 @@
 //    shading E, q = lum(I') / lum(R·E) is ~1 in shadow and 1 + L·cos/E lit; a pixel is shadow when q
 //    is below the midpoint, on pixels where that gap is large (cos' >= 0.25). The same estimator on
 //    the input image is scored against the GT visibility to say how far it can be trusted.
+#include <tbb/global_control.h>
+
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -39,12 +42,19 @@ using namespace sunshift;
 
 namespace {
 
-double TimeMs(const std::function<void()>& f, int repeat) {
+// Minimum wall time of `repeat` runs; *cpu_ms gets the process CPU time (all threads) of that run,
+// which the other jobs on a shared machine inflate far less than the wall time.
+double TimeMs(const std::function<void()>& f, int repeat, double* cpu_ms = nullptr) {
   double best = 1e300;
   for (int i = 0; i < repeat; ++i) {
+    const std::clock_t cpu_start = std::clock();
     const auto start = std::chrono::steady_clock::now();
     f();
-    best = std::min(best, std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count());
+    const double wall = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+    if (wall < best) {
+      best = wall;
+      if (cpu_ms) *cpu_ms = 1000.0 * static_cast<double>(std::clock() - cpu_start) / CLOCKS_PER_SEC;
+    }
   }
   return best;
 }
@@ -79,13 +89,22 @@ struct Iou {
 
 int main(int argc, char** argv) try {
   if (argc < 2) {
-    std::fprintf(stderr, "usage: caster_bench SCENE [--repeat N]\n");
+    std::fprintf(stderr, "usage: caster_bench SCENE [--repeat N] [--threads N] [--speed-only]\n");
     return 1;
   }
   const std::string folder = argv[1];
-  int repeat = 5;
-  for (int i = 2; i + 1 < argc; ++i)
-    if (std::string(argv[i]) == "--repeat") repeat = std::max(1, std::atoi(argv[i + 1]));
+  int repeat = 5, threads = 0;
+  bool speed_only = false;
+  for (int i = 2; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (arg == "--repeat" && i + 1 < argc) repeat = std::max(1, std::atoi(argv[++i]));
+    if (arg == "--threads" && i + 1 < argc) threads = std::max(1, std::atoi(argv[++i]));
+    if (arg == "--speed-only") speed_only = true;
+  }
+  // --threads 1 gives clean single-core times (no TBB spinning, less sensitive to other jobs).
+  std::unique_ptr<tbb::global_control> limit;
+  if (threads > 0)
+    limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, threads);
   const Scene scene = LoadScene(folder);
   const RayTracer proxy(scene.proxy);
   const Points3f normals = VertexNormals(scene.proxy);
@@ -114,7 +133,7 @@ int main(int argc, char** argv) try {
     const double build_ms = TimeMs([&] { caster = BuildViewCaster(input); }, repeat);
     std::unique_ptr<NewSunVisibility> relight;
     const double setup_ms = TimeMs(
-        [&] { relight = std::make_unique<NewSunVisibility>(camera, lighting, proxy, caster.mesh, sun, scene.up); },
+        [&] { relight = std::make_unique<NewSunVisibility>(camera, lighting, proxy, caster.mesh, caster.shadow_mask, sun, scene.up); },
         repeat);
     size_t covered = 0;
     for (const uint8_t m : lighting.covered.values()) covered += m;
@@ -132,21 +151,31 @@ int main(int argc, char** argv) try {
     for (const auto& [tag, new_sun] : relit_suns) {
       NewSunStats best;
       best.rays_ms = best.morphology_ms = best.blur_ms = 1e300;
+      best.rays_cpu_ms = best.morphology_cpu_ms = best.blur_cpu_ms = 1e300;
+      double cpu = 0.0, baseline_cpu = 0.0;
+      Image v_new;
       const double total = TimeMs([&] {
         NewSunStats s;
-        relight->Compute(new_sun, &s);
+        relight->Compute(new_sun, &v_new, &s);
         best.rays_ms = std::min(best.rays_ms, s.rays_ms);
         best.morphology_ms = std::min(best.morphology_ms, s.morphology_ms);
         best.blur_ms = std::min(best.blur_ms, s.blur_ms);
+        best.rays_cpu_ms = std::min(best.rays_cpu_ms, s.rays_cpu_ms);
+        best.morphology_cpu_ms = std::min(best.morphology_cpu_ms, s.morphology_cpu_ms);
+        best.blur_cpu_ms = std::min(best.blur_cpu_ms, s.blur_cpu_ms);
         best.rays = s.rays;
-      }, repeat);
+      }, repeat, &cpu);
       Image v, cosine;
-      const double baseline = TimeMs([&] { ProxySunVisibility(proxy, lighting, new_sun, 1e-4, &v, &cosine); }, repeat);
-      std::printf("  v' %-6s: %.1f ms total (rays %.1f for %zu rays, morphology %.1f, blur %.1f) | "
-                  "baseline ProxySunVisibility %.1f ms\n",
-                  tag.c_str(), total, best.rays_ms, best.rays, best.morphology_ms, best.blur_ms, baseline);
+      const double baseline =
+          TimeMs([&] { ProxySunVisibility(proxy, lighting, new_sun, 1e-4, &v, &cosine); }, repeat, &baseline_cpu);
+      std::printf("  v' %-6s: %.1f ms wall, %.1f ms CPU; wall/CPU: rays %.1f/%.1f for %zu rays, morphology %.1f/%.1f, "
+                  "blur %.1f/%.1f | baseline ProxySunVisibility %.1f ms wall, %.1f ms CPU\n",
+                  tag.c_str(), total, cpu, best.rays_ms, best.rays_cpu_ms, best.rays, best.morphology_ms,
+                  best.morphology_cpu_ms, best.blur_ms, best.blur_cpu_ms, baseline, baseline_cpu);
     }
   }
+
+  if (speed_only) return 0;
 
   // ---- 2. accuracy against the GT relit suns ------------------------------------------------
   std::map<std::string, std::map<std::string, Iou>> iou;  // method -> tag -> IoU
@@ -195,19 +224,42 @@ int main(int argc, char** argv) try {
     }
     const Image labels(w, h, 1, 0.5f);
     std::map<std::string, std::unique_ptr<NewSunVisibility>> methods;
-    for (const auto& [name, vis] : std::vector<std::pair<std::string, const Image*>>{
-             {"caster(GT v)", &gt_vis}, {"caster(proxy v)", &lighting.visibility}}) {
-      for (const auto policy : {UnsupportedClusters::kStanding, UnsupportedClusters::kToLight}) {
-        CasterOptions options;
-        options.unsupported_clusters = policy;
-        const ViewCaster caster = BuildViewCaster({camera, lighting, *vis, labels, proxy, sun, scene.up}, options);
-        if (vis == &gt_vis && policy == UnsupportedClusters::kStanding) {
-          counts_standing += caster.counts.clusters_standing;
-          counts_clusters += caster.counts.clusters;
-        }
-        const std::string key = name + (policy == UnsupportedClusters::kStanding ? " standing" : " to-light");
-        methods[key] = std::make_unique<NewSunVisibility>(camera, lighting, proxy, caster.mesh, sun, scene.up);
+    struct Method {
+      std::string name;
+      const Image* visibility;
+      UnsupportedClusters policy;
+      ProxyShadow proxy_shadow;
+      bool filters = true;  // morphology and blur
+    };
+    const std::vector<Method> variants = {
+        {"caster(GT v)", &gt_vis, UnsupportedClusters::kStanding, ProxyShadow::kUncontradicted},
+        {"caster(GT v) without-data proxy", &gt_vis, UnsupportedClusters::kStanding, ProxyShadow::kWithoutData},
+        {"caster(GT v) to-light", &gt_vis, UnsupportedClusters::kToLight, ProxyShadow::kUncontradicted},
+        {"caster(GT v) +all proxy", &gt_vis, UnsupportedClusters::kStanding, ProxyShadow::kAll},
+        {"caster(GT v) no proxy", &gt_vis, UnsupportedClusters::kStanding, ProxyShadow::kNone},
+        {"caster(proxy v)", &lighting.visibility, UnsupportedClusters::kStanding, ProxyShadow::kUncontradicted},
+        {"caster(proxy v) without-data proxy", &lighting.visibility, UnsupportedClusters::kStanding, ProxyShadow::kWithoutData},
+        {"caster(proxy v) +all proxy", &lighting.visibility, UnsupportedClusters::kStanding, ProxyShadow::kAll},
+        {"caster(proxy v) no proxy", &lighting.visibility, UnsupportedClusters::kStanding, ProxyShadow::kNone},
+        {"caster(GT v) no filters", &gt_vis, UnsupportedClusters::kStanding, ProxyShadow::kUncontradicted, false},
+        {"caster(proxy v) +all, no filters", &lighting.visibility, UnsupportedClusters::kStanding, ProxyShadow::kAll, false},
+    };
+    for (const Method& m : variants) {
+      CasterOptions options;
+      options.unsupported_clusters = m.policy;
+      const ViewCaster caster = BuildViewCaster({camera, lighting, *m.visibility, labels, proxy, sun, scene.up}, options);
+      if (m.name == "caster(GT v)") {
+        counts_standing += caster.counts.clusters_standing;
+        counts_clusters += caster.counts.clusters;
       }
+      NewSunOptions relight_options;
+      relight_options.proxy_shadow = m.proxy_shadow;
+      if (!m.filters) {
+        relight_options.morphology_radius = 0;
+        relight_options.blur_sigma_px = 0.0;
+      }
+      methods[m.name] =
+          std::make_unique<NewSunVisibility>(camera, lighting, proxy, caster.mesh, caster.shadow_mask, sun, scene.up, relight_options);
     }
     for (const auto& [tag, new_sun] : relit_suns) {
       const Image relit = ReadImageRgb((gt / "relit" / tag / (view.name + ".exr")).string(), ColorSpace::kLinear, w, h).rgb;
@@ -230,11 +282,11 @@ int main(int argc, char** argv) try {
   std::printf("  (GT relit shadow read off the GT relit image; the same estimator on the input image scores IoU %.3f "
               "against the GT visibility; %zu of %zu GT-visibility clusters used the standing prior)\n",
               estimator.Value(), counts_standing, counts_clusters);
-  std::printf("  %-26s", "method");
+  std::printf("  %-36s", "method");
   for (const auto& [tag, s] : relit_suns) std::printf(" %8s", tag.c_str());
   std::printf("\n");
   for (const auto& [method, tags] : iou) {
-    std::printf("  %-26s", method.c_str());
+    std::printf("  %-36s", method.c_str());
     for (const auto& [tag, s] : relit_suns) std::printf(" %8.3f", tags.at(tag).Value());
     std::printf("\n");
   }

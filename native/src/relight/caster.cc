@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <ctime>
 #include <cmath>
 #include <deque>
 #include <limits>
@@ -50,6 +51,33 @@ Vec3f Pixel3(const Image& image, int x, int y) { return Eigen::Map<const Vec3f>(
 
 constexpr int kDx[8] = {-1, 0, 1, -1, 1, -1, 0, 1};
 constexpr int kDy[8] = {-1, -1, -1, 0, 0, 1, 1, 1};
+
+// Per triangle of the tracer's mesh, how many of the rays cross it (every crossing along a ray,
+// not only the first: a lit pixel's sun ray says nothing blocks it, so it contradicts every
+// triangle on its way). At most kMaxCrossings per ray, which bounds the work on closed proxies.
+std::vector<int> CountCrossings(const RayTracer& tracer, const RayBatch& rays) {
+  constexpr int kMaxCrossings = 8;
+  std::vector<int> crossings(tracer.mesh().triangle_count(), 0);
+  const float skip = static_cast<float>(1e-5 * BboxDiagonal(tracer.mesh()));
+  RayBatch batch = rays;
+  for (int pass = 0; pass < kMaxCrossings && batch.origins.rows() > 0; ++pass) {
+    const HitBatch hits = tracer.Intersect(batch);
+    Eigen::Index next = 0;
+    for (Eigen::Index i = 0; i < batch.origins.rows(); ++i) {
+      const int32_t t = hits.triangle[static_cast<size_t>(i)];
+      if (t < 0) continue;
+      ++crossings[static_cast<size_t>(t)];
+      // Continue just past the hit (Embree's t is in units of the direction, unit here).
+      batch.origins.row(next) = batch.origins.row(i) + hits.t[static_cast<size_t>(i)] * batch.directions.row(i);
+      batch.directions.row(next) = batch.directions.row(i);
+      ++next;
+    }
+    batch.origins.conservativeResize(next, 3);
+    batch.directions.conservativeResize(next, 3);
+    batch.t_near = std::max(batch.t_near, skip);
+  }
+  return crossings;
+}
 
 }  // namespace
 
@@ -355,10 +383,7 @@ ViewCaster BuildViewCaster(const CasterInput& in, const CasterOptions& options) 
       rays.origins.row(static_cast<Eigen::Index>(i)) = origin[lit[i]].transpose();
       rays.directions.row(static_cast<Eigen::Index>(i)) = omega.transpose();
     }
-    const HitBatch hits = tracer.Intersect(rays);
-    std::vector<int> lit_hits(triangles.size(), 0);
-    for (const int32_t t : hits.triangle)
-      if (t >= 0) ++lit_hits[static_cast<size_t>(t)];
+    const std::vector<int> lit_hits = CountCrossings(tracer, rays);
     for (size_t t = 0; t < triangles.size(); ++t)
       if (lit_hits[t] > options.max_lit_hits) {
         keep[t] = 0;
@@ -409,84 +434,137 @@ void OnDeviceError(void* user, RTCError code, const char* message) {
 
 // Separable min (erode) or max (dilate) over a (2r+1)² square. Pixels outside `domain` (and
 // outside the image) are "don't care": they read as 1 for an erosion and 0 for a dilation, so
-// they neither erode nor grow a shadow; they come out 0.
+// they neither erode nor grow a shadow; they come out 0. Whole-row loops over each window offset
+// on restrict pointers and local sizes, so that GCC vectorises them (a uint8_t store may alias
+// anything, including a captured width: with those, the same loops ran 10x slower, measured).
+template <bool kDilate>
+inline uint8_t MinMax(uint8_t a, uint8_t b) {
+  return kDilate ? (a > b ? a : b) : (a < b ? a : b);
+}
+
+template <bool kDilate>
+void MinMaxRow(uint8_t* __restrict dst, const uint8_t* __restrict src, int w, int r) {
+  std::copy(src, src + w, dst);
+  for (int k = 1; k <= r; ++k) {
+    for (int x = 0; x + k < w; ++x) dst[x] = MinMax<kDilate>(dst[x], src[x + k]);
+    for (int x = k; x < w; ++x) dst[x] = MinMax<kDilate>(dst[x], src[x - k]);
+  }
+}
+
+template <bool kDilate>
+void MinMaxColumn(uint8_t* __restrict dst, const uint8_t* __restrict rows, const uint8_t* __restrict domain, int w,
+                  int h, int y, int r) {
+  std::copy(rows + static_cast<size_t>(y) * w, rows + static_cast<size_t>(y + 1) * w, dst);
+  for (int k = std::max(0, y - r); k <= std::min(h - 1, y + r); ++k) {
+    if (k == y) continue;
+    const uint8_t* __restrict src = rows + static_cast<size_t>(k) * w;
+    for (int x = 0; x < w; ++x) dst[x] = MinMax<kDilate>(dst[x], src[x]);
+  }
+  for (int x = 0; x < w; ++x) dst[x] &= domain[x];
+}
+
+template <bool kDilate>
 void MinMaxFilter(const std::vector<uint8_t>& in, const std::vector<uint8_t>& domain, int w, int h, int r,
-                  bool dilate, std::vector<uint8_t>* out) {
-  const uint8_t outside = dilate ? 0 : 1;
-  std::vector<uint8_t> rows(in.size());
-  tbb::parallel_for(tbb::blocked_range<int>(0, h, 16), [&](const tbb::blocked_range<int>& range) {
-    for (int y = range.begin(); y < range.end(); ++y) {
-      const size_t base = static_cast<size_t>(y) * w;
-      for (int x = 0; x < w; ++x) {
-        uint8_t v = dilate ? 0 : 1;
-        for (int k = std::max(0, x - r); k <= std::min(w - 1, x + r); ++k) {
-          const uint8_t s = domain[base + k] ? in[base + k] : outside;
-          v = dilate ? std::max(v, s) : std::min(v, s);
-        }
-        rows[base + x] = v;
-      }
-    }
+                  std::vector<uint8_t>* out, std::vector<uint8_t>& substituted, std::vector<uint8_t>& rows) {
+  const size_t n = in.size();
+  substituted.resize(n);
+  rows.resize(n);
+  for (size_t p = 0; p < n; ++p)
+    substituted[p] = kDilate ? static_cast<uint8_t>(in[p] & domain[p]) : static_cast<uint8_t>(in[p] | (domain[p] ^ 1));
+  out->resize(n);
+  const uint8_t* sub = substituted.data();
+  uint8_t* row_data = rows.data();
+  uint8_t* out_data = out->data();
+  const uint8_t* dom = domain.data();
+  tbb::parallel_for(tbb::blocked_range<int>(0, h, 32), [sub, row_data, w, r](const tbb::blocked_range<int>& range) {
+    for (int y = range.begin(); y < range.end(); ++y)
+      MinMaxRow<kDilate>(row_data + static_cast<size_t>(y) * w, sub + static_cast<size_t>(y) * w, w, r);
   });
-  out->resize(in.size());
-  tbb::parallel_for(tbb::blocked_range<int>(0, h, 16), [&](const tbb::blocked_range<int>& range) {
-    for (int y = range.begin(); y < range.end(); ++y) {
-      const size_t base = static_cast<size_t>(y) * w;
-      for (int x = 0; x < w; ++x) {
-        uint8_t v = dilate ? 0 : 1;
-        for (int k = std::max(0, y - r); k <= std::min(h - 1, y + r); ++k) {
-          const uint8_t s = rows[static_cast<size_t>(k) * w + x];
-          v = dilate ? std::max(v, s) : std::min(v, s);
-        }
-        (*out)[base + x] = domain[base + x] ? v : 0;
-      }
+  tbb::parallel_for(tbb::blocked_range<int>(0, h, 32),
+                    [out_data, row_data, dom, w, h, r](const tbb::blocked_range<int>& range) {
+                      for (int y = range.begin(); y < range.end(); ++y)
+                        MinMaxColumn<kDilate>(out_data + static_cast<size_t>(y) * w, row_data,
+                                              dom + static_cast<size_t>(y) * w, w, h, y, r);
+                    });
+}
+
+void BlurRow(float* __restrict out_num, float* __restrict out_den, const float* __restrict num,
+             const float* __restrict den, const float* __restrict kernel, int w, int radius) {
+  std::fill(out_num, out_num + w, 0.0f);
+  std::fill(out_den, out_den + w, 0.0f);
+  for (int k = -radius; k <= radius; ++k) {
+    const float weight = kernel[k + radius];
+    const int x0 = std::max(0, -k), x1 = std::min(w, w - k);
+    for (int x = x0; x < x1; ++x) {
+      out_num[x] += weight * num[x + k];
+      out_den[x] += weight * den[x + k];
     }
-  });
+  }
 }
 
 // Normalised Gaussian blur of `value` over `domain`: blur(v·m) / blur(m), separable.
-void MaskedBlur(std::vector<float>* value, const std::vector<uint8_t>& domain, int w, int h, double sigma) {
+struct BlurScratch {
+  std::vector<float> num, den, num_rows, den_rows;
+};
+
+void MaskedBlur(std::vector<float>* value, const std::vector<uint8_t>& domain, int w, int h, double sigma,
+                BlurScratch& scratch) {
   const int radius = static_cast<int>(std::ceil(2.0 * sigma));
   std::vector<float> kernel(static_cast<size_t>(2 * radius + 1));
   for (int k = -radius; k <= radius; ++k)
     kernel[static_cast<size_t>(k + radius)] = static_cast<float>(std::exp(-0.5 * k * k / (sigma * sigma)));
   const size_t n = value->size();
-  std::vector<float> num_rows(n), den_rows(n);
-  tbb::parallel_for(tbb::blocked_range<int>(0, h, 16), [&](const tbb::blocked_range<int>& range) {
+  std::vector<float>&num = scratch.num, &den = scratch.den, &num_rows = scratch.num_rows, &den_rows = scratch.den_rows;
+  num.resize(n);
+  den.resize(n);
+  num_rows.resize(n);
+  den_rows.resize(n);
+  for (size_t p = 0; p < n; ++p) {
+    den[p] = domain[p] ? 1.0f : 0.0f;
+    num[p] = den[p] * (*value)[p];
+  }
+  const float* kern = kernel.data();
+  float *nr = num_rows.data(), *dr = den_rows.data();
+  const float *nu = num.data(), *de = den.data();
+  tbb::parallel_for(tbb::blocked_range<int>(0, h, 32), [=](const tbb::blocked_range<int>& range) {
     for (int y = range.begin(); y < range.end(); ++y) {
       const size_t base = static_cast<size_t>(y) * w;
-      for (int x = 0; x < w; ++x) {
-        float num = 0.0f, den = 0.0f;
-        for (int k = std::max(0, x - radius); k <= std::min(w - 1, x + radius); ++k) {
-          if (!domain[base + k]) continue;
-          const float weight = kernel[static_cast<size_t>(k - x + radius)];
-          num += weight * (*value)[base + k];
-          den += weight;
-        }
-        num_rows[base + x] = num;
-        den_rows[base + x] = den;
-      }
+      BlurRow(nr + base, dr + base, nu + base, de + base, kern, w, radius);
     }
   });
-  tbb::parallel_for(tbb::blocked_range<int>(0, h, 16), [&](const tbb::blocked_range<int>& range) {
+  // Vertical pass: the same row kernel applied down the columns, one output row at a time.
+  float* out = value->data();
+  const uint8_t* dom = domain.data();
+  tbb::parallel_for(tbb::blocked_range<int>(0, h, 32), [=](const tbb::blocked_range<int>& range) {
+    std::vector<float> row_num(static_cast<size_t>(w)), row_den(static_cast<size_t>(w));
+    float* __restrict rn = row_num.data();
+    float* __restrict rd = row_den.data();
     for (int y = range.begin(); y < range.end(); ++y) {
-      const size_t base = static_cast<size_t>(y) * w;
-      for (int x = 0; x < w; ++x) {
-        if (!domain[base + x]) continue;
-        float num = 0.0f, den = 0.0f;
-        for (int k = std::max(0, y - radius); k <= std::min(h - 1, y + radius); ++k) {
-          const float weight = kernel[static_cast<size_t>(k - y + radius)];
-          num += weight * num_rows[static_cast<size_t>(k) * w + x];
-          den += weight * den_rows[static_cast<size_t>(k) * w + x];
+      std::fill(rn, rn + w, 0.0f);
+      std::fill(rd, rd + w, 0.0f);
+      for (int k = std::max(0, y - radius); k <= std::min(h - 1, y + radius); ++k) {
+        const float weight = kern[k - y + radius];
+        const float* __restrict sn = nr + static_cast<size_t>(k) * w;
+        const float* __restrict sd = dr + static_cast<size_t>(k) * w;
+        for (int x = 0; x < w; ++x) {
+          rn[x] += weight * sn[x];
+          rd[x] += weight * sd[x];
         }
-        // den >= the pixel's own weight (it is in the domain), so never 0; guarded all the same.
-        if (den > 1e-12f) (*value)[base + x] = std::clamp(num / den, 0.0f, 1.0f);
       }
+      const size_t base = static_cast<size_t>(y) * w;
+      for (int x = 0; x < w; ++x)
+        // den >= the pixel's own weight inside the domain, so never 0 there; guarded all the same.
+        if (dom[base + x] && rd[x] > 1e-12f) out[base + x] = std::clamp(rn[x] / rd[x], 0.0f, 1.0f);
     }
   });
 }
 
 double MillisecondsSince(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+}
+
+double CpuMillisecondsSince(std::clock_t start) {
+  return 1000.0 * static_cast<double>(std::clock() - start) / CLOCKS_PER_SEC;
 }
 
 }  // namespace
@@ -528,9 +606,13 @@ struct NewSunVisibility::Embree {
 };
 
 NewSunVisibility::NewSunVisibility(const Camera& camera, const PixelLighting& lighting, const RayTracer& proxy,
-                                   const Mesh& caster, const Eigen::Vector3d& original_sun,
+                                   const Mesh& caster, const Mask& shadow_mask, const Eigen::Vector3d& original_sun,
                                    const Eigen::Vector3d& up, const NewSunOptions& options)
-    : width_(camera.width()), height_(camera.height()), options_(options), embree_(std::make_unique<Embree>()) {
+    : width_(camera.width()),
+      height_(camera.height()),
+      options_(options),
+      embree_(std::make_unique<Embree>()),
+      workspace_(std::make_unique<Workspace>()) {
   const int w = width_, h = height_;
   CheckSize("covered mask", lighting.covered.width(), lighting.covered.height(), lighting.covered.channels(), w, h, 1);
   CheckSize("position map", lighting.position_world.width(), lighting.position_world.height(),
@@ -538,6 +620,7 @@ NewSunVisibility::NewSunVisibility(const Camera& camera, const PixelLighting& li
   CheckSize("normal map", lighting.normal_world.width(), lighting.normal_world.height(),
             lighting.normal_world.channels(), w, h, 3);
   if (!(up.norm() > 1e-9) || !up.allFinite()) throw Error("relight: the up vector must be finite and non-zero");
+  CheckSize("shadow mask", shadow_mask.width(), shadow_mask.height(), shadow_mask.channels(), w, h, 1);
   if (caster.triangle_count() > 0) ValidateMesh(caster, "caster");
   up_ = up.normalized();
   const Eigen::Vector3d sun = CheckedSun(original_sun, up_, "relight (original sun)");
@@ -617,7 +700,7 @@ NewSunVisibility::NewSunVisibility(const Camera& camera, const PixelLighting& li
   const Eigen::Matrix3d rotation = camera.camera_from_world_rotation();
   const Eigen::Vector3d translation = camera.camera_from_world_translation();
   const double focal = std::max(camera.focal_x(), 1e-9);
-  std::vector<Eigen::Vector3i> unobserved;
+  std::vector<uint8_t> observed_flags(n_tri, 0);
   for (size_t t = 0; t < n_tri; ++t) {
     bool observed = false;
     for (int k = 0; k < kSamples && !observed; ++k) {
@@ -636,7 +719,38 @@ NewSunVisibility::NewSunVisibility(const Camera& camera, const PixelLighting& li
       const double tolerance = options.observed_depth_tolerance * z + 2.0 * z / focal;
       observed = (seen - receiver).norm() <= tolerance && Pixel3(lighting.normal_world, px, py).dot(-down) > 0.0f;
     }
-    if (!observed) unobserved.emplace_back(mesh.triangles.row(static_cast<Eigen::Index>(t)).transpose());
+    observed_flags[t] = observed ? 1 : 0;
+  }
+
+  // Lit pixels' original-sun rays against the proxy: the triangles they hit contradict the view.
+  std::vector<int> lit_hits(n_tri, 0);
+  if (options.proxy_shadow == ProxyShadow::kUncontradicted) {
+    const Eigen::RowVector3f omega = sun.cast<float>().transpose();
+    std::vector<Eigen::Index> lit;
+    for (Eigen::Index i = 0; i < static_cast<Eigen::Index>(n_pixels); ++i)
+      if (covered_.values()[static_cast<size_t>(i)] && !shadow_mask.values()[static_cast<size_t>(i)] &&
+          normals_.row(i).dot(omega) > 0.0f)
+        lit.push_back(i);
+    RayBatch lit_rays;
+    lit_rays.origins.resize(static_cast<Eigen::Index>(lit.size()), 3);
+    lit_rays.directions.resize(lit_rays.origins.rows(), 3);
+    for (size_t j = 0; j < lit.size(); ++j) {
+      lit_rays.origins.row(static_cast<Eigen::Index>(j)) = origins_.row(lit[j]);
+      lit_rays.directions.row(static_cast<Eigen::Index>(j)) = omega;
+    }
+    lit_rays.t_near = offset;
+    lit_hits = CountCrossings(proxy, lit_rays);
+  }
+  std::vector<Eigen::Vector3i> unobserved;
+  for (size_t t = 0; t < n_tri; ++t) {
+    bool shadows = false;
+    switch (options.proxy_shadow) {
+      case ProxyShadow::kUncontradicted: shadows = lit_hits[t] <= options.max_lit_hits; break;
+      case ProxyShadow::kWithoutData: shadows = !observed_flags[t]; break;
+      case ProxyShadow::kAll: shadows = true; break;
+      case ProxyShadow::kNone: shadows = false; break;
+    }
+    if (shadows) unobserved.emplace_back(mesh.triangles.row(static_cast<Eigen::Index>(t)).transpose());
   }
   unobserved_triangles_ = unobserved.size();
 
@@ -655,22 +769,44 @@ NewSunVisibility::NewSunVisibility(const Camera& camera, const PixelLighting& li
   embree_->ThrowIfError();
 }
 
+// Buffers Compute() reuses from call to call: fresh 1-MP buffers cost their page faults every
+// call (about as much as the filtering itself, measured), and the Blender handler calls it on
+// every sun change. The mutex makes concurrent Compute() calls safe (they serialise).
+struct NewSunVisibility::Workspace {
+  std::mutex mutex;
+  std::vector<uint8_t> domain, attached, cast, tmp, substituted, rows;
+  std::vector<float> visibility;
+  BlurScratch blur;
+};
+
 NewSunVisibility::~NewSunVisibility() = default;
 
 Image NewSunVisibility::Compute(const Eigen::Vector3d& sun_direction, NewSunStats* stats) const {
+  Image out;
+  Compute(sun_direction, &out, stats);
+  return out;
+}
+
+void NewSunVisibility::Compute(const Eigen::Vector3d& sun_direction, Image* out, NewSunStats* stats) const {
   const Vec3f omega = CheckedSun(sun_direction, up_, "relight").cast<float>();
   const int w = width_, h = height_;
   const size_t n = static_cast<size_t>(w) * h;
+  std::lock_guard<std::mutex> lock(workspace_->mutex);
+  Workspace& ws = *workspace_;
   NewSunStats local;
   auto start = std::chrono::steady_clock::now();
+  std::clock_t cpu_start = std::clock();
 
   // Attached shadow, and the domain where cast shadow is computed and filtered.
-  std::vector<uint8_t> domain(n, 0), attached(n, 0), cast(n, 0);
+  std::vector<uint8_t>&domain = ws.domain, &attached = ws.attached, &cast = ws.cast;
+  domain.resize(n);
+  attached.resize(n);
+  cast.assign(n, 0);
   for (size_t p = 0; p < n; ++p) {
-    if (!covered_.values()[p]) continue;
-    const bool facing = normals_.row(static_cast<Eigen::Index>(p)).dot(omega.transpose()) > 0.0f;
+    const bool facing =
+        covered_.values()[p] && normals_.row(static_cast<Eigen::Index>(p)).dot(omega.transpose()) > 0.0f;
     domain[p] = facing ? 1 : 0;
-    attached[p] = facing ? 0 : 1;
+    attached[p] = covered_.values()[p] && !facing ? 1 : 0;
   }
 
   // One occlusion ray per domain pixel, 16-ray packets over 4x4 tiles (coherent rays).
@@ -726,30 +862,35 @@ Image NewSunVisibility::Compute(const Eigen::Vector3d& sun_direction, NewSunStat
     local.cast_pixels += cast[p];
   }
   local.rays_ms = MillisecondsSince(start);
+  local.rays_cpu_ms = CpuMillisecondsSince(cpu_start);
 
   // Closing (fills holes between disconnected caster triangles) then opening (removes specks).
   start = std::chrono::steady_clock::now();
+  cpu_start = std::clock();
   const int r = std::max(options_.morphology_radius, 0);
   if (r > 0) {
-    std::vector<uint8_t> tmp;
-    MinMaxFilter(cast, domain, w, h, r, /*dilate=*/true, &tmp);
-    MinMaxFilter(tmp, domain, w, h, r, /*dilate=*/false, &cast);
-    MinMaxFilter(cast, domain, w, h, r, /*dilate=*/false, &tmp);
-    MinMaxFilter(tmp, domain, w, h, r, /*dilate=*/true, &cast);
+    std::vector<uint8_t>& tmp = ws.tmp;
+    MinMaxFilter</*dilate=*/true>(cast, domain, w, h, r, &tmp, ws.substituted, ws.rows);
+    MinMaxFilter</*dilate=*/false>(tmp, domain, w, h, r, &cast, ws.substituted, ws.rows);
+    MinMaxFilter</*dilate=*/false>(cast, domain, w, h, r, &tmp, ws.substituted, ws.rows);
+    MinMaxFilter</*dilate=*/true>(tmp, domain, w, h, r, &cast, ws.substituted, ws.rows);
   }
   for (size_t p = 0; p < n; ++p) local.shadow_pixels += cast[p];
   local.morphology_ms = MillisecondsSince(start);
+  local.morphology_cpu_ms = CpuMillisecondsSince(cpu_start);
 
   start = std::chrono::steady_clock::now();
-  std::vector<float> visibility(n, 1.0f);
-  for (size_t p = 0; p < n; ++p)
-    if (domain[p]) visibility[p] = cast[p] ? 0.0f : 1.0f;
-  if (options_.blur_sigma_px > 0.0) MaskedBlur(&visibility, domain, w, h, options_.blur_sigma_px);
-  Image out(w, h, 1, 1.0f);
-  for (size_t p = 0; p < n; ++p) out.values()[p] = attached[p] ? 0.0f : visibility[p];
+  cpu_start = std::clock();
+  std::vector<float>& visibility = ws.visibility;
+  visibility.resize(n);
+  for (size_t p = 0; p < n; ++p) visibility[p] = cast[p] ? 0.0f : 1.0f;  // cast is 0 off the domain
+  if (options_.blur_sigma_px > 0.0) MaskedBlur(&visibility, domain, w, h, options_.blur_sigma_px, ws.blur);
+  if (out->width() != w || out->height() != h || out->channels() != 1) out->Resize(w, h, 1);
+  float* v = out->data();
+  for (size_t p = 0; p < n; ++p) v[p] = attached[p] ? 0.0f : visibility[p];
   local.blur_ms = MillisecondsSince(start);
+  local.blur_cpu_ms = CpuMillisecondsSince(cpu_start);
   if (stats) *stats = local;
-  return out;
 }
 
 }  // namespace sunshift

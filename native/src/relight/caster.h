@@ -86,7 +86,20 @@ struct ViewCaster {
 // Throws Error for mismatched image sizes, a non-finite or zero sun, or a sun at or below the horizon.
 ViewCaster BuildViewCaster(const CasterInput& input, const CasterOptions& options = {});
 
+// Which proxy triangles shadow the new sun beside the caster.
+enum class ProxyShadow {
+  // Those the view does not contradict: a proxy triangle hit by more than max_lit_hits sun rays
+  // from the view's lit pixels casts a shadow the photograph does not have, so it goes (the
+  // thesis' lit-ray test of §4.1.2, applied to the proxy); the rest shadows as the proxy does.
+  kUncontradicted,
+  kWithoutData,  // only those without caster data in the view (NewSunOptions::observed_depth_tolerance)
+  kAll,          // all of them (ablation: the proxy's errors come back)
+  kNone,         // none (ablation: shadows from outside the view are lost)
+};
+
 struct NewSunOptions {
+  ProxyShadow proxy_shadow = ProxyShadow::kUncontradicted;
+  int max_lit_hits = 3;        // ε for kUncontradicted, as CasterOptions::max_lit_hits
   int morphology_radius = 1;   // closing then opening with a (2r+1)² square, thesis §4.1.3
   double blur_sigma_px = 1.0;  // the "small Gaussian blur" (radius ceil(2σ)); 0 disables it
   double ray_offset = 1e-4;    // as CasterOptions::ray_offset
@@ -109,6 +122,9 @@ struct NewSunStats {
   double rays_ms = 0.0;          // wall time of the phases (reported, never asserted)
   double morphology_ms = 0.0;
   double blur_ms = 0.0;
+  double rays_cpu_ms = 0.0;      // process CPU time of the phases, all threads: on a shared machine
+  double morphology_cpu_ms = 0.0;  // it says what the phase costs when the cores are free
+  double blur_cpu_ms = 0.0;
 };
 
 // Everything of one view that does not depend on the new sun: the ray origins and normals of the
@@ -116,8 +132,10 @@ struct NewSunStats {
 // data. Compute() then costs one occlusion ray per covered pixel (16-ray packets over 4×4 tiles).
 class NewSunVisibility {
  public:
+  // shadow_mask: the caster's final shadow mask (ViewCaster::shadow_mask); covered pixels facing
+  // the sun outside it are the lit pixels of kUncontradicted.
   NewSunVisibility(const Camera& camera, const PixelLighting& lighting, const RayTracer& proxy,
-                   const Mesh& caster, const Eigen::Vector3d& original_sun,
+                   const Mesh& caster, const Mask& shadow_mask, const Eigen::Vector3d& original_sun,
                    const Eigen::Vector3d& up = Eigen::Vector3d::UnitZ(), const NewSunOptions& options = {});
   ~NewSunVisibility();
   NewSunVisibility(const NewSunVisibility&) = delete;
@@ -126,11 +144,15 @@ class NewSunVisibility {
   // v' in [0, 1] per pixel (1 channel): 0 in cast or attached shadow, 1 lit and on uncovered pixels.
   // Throws Error for a non-finite or zero direction or a sun at or below the horizon.
   Image Compute(const Eigen::Vector3d& sun_direction, NewSunStats* stats = nullptr) const;
+  // The same into `visibility`, reusing its buffer when it already has the view's size.
+  void Compute(const Eigen::Vector3d& sun_direction, Image* visibility, NewSunStats* stats = nullptr) const;
 
+  // Proxy triangles in the relight scene beside the caster (all with kAll, none with kNone).
   size_t proxy_triangles_without_data() const { return unobserved_triangles_; }
 
  private:
   struct Embree;
+  struct Workspace;
   int width_ = 0, height_ = 0;
   NewSunOptions options_;
   Eigen::Vector3d up_;
@@ -139,6 +161,7 @@ class NewSunVisibility {
   Points3f normals_;   // per pixel unit normal; 0 off the proxy
   size_t unobserved_triangles_ = 0;
   std::unique_ptr<Embree> embree_;
+  std::unique_ptr<Workspace> workspace_;
 };
 
 }  // namespace sunshift

@@ -148,7 +148,7 @@ TEST(Caster, BoxMissingFromProxyReproducesAndMovesItsShadow) {
   EXPECT_EQ(c.pixels_moved_to_light, 0u);
   EXPECT_GT(caster.mesh.triangle_count(), c.shadow_pixels);  // ~2 per shadow pixel plus the ring
 
-  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, kSun);
+  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun);
   const Image same = relight.Compute(kSun);
   ASSERT_TRUE(AllFiniteIn01(same));
   EXPECT_GE(scene.BoxIoU(same, box, kSun), 0.98);
@@ -187,7 +187,7 @@ TEST(Caster, UnsupportedClusterGoesToLightWhenAsked) {
   for (const uint8_t m : caster.moved_to_light.values()) moved += m;
   EXPECT_EQ(moved, caster.counts.shadow_pixels);
   // No caster, and the ground casts nothing: the new sun sees no shadow (no crash, finite).
-  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, kSun);
+  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun);
   const Image v = relight.Compute(SunFrom(235.0, 40.0));
   ASSERT_TRUE(AllFiniteIn01(v));
   for (const float x : v.values()) ASSERT_EQ(x, 1.0f);
@@ -203,7 +203,7 @@ TEST(Caster, BoxInProxyUsesProxyDistances) {
   EXPECT_GT(caster.counts.proxy_hits, caster.counts.shadow_pixels * 95 / 100);
   EXPECT_EQ(caster.counts.proxy_hits + caster.counts.filled_nearest, caster.counts.shadow_pixels);
   EXPECT_EQ(caster.counts.clusters_standing, 0u);
-  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, kSun);
+  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun);
   EXPECT_GE(scene.BoxIoU(relight.Compute(kSun), box, kSun), 0.98);
   const Eigen::Vector3d moved = SunFrom(235.0, 40.0);
   EXPECT_GE(scene.BoxIoU(relight.Compute(moved), box, moved), 0.9);
@@ -257,7 +257,7 @@ TEST(Caster, LitRaysRemoveTrianglesTheyHit) {
   const size_t before = LitRaysBlocked(scene, uncarved.mesh, kSun), after = LitRaysBlocked(scene, carved.mesh, kSun);
   EXPECT_GT(before, 20u);
   EXPECT_LT(after, before);
-  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, carved.mesh, kSun);
+  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, carved.mesh, carved.shadow_mask, kSun);
   EXPECT_GE(scene.BoxIoU(relight.Compute(kSun), box, kSun), 0.97);
 }
 
@@ -269,7 +269,7 @@ TEST(Caster, GrazingSunStaysFiniteAndReproducesTheShadow) {
   const ViewCaster caster =
       BuildViewCaster({scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, sun});
   ASSERT_TRUE(caster.mesh.vertices.allFinite());
-  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, sun);
+  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, sun);
   const Image same = relight.Compute(sun);
   ASSERT_TRUE(AllFiniteIn01(same));
   EXPECT_GE(scene.BoxIoU(same, box, sun), 0.95);
@@ -285,7 +285,7 @@ TEST(Caster, AllShadowViewStaysInShadow) {
   EXPECT_EQ(caster.counts.shadow_pixels, caster.counts.covered_pixels);
   EXPECT_EQ(caster.counts.lit_rays, 0u);
   ASSERT_TRUE(caster.mesh.vertices.allFinite());
-  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, kSun);
+  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun);
   const Image v = relight.Compute(kSun);
   ASSERT_TRUE(AllFiniteIn01(v));
   size_t dark = 0, covered = 0;
@@ -309,7 +309,7 @@ TEST(Caster, ShadowFreeViewUsesTheProxyOnlyWhereTheViewHasNoData) {
     const ViewCaster caster = BuildViewCaster({scene.camera, scene.lighting, lit, Unlabelled(scene.camera), scene.tracer, kSun});
     EXPECT_EQ(caster.counts.shadow_pixels, 0u);
     EXPECT_EQ(caster.mesh.triangle_count(), 0u);
-    const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, kSun);
+    const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun);
     EXPECT_GE(relight.proxy_triangles_without_data(), 2u);  // at least the ground's own
     EXPECT_LE(relight.proxy_triangles_without_data(), 2u + 12u - 4u);  // the box's shadow was seen
     const Eigen::Vector3d moved = SunFrom(235.0, 40.0);
@@ -324,7 +324,7 @@ TEST(Caster, ShadowFreeViewUsesTheProxyOnlyWhereTheViewHasNoData) {
     const Scene scene(side, proxy, kSun);
     const Image lit(side.width(), side.height(), 1, 1.0f);
     const ViewCaster caster = BuildViewCaster({side, scene.lighting, lit, Unlabelled(side), scene.tracer, kSun});
-    const NewSunVisibility relight(side, scene.lighting, scene.tracer, caster.mesh, kSun);
+    const NewSunVisibility relight(side, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun);
     EXPECT_EQ(relight.proxy_triangles_without_data(), 14u);
     const Eigen::Vector3d from_east = SunFrom(0.0, 20.0);  // the shadow now falls to -x, into view
     const Image v = relight.Compute(from_east);
@@ -369,7 +369,7 @@ TEST(Caster, BadInputsThrowErrors) {
   EXPECT_THROW(BuildViewCaster({scene.camera, scene.lighting, small, labels, scene.tracer, kSun}), Error);
   EXPECT_THROW(BuildViewCaster({scene.camera, scene.lighting, lit, labels, scene.tracer, SunFrom(0, -5)}), Error);
   EXPECT_THROW(BuildViewCaster({scene.camera, scene.lighting, lit, labels, scene.tracer, Eigen::Vector3d::Zero()}), Error);
-  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, Mesh(), kSun);
+  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, Mesh(), Mask(480, 360, 1, 0), kSun);
   EXPECT_THROW(relight.Compute(SunFrom(10.0, -1.0)), Error);
   EXPECT_THROW(relight.Compute(Eigen::Vector3d(NAN, 0.0, 1.0)), Error);
   const Image v = relight.Compute(Eigen::Vector3d(0.0, 0.0, 2.0));  // not unit: normalised
@@ -386,7 +386,7 @@ TEST(Caster, SameInputSameBytes) {
   ASSERT_EQ(a.mesh.vertices.rows(), b.mesh.vertices.rows());
   EXPECT_TRUE(a.mesh.vertices == b.mesh.vertices);
   EXPECT_TRUE(a.mesh.triangles == b.mesh.triangles);
-  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, a.mesh, kSun);
+  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, a.mesh, a.shadow_mask, kSun);
   EXPECT_EQ(relight.Compute(SunFrom(230.0, 35.0)).values(), relight.Compute(SunFrom(230.0, 35.0)).values());
 }
 

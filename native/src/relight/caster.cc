@@ -49,6 +49,32 @@ void CheckSize(const char* what, int w, int h, int channels, int want_w, int wan
 
 Vec3f Pixel3(const Image& image, int x, int y) { return Eigen::Map<const Vec3f>(image.pixel(x, y)); }
 
+// Keeps the triangles with keep[t] and the vertices they use (in their order).
+Mesh CompactMesh(const Points3f& vertices, const Triangles& triangles, const std::vector<uint8_t>& keep) {
+  std::vector<int32_t> remap(static_cast<size_t>(vertices.rows()), -1);
+  size_t kept_triangles = 0;
+  for (Eigen::Index t = 0; t < triangles.rows(); ++t) {
+    if (!keep[static_cast<size_t>(t)]) continue;
+    ++kept_triangles;
+    for (int k = 0; k < 3; ++k) remap[static_cast<size_t>(triangles(t, k))] = 0;
+  }
+  int32_t kept_vertices = 0;
+  for (int32_t& r : remap)
+    if (r == 0) r = kept_vertices++;
+  Mesh mesh;
+  mesh.vertices.resize(kept_vertices, 3);
+  for (size_t i = 0; i < remap.size(); ++i)
+    if (remap[i] >= 0) mesh.vertices.row(remap[i]) = vertices.row(static_cast<Eigen::Index>(i));
+  mesh.triangles.resize(static_cast<Eigen::Index>(kept_triangles), 3);
+  Eigen::Index row = 0;
+  for (Eigen::Index t = 0; t < triangles.rows(); ++t) {
+    if (!keep[static_cast<size_t>(t)]) continue;
+    for (int k = 0; k < 3; ++k) mesh.triangles(row, k) = remap[static_cast<size_t>(triangles(t, k))];
+    ++row;
+  }
+  return mesh;
+}
+
 constexpr int kDx[8] = {-1, 0, 1, -1, 1, -1, 0, 1};
 constexpr int kDy[8] = {-1, -1, -1, 0, 0, 1, 1, 1};
 
@@ -342,6 +368,7 @@ ViewCaster BuildViewCaster(const CasterInput& in, const CasterOptions& options) 
 
   // Two triangles per 2x2 block of grid vertices that holds a shadow pixel and no depth jump.
   std::vector<Eigen::Vector3i> triangles;
+  std::vector<int32_t> triangle_pixel;
   for (int y = 0; y + 1 < h; ++y)
     for (int x = 0; x + 1 < w; ++x) {
       const size_t block[4] = {at(x, y), at(x + 1, y), at(x, y + 1), at(x + 1, y + 1)};
@@ -358,17 +385,20 @@ ViewCaster BuildViewCaster(const CasterInput& in, const CasterOptions& options) 
       if (!complete || !any_shadow || dmax - dmin > options.max_depth_jump * dmax) continue;
       triangles.emplace_back(vertex[block[0]], vertex[block[1]], vertex[block[3]]);
       triangles.emplace_back(vertex[block[0]], vertex[block[3]], vertex[block[2]]);
+      triangle_pixel.push_back(static_cast<int32_t>(block[0]));
+      triangle_pixel.push_back(static_cast<int32_t>(block[0]));
     }
   counts.triangles_built = triangles.size();
 
-  // Carving: sun rays from lit pixels must not be blocked; triangles more than ε of them hit go.
+  // The sheet, then carving: sun rays from lit pixels must not be blocked; triangles crossed by
+  // more than ε of them go.
+  Mesh sheet;
+  sheet.vertices.resize(static_cast<Eigen::Index>(vertices.size()), 3);
+  for (size_t i = 0; i < vertices.size(); ++i) sheet.vertices.row(static_cast<Eigen::Index>(i)) = vertices[i].transpose();
+  sheet.triangles.resize(static_cast<Eigen::Index>(triangles.size()), 3);
+  for (size_t t = 0; t < triangles.size(); ++t) sheet.triangles.row(static_cast<Eigen::Index>(t)) = triangles[t].transpose();
   std::vector<uint8_t> keep(triangles.size(), 1);
   if (!triangles.empty()) {
-    Mesh sheet;
-    sheet.vertices.resize(static_cast<Eigen::Index>(vertices.size()), 3);
-    for (size_t i = 0; i < vertices.size(); ++i) sheet.vertices.row(static_cast<Eigen::Index>(i)) = vertices[i].transpose();
-    sheet.triangles.resize(static_cast<Eigen::Index>(triangles.size()), 3);
-    for (size_t i = 0; i < triangles.size(); ++i) sheet.triangles.row(static_cast<Eigen::Index>(i)) = triangles[i].transpose();
     const RayTracer tracer(sheet);
     std::vector<size_t> lit;
     for (size_t p = 0; p < n_pixels; ++p)
@@ -390,28 +420,113 @@ ViewCaster BuildViewCaster(const CasterInput& in, const CasterOptions& options) 
         ++counts.triangles_removed_lit;
       }
   }
-
-  // The mesh: kept triangles and the vertices they use, in grid order.
-  std::vector<int32_t> remap(vertices.size(), -1);
-  size_t kept_vertices = 0, kept_triangles = 0;
-  for (size_t t = 0; t < triangles.size(); ++t) {
-    if (!keep[t]) continue;
-    ++kept_triangles;
-    for (int k = 0; k < 3; ++k) remap[static_cast<size_t>(triangles[t][k])] = 0;
-  }
-  for (int32_t& r : remap)
-    if (r == 0) r = static_cast<int32_t>(kept_vertices++);
-  out.mesh.vertices.resize(static_cast<Eigen::Index>(kept_vertices), 3);
-  for (size_t i = 0; i < vertices.size(); ++i)
-    if (remap[i] >= 0) out.mesh.vertices.row(remap[i]) = vertices[i].transpose();
-  out.mesh.triangles.resize(static_cast<Eigen::Index>(kept_triangles), 3);
-  Eigen::Index row = 0;
-  for (size_t t = 0; t < triangles.size(); ++t) {
-    if (!keep[t]) continue;
-    for (int k = 0; k < 3; ++k) out.mesh.triangles(row, k) = remap[static_cast<size_t>(triangles[t][k])];
-    ++row;
-  }
+  out.mesh = CompactMesh(sheet.vertices, sheet.triangles, keep);
+  for (size_t t = 0; t < triangles.size(); ++t)
+    if (keep[t]) out.triangle_pixel.push_back(triangle_pixel[t]);
   return out;
+}
+
+Mesh FuseCasters(const std::vector<const ViewCaster*>& casters, const std::vector<FusionView>& views,
+                 const RayTracer& proxy, const Eigen::Vector3d& sun_direction, const Eigen::Vector3d& up,
+                 const FusionOptions& options, FusionCounts* counts) {
+  if (!(up.norm() > 1e-9) || !up.allFinite()) throw Error("caster fusion: the up vector must be finite and non-zero");
+  const Vec3f omega = CheckedSun(sun_direction, up.normalized(), "caster fusion").cast<float>();
+  FusionCounts local;
+  Mesh all;
+  Eigen::Index n_vertices = 0, n_triangles = 0;
+  for (const ViewCaster* c : casters) {
+    SUNSHIFT_CHECK(c != nullptr);
+    SUNSHIFT_CHECK(c->triangle_pixel.size() == c->mesh.triangle_count());
+    if (c->mesh.triangle_count() > 0) ValidateMesh(c->mesh, "caster");
+    n_vertices += c->mesh.vertices.rows();
+    n_triangles += c->mesh.triangles.rows();
+  }
+  all.vertices.resize(n_vertices, 3);
+  all.triangles.resize(n_triangles, 3);
+  std::vector<std::pair<size_t, int32_t>> source;  // per fused triangle: (caster, pixel)
+  source.reserve(static_cast<size_t>(n_triangles));
+  Eigen::Index v0 = 0, t0 = 0;
+  for (size_t c = 0; c < casters.size(); ++c) {
+    const Mesh& m = casters[c]->mesh;
+    all.vertices.middleRows(v0, m.vertices.rows()) = m.vertices;
+    all.triangles.middleRows(t0, m.triangles.rows()) = m.triangles.array() + static_cast<int32_t>(v0);
+    for (const int32_t pixel : casters[c]->triangle_pixel) source.emplace_back(c, pixel);
+    v0 += m.vertices.rows();
+    t0 += m.triangles.rows();
+  }
+  local.triangles_in = static_cast<size_t>(n_triangles);
+  if (n_triangles == 0) {
+    if (counts) *counts = local;
+    return all;
+  }
+
+  // Lit rays of every view.
+  const float offset = static_cast<float>(options.ray_offset * BboxDiagonal(proxy.mesh()));
+  std::vector<Vec3f> origins;
+  for (const FusionView& view : views) {
+    const PixelLighting& L = view.lighting;
+    const int w = L.covered.width(), h = L.covered.height();
+    CheckSize("fusion shadow mask", view.shadow_mask.width(), view.shadow_mask.height(), view.shadow_mask.channels(), w,
+              h, 1);
+    CheckSize("fusion position map", L.position_world.width(), L.position_world.height(), L.position_world.channels(),
+              w, h, 3);
+    CheckSize("fusion normal map", L.normal_world.width(), L.normal_world.height(), L.normal_world.channels(), w, h, 3);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        if (!L.covered.at(x, y) || view.shadow_mask.at(x, y)) continue;
+        const Vec3f p = Pixel3(L.position_world, x, y), n = Pixel3(L.normal_world, x, y);
+        if (!p.allFinite() || !n.allFinite() || !(n.dot(omega) > 0.0f)) continue;
+        origins.push_back(p + offset * n);
+      }
+  }
+  local.lit_rays = origins.size();
+  RayBatch rays;
+  rays.origins.resize(static_cast<Eigen::Index>(origins.size()), 3);
+  rays.directions.resize(rays.origins.rows(), 3);
+  for (size_t i = 0; i < origins.size(); ++i) {
+    rays.origins.row(static_cast<Eigen::Index>(i)) = origins[i].transpose();
+    rays.directions.row(static_cast<Eigen::Index>(i)) = omega.transpose();
+  }
+  const RayTracer tracer(all);
+  const std::vector<int> crossings = CountCrossings(tracer, rays);
+
+  // Votes in each caster's own image, summed over a (2r+1)² window of its pixels: a refuted
+  // region collects many votes whatever the views' relative resolutions, a grazing ray one or two.
+  std::vector<std::vector<int>> window_votes(casters.size());
+  for (size_t c = 0; c < casters.size(); ++c) {
+    const int w = casters[c]->shadow_mask.width(), h = casters[c]->shadow_mask.height();
+    std::vector<int> votes(static_cast<size_t>(w) * h, 0);
+    for (size_t t = 0; t < source.size(); ++t)
+      if (source[t].first == c && source[t].second >= 0 && static_cast<size_t>(source[t].second) < votes.size())
+        votes[static_cast<size_t>(source[t].second)] += crossings[t];
+    // Box sum by a summed-area table.
+    std::vector<int64_t> integral(static_cast<size_t>(w + 1) * (h + 1), 0);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x)
+        integral[static_cast<size_t>(y + 1) * (w + 1) + x + 1] = votes[static_cast<size_t>(y) * w + x] +
+                                                                 integral[static_cast<size_t>(y) * (w + 1) + x + 1] +
+                                                                 integral[static_cast<size_t>(y + 1) * (w + 1) + x] -
+                                                                 integral[static_cast<size_t>(y) * (w + 1) + x];
+    const int r = std::max(options.window_radius, 0);
+    window_votes[c].assign(votes.size(), 0);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        const int x0 = std::max(0, x - r), x1 = std::min(w, x + r + 1), y0 = std::max(0, y - r), y1 = std::min(h, y + r + 1);
+        window_votes[c][static_cast<size_t>(y) * w + x] = static_cast<int>(
+            integral[static_cast<size_t>(y1) * (w + 1) + x1] - integral[static_cast<size_t>(y0) * (w + 1) + x1] -
+            integral[static_cast<size_t>(y1) * (w + 1) + x0] + integral[static_cast<size_t>(y0) * (w + 1) + x0]);
+      }
+  }
+  std::vector<uint8_t> keep(source.size(), 1);
+  for (size_t t = 0; t < source.size(); ++t) {
+    const auto& [c, pixel] = source[t];
+    if (pixel >= 0 && window_votes[c][static_cast<size_t>(pixel)] > options.max_lit_hits) {
+      keep[t] = 0;
+      ++local.triangles_removed;
+    }
+  }
+  if (counts) *counts = local;
+  return CompactMesh(all.vertices, all.triangles, keep);
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -13,6 +13,7 @@
 
 #include <Eigen/Core>
 #include <memory>
+#include <vector>
 
 #include "core/image.h"
 #include "geometry/camera.h"
@@ -80,6 +81,7 @@ struct ViewCaster {
   Mask shadow_mask;       // final cast-shadow mask (after cluster removal)
   Mask moved_to_light;    // pixels of removed clusters: the layers should treat them as lit
   Image caster_distance;  // metres along ω_sun from the ray origin to the caster; 0 off the mask
+  std::vector<int32_t> triangle_pixel;  // per mesh triangle: its 2x2 block's top-left pixel, y·w + x
   CasterCounts counts;
 };
 
@@ -96,6 +98,35 @@ enum class ProxyShadow {
   kAll,          // all of them (ablation: the proxy's errors come back)
   kNone,         // none (ablation: shadows from outside the view are lost)
 };
+
+// One caster for all views (beyond the thesis, issue 6 item 2): the union of the per-view casters,
+// less what the lit pixels of the views refute. Per-view casters disagree where the proxy or a
+// view's labels are wrong; a view that sees as lit what another view's caster would shadow refutes
+// that part. The thesis' per-triangle count (ε = 3 rays) cannot be used across views: a caster
+// triangle is half a pixel of its own view, so another view's lit rays cross it about once each;
+// the crossings are therefore counted in the caster's own image, over a window of its pixels.
+struct FusionView {
+  const PixelLighting& lighting;  // covered, position_world, normal_world of the view
+  const Mask& shadow_mask;        // the view's final shadow mask (ViewCaster::shadow_mask)
+};
+
+struct FusionOptions {
+  int window_radius = 2;      // votes summed over (2r+1)² pixels of the caster's own view
+  int max_lit_hits = 3;       // a triangle goes when its window holds more lit-ray crossings
+  double ray_offset = 1e-4;   // as CasterOptions::ray_offset
+};
+
+struct FusionCounts {
+  size_t triangles_in = 0;        // sum over the views
+  size_t triangles_removed = 0;
+  size_t lit_rays = 0;
+};
+
+// `proxy` sets the ray offset (ray_offset × its bbox diagonal), as for the casters.
+Mesh FuseCasters(const std::vector<const ViewCaster*>& casters, const std::vector<FusionView>& views,
+                 const RayTracer& proxy, const Eigen::Vector3d& sun_direction,
+                 const Eigen::Vector3d& up = Eigen::Vector3d::UnitZ(), const FusionOptions& options = {},
+                 FusionCounts* counts = nullptr);
 
 struct NewSunOptions {
   ProxyShadow proxy_shadow = ProxyShadow::kUncontradicted;

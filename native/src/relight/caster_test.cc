@@ -261,6 +261,46 @@ TEST(Caster, LitRaysRemoveTrianglesTheyHit) {
   EXPECT_GE(scene.BoxIoU(relight.Compute(kSun), box, kSun), 0.97);
 }
 
+// Fusion: view A labels a dark patch of ground as shadow (a mislabelled dark material), view B sees
+// it lit. A's caster moves the patch like a shadow; fused with B's lit rays, it is refuted, and both
+// views relight the box shadow alone.
+TEST(Caster, FusionRemovesWhatAnotherViewSeesLit) {
+  const Box box;
+  const Mesh ground = Plane(20.0f);
+  const Scene a(ObliqueCamera(), ground, kSun);
+  const Scene b(LookAt({-5.0, 3.0, 6.0}, {0.6, 0.6, 0.0}, 480, 360, 520.0), ground, kSun);
+  const auto patch = [](const Eigen::Vector3d& p) { return p.x() > 2.0 && p.x() < 2.8 && p.y() > -2.4 && p.y() < -1.6; };
+  const Image va = a.VisibilityWhere(
+      [&](int x, int y) { return a.OnGround(x, y) && (box.Shadows(a.Point(x, y), kSun) || patch(a.Point(x, y))); });
+  const Image vb = b.BoxVisibility(box, kSun);
+  size_t patch_in_b = 0;
+  for (int y = 0; y < 360; ++y)
+    for (int x = 0; x < 480; ++x) patch_in_b += b.OnGround(x, y) && patch(b.Point(x, y));
+  ASSERT_GT(patch_in_b, 500u);  // B sees the patch, lit
+  const ViewCaster ca = BuildViewCaster({a.camera, a.lighting, va, Unlabelled(a.camera), a.tracer, kSun});
+  const ViewCaster cb = BuildViewCaster({b.camera, b.lighting, vb, Unlabelled(b.camera), b.tracer, kSun});
+  EXPECT_EQ(ca.counts.clusters_standing, 2u);
+
+  FusionCounts counts;
+  const Mesh fused = FuseCasters({&ca, &cb}, {{a.lighting, ca.shadow_mask}, {b.lighting, cb.shadow_mask}}, a.tracer,
+                                 kSun, Eigen::Vector3d::UnitZ(), {}, &counts);
+  EXPECT_EQ(counts.triangles_in, ca.mesh.triangle_count() + cb.mesh.triangle_count());
+  EXPECT_GT(counts.triangles_removed, 0u);
+  EXPECT_EQ(fused.triangle_count(), counts.triangles_in - counts.triangles_removed);
+
+  const Eigen::Vector3d moved = SunFrom(235.0, 40.0);
+  const NewSunVisibility a_alone(a.camera, a.lighting, a.tracer, ca.mesh, ca.shadow_mask, kSun);
+  const NewSunVisibility a_fused(a.camera, a.lighting, a.tracer, fused, ca.shadow_mask, kSun);
+  const NewSunVisibility b_fused(b.camera, b.lighting, b.tracer, fused, cb.shadow_mask, kSun);
+  const double alone = a.BoxIoU(a_alone.Compute(moved), box, moved);
+  const double together = a.BoxIoU(a_fused.Compute(moved), box, moved);
+  std::printf("[ measured ] view A box-shadow IoU at +10 deg: per-view caster %.4f, fused %.4f\n", alone, together);
+  EXPECT_LT(alone, 0.85);  // the moved patch counts against it
+  EXPECT_GE(together, 0.9);
+  EXPECT_GE(b.BoxIoU(b_fused.Compute(moved), box, moved), 0.9);
+  EXPECT_GE(b.BoxIoU(b_fused.Compute(kSun), box, kSun), 0.98);
+}
+
 TEST(Caster, GrazingSunStaysFiniteAndReproducesTheShadow) {
   const Box box;
   const Eigen::Vector3d sun = SunFrom(225.0, 4.0);  // shadow ~14 m long

@@ -181,12 +181,23 @@ int main(int argc, char** argv) try {
   std::map<std::string, std::map<std::string, Iou>> iou;  // method -> tag -> IoU
   Iou estimator;
   size_t counts_standing = 0, counts_clusters = 0;
-  for (const View& view : scene.views) {
+  // Kept for the fusion experiment (3.).
+  struct Kept {
+    PixelLighting lighting;
+    Image gt_vis;
+    ViewCaster gt_caster, proxy_caster;
+    std::map<std::string, std::vector<int>> truth;  // per tag
+  };
+  std::vector<Kept> kept(scene.views.size());
+  for (size_t vi = 0; vi < scene.views.size(); ++vi) {
+    const View& view = scene.views[vi];
     const Camera& camera = view.camera;
     const int w = camera.width(), h = camera.height();
-    const PixelLighting lighting = Lighting(proxy, camera, normals, sun);
+    kept[vi].lighting = Lighting(proxy, camera, normals, sun);
+    const PixelLighting& lighting = kept[vi].lighting;
     const fs::path dir = gt / view.name;
-    const Image gt_vis = ReadGt(dir / "visibility.exr", 1);
+    kept[vi].gt_vis = ReadGt(dir / "visibility.exr", 1);
+    const Image& gt_vis = kept[vi].gt_vis;
     const Image reflectance = ReadGt(dir / "reflectance.exr", 3);
     const Image sky = ReadGt(dir / "sky_shading.exr", 3), ind = ReadGt(dir / "indirect_shading.exr", 3);
     const Image sky_mask = ReadGt(dir / "sky_mask.exr", 1);
@@ -251,7 +262,9 @@ int main(int argc, char** argv) try {
       if (m.name == "caster(GT v)") {
         counts_standing += caster.counts.clusters_standing;
         counts_clusters += caster.counts.clusters;
+        kept[vi].gt_caster = caster;
       }
+      if (m.name == "caster(proxy v)") kept[vi].proxy_caster = caster;
       NewSunOptions relight_options;
       relight_options.proxy_shadow = m.proxy_shadow;
       if (!m.filters) {
@@ -263,7 +276,8 @@ int main(int argc, char** argv) try {
     }
     for (const auto& [tag, new_sun] : relit_suns) {
       const Image relit = ReadImageRgb((gt / "relit" / tag / (view.name + ".exr")).string(), ColorSpace::kLinear, w, h).rgb;
-      const std::vector<int> truth = gt_shadow(relit, new_sun);
+      kept[vi].truth[tag] = gt_shadow(relit, new_sun);
+      const std::vector<int>& truth = kept[vi].truth[tag];
       auto score = [&](const std::string& method, const std::function<bool(size_t)>& shadow) {
         for (size_t p = 0; p < truth.size(); ++p)
           if (truth[p] >= 0) iou[method][tag].Add(shadow(p), truth[p] == 1);
@@ -278,6 +292,96 @@ int main(int argc, char** argv) try {
       score("GT v unmoved", [&](size_t p) { return gt_vis.values()[p] < 0.5f; });
     }
   }
+  // ---- 3. one caster for all views: accuracy and agreement between views --------------------
+  // Agreement: every proxy vertex two views both see (projected on a covered pixel whose point is
+  // within 2 % of the depth, facing the new sun with cos >= 0.25), compared as shadow (v' < 0.5) or
+  // not in each; reported as the fraction of pairs that agree and the IoU of the two shadow sets.
+  std::map<std::string, std::map<std::string, Iou>> agreement_iou;
+  std::map<std::string, std::map<std::string, std::pair<size_t, size_t>>> agreement;  // agree, total
+  FusionCounts gt_fusion, proxy_fusion;
+  {
+    std::vector<const ViewCaster*> gt_casters, proxy_casters;
+    std::vector<FusionView> gt_views, proxy_views;
+    for (const Kept& k : kept) {
+      gt_casters.push_back(&k.gt_caster);
+      proxy_casters.push_back(&k.proxy_caster);
+      gt_views.push_back({k.lighting, k.gt_caster.shadow_mask});
+      proxy_views.push_back({k.lighting, k.proxy_caster.shadow_mask});
+    }
+    const Mesh fused_gt = FuseCasters(gt_casters, gt_views, proxy, sun, scene.up, {}, &gt_fusion);
+    const Mesh fused_proxy = FuseCasters(proxy_casters, proxy_views, proxy, sun, scene.up, {}, &proxy_fusion);
+    // Vertex -> pixel per view (-1: not seen).
+    const size_t nv = scene.proxy.vertex_count();
+    std::vector<std::vector<int>> seen(kept.size(), std::vector<int>(nv, -1));
+    for (size_t vi = 0; vi < kept.size(); ++vi) {
+      const Camera& camera = scene.views[vi].camera;
+      const PixelLighting& L = kept[vi].lighting;
+      for (size_t v = 0; v < nv; ++v) {
+        const Eigen::Vector3d x = scene.proxy.vertices.row(static_cast<Eigen::Index>(v)).transpose().cast<double>();
+        const auto pixel = camera.ImageFromWorld(x);
+        if (!pixel) continue;
+        const int px = static_cast<int>(std::floor(pixel->x())), py = static_cast<int>(std::floor(pixel->y()));
+        if (px < 0 || py < 0 || px >= camera.width() || py >= camera.height() || !L.covered.at(px, py)) continue;
+        const double depth = (camera.camera_from_world_rotation() * x + camera.camera_from_world_translation()).z();
+        const Eigen::Vector3d p = Eigen::Map<const Eigen::Vector3f>(L.position_world.pixel(px, py)).cast<double>();
+        if ((p - x).norm() <= 0.02 * depth) seen[vi][v] = py * camera.width() + px;
+      }
+    }
+    struct Relighters {
+      std::unique_ptr<NewSunVisibility> gt_alone, gt_fused, proxy_alone, proxy_fused;
+    };
+    std::vector<Relighters> relighters(kept.size());
+    for (size_t vi = 0; vi < kept.size(); ++vi) {
+      const Camera& camera = scene.views[vi].camera;
+      const Kept& k = kept[vi];
+      relighters[vi].gt_alone = std::make_unique<NewSunVisibility>(camera, k.lighting, proxy, k.gt_caster.mesh,
+                                                                   k.gt_caster.shadow_mask, sun, scene.up);
+      relighters[vi].gt_fused = std::make_unique<NewSunVisibility>(camera, k.lighting, proxy, fused_gt,
+                                                                   k.gt_caster.shadow_mask, sun, scene.up);
+      relighters[vi].proxy_alone = std::make_unique<NewSunVisibility>(camera, k.lighting, proxy, k.proxy_caster.mesh,
+                                                                      k.proxy_caster.shadow_mask, sun, scene.up);
+      relighters[vi].proxy_fused = std::make_unique<NewSunVisibility>(camera, k.lighting, proxy, fused_proxy,
+                                                                      k.proxy_caster.shadow_mask, sun, scene.up);
+    }
+    for (const auto& [tag, new_sun] : relit_suns) {
+      std::map<std::string, std::vector<Image>> v;  // method -> per view
+      for (size_t vi = 0; vi < kept.size(); ++vi) {
+        v["caster(GT v) per view"].push_back(relighters[vi].gt_alone->Compute(new_sun));
+        v["caster(GT v) fused"].push_back(relighters[vi].gt_fused->Compute(new_sun));
+        v["caster(proxy v) per view"].push_back(relighters[vi].proxy_alone->Compute(new_sun));
+        v["caster(proxy v) fused"].push_back(relighters[vi].proxy_fused->Compute(new_sun));
+        Image pv, pc;
+        ProxySunVisibility(proxy, kept[vi].lighting, new_sun, 1e-4, &pv, &pc);
+        v["proxy-only v'"].push_back(pv);
+      }
+      for (const auto& [method, images] : v) {
+        if (method.find("fused") != std::string::npos)
+          for (size_t vi = 0; vi < kept.size(); ++vi) {
+            const std::vector<int>& truth = kept[vi].truth.at(tag);
+            for (size_t p = 0; p < truth.size(); ++p)
+              if (truth[p] >= 0) iou[method][tag].Add(images[vi].values()[p] < 0.5f, truth[p] == 1);
+          }
+        auto& [agree, total] = agreement[method][tag];
+        for (size_t vertex = 0; vertex < nv; ++vertex)
+          for (size_t i = 0; i < kept.size(); ++i) {
+            const int pi = seen[i][vertex];
+            if (pi < 0) continue;
+            const Eigen::Vector3f ni = Eigen::Map<const Eigen::Vector3f>(kept[i].lighting.normal_world.data() + 3 * pi);
+            if (ni.dot(new_sun.cast<float>()) < 0.25f) continue;
+            for (size_t j = i + 1; j < kept.size(); ++j) {
+              const int pj = seen[j][vertex];
+              if (pj < 0) continue;
+              const bool si = images[i].values()[static_cast<size_t>(pi)] < 0.5f;
+              const bool sj = images[j].values()[static_cast<size_t>(pj)] < 0.5f;
+              agree += si == sj;
+              ++total;
+              agreement_iou[method][tag].Add(si, sj);
+            }
+          }
+      }
+    }
+  }
+
   std::printf("\naccuracy: relit shadow IoU (v' < 0.5) against the GT relit shadow, all %zu views\n", scene.views.size());
   std::printf("  (GT relit shadow read off the GT relit image; the same estimator on the input image scores IoU %.3f "
               "against the GT visibility; %zu of %zu GT-visibility clusters used the standing prior)\n",
@@ -288,6 +392,23 @@ int main(int argc, char** argv) try {
   for (const auto& [method, tags] : iou) {
     std::printf("  %-36s", method.c_str());
     for (const auto& [tag, s] : relit_suns) std::printf(" %8.3f", tags.at(tag).Value());
+    std::printf("\n");
+  }
+  std::printf("\nagreement between overlapping views of the relit shadow at shared proxy vertices "
+              "(agree fraction / shadow IoU between the two views)\n");
+  std::printf("  fusion: GT-v casters %zu triangles in, %zu removed by %zu lit rays; proxy-v casters %zu in, %zu removed\n",
+              gt_fusion.triangles_in, gt_fusion.triangles_removed, gt_fusion.lit_rays, proxy_fusion.triangles_in,
+              proxy_fusion.triangles_removed);
+  std::printf("  %-36s", "method");
+  for (const auto& [tag, s] : relit_suns) std::printf(" %15s", tag.c_str());
+  std::printf("\n");
+  for (const auto& [method, tags] : agreement) {
+    std::printf("  %-36s", method.c_str());
+    for (const auto& [tag, s] : relit_suns) {
+      const auto& [agree, total] = tags.at(tag);
+      std::printf("   %5.3f / %5.3f", total ? static_cast<double>(agree) / total : 1.0,
+                  agreement_iou[method][tag].Value());
+    }
     std::printf("\n");
   }
   return 0;

@@ -215,7 +215,7 @@ ViewCaster BuildViewCaster(const CasterInput& in, const CasterOptions& options) 
     if (members[c].size() < static_cast<size_t>(std::max(options.min_cluster_pixels, 0))) {
       fate[c] = Fate::kLight;
       ++counts.clusters_removed_small;
-    } else if (support < options.min_cluster_proxy_hits) {
+    } else if (hits == 0 || support < options.min_cluster_proxy_hits) {  // no distance to spread
       if (options.unsupported_clusters == UnsupportedClusters::kToLight) {
         fate[c] = Fate::kLight;
         ++counts.clusters_removed_unsupported;
@@ -338,7 +338,6 @@ ViewCaster BuildViewCaster(const CasterInput& in, const CasterOptions& options) 
   // and its edge passes between a boundary pixel's centre and its lit neighbour's.
   std::vector<int32_t> vertex(n_pixels, -1);
   std::vector<Vec3f> vertices;
-  std::vector<float> vertex_depth;
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) {
       const size_t p = at(x, y);
@@ -363,7 +362,6 @@ ViewCaster BuildViewCaster(const CasterInput& in, const CasterOptions& options) 
       }
       vertex[p] = static_cast<int32_t>(vertices.size());
       vertices.push_back(v);
-      vertex_depth.push_back(depth[p]);
     }
 
   // Two triangles per 2x2 block of grid vertices that holds a shadow pixel and no depth jump.

@@ -338,9 +338,9 @@ TEST(Caster, AllShadowViewStaysInShadow) {
 }
 
 // A shadow-free view builds an empty caster. The box is in the proxy: where its original shadow
-// fell in view (the view says: no shadow there), the new sun does not bring the proxy's shadow
-// back; a view that never saw its shadow gets the proxy's shadow for the new sun.
-TEST(Caster, ShadowFreeViewUsesTheProxyOnlyWhereTheViewHasNoData) {
+// fell in view, the view's lit pixels contradict it, and the new sun does not bring the proxy's
+// shadow back; a view that never saw its shadow keeps the proxy's shadow for the new sun.
+TEST(Caster, ShadowFreeViewKeepsOnlyTheProxyShadowsItDoesNotContradict) {
   const Box box;
   const Mesh proxy = box.AddTo(Plane(20.0f));
   {
@@ -351,7 +351,7 @@ TEST(Caster, ShadowFreeViewUsesTheProxyOnlyWhereTheViewHasNoData) {
     EXPECT_EQ(caster.mesh.triangle_count(), 0u);
     const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun);
     EXPECT_GE(relight.proxy_triangles_without_data(), 2u);  // at least the ground's own
-    EXPECT_LE(relight.proxy_triangles_without_data(), 2u + 12u - 4u);  // the box's shadow was seen
+    EXPECT_LE(relight.proxy_triangles_without_data(), 2u + 12u - 4u);  // lit rays crossed the box
     const Eigen::Vector3d moved = SunFrom(235.0, 40.0);
     const Image v = relight.Compute(moved);
     ASSERT_TRUE(AllFiniteIn01(v));

@@ -9,6 +9,8 @@ Cycles' own unit for DiffDir/DiffInd:
   S_sun  = L_sun · max(0, n·ω_sun),  n = world Normal pass of A, renormalised   (unshadowed)
   v_sun  = clip(ΣDiffDir(B) / ΣS_sun, 0, 1) where n·ω_sun > COS_MIN, else 0   (Σ over R, G, B)
 Sky pixels (Depth >= 1e9): R = S_* = 0, v = 1, sky_mask = 1.
+For a relit sun ω' only S_sun' and v' are derived, from its sun-only render B' alone (its Normal and
+Depth passes stand in for A's): sun_layers_from_sun_render.
 Cycles' Combined(A) = DiffCol × (DiffDir + DiffInd) for diffuse-only materials, so the layers give
 back the image except where a pixel mixes sky or several surfaces (README "Validation").
 """

@@ -68,6 +68,20 @@ def test_photographed_sun_returns_the_photo(cli, native, decomposed):
         assert report["weights"][key] == pytest.approx([1, 1, 1], abs=1e-9)
 
 
+def test_decompose_writes_a_caster_per_shadowed_view(native, decomposed):
+    report = lighting(decomposed)["casters"]["views"]
+    assert [v["name"] for v in report] == list(VIEWS)
+    for entry in report:
+        path = decomposed / "casters" / f"{entry['name']}.ply"
+        if entry["triangles"]:
+            mesh = native.read_mesh(str(path))
+            assert len(mesh.triangles) == entry["triangles"] and np.isfinite(mesh.vertices).all()
+            assert entry["shadow_pixels"] > 0 and entry["file"] == f"casters/{entry['name']}.ply"
+        else:
+            assert not path.exists() and entry["file"] is None and "no cast-shadow" in entry["why"]
+    assert any(entry["triangles"] for entry in report)
+
+
 def test_new_sun_writes_finite_views_previews_and_report(cli, native, decomposed):
     sun = rotate_about_z(lighting(decomposed)["sun"]["direction"], 25)
     r = cli("-q", "relight", decomposed, "--sun-dir", *sun)
@@ -96,7 +110,7 @@ def test_module_relighter_matches_cli(cli, native, decomposed):
     theirs, _ = native.read_channels(str(decomposed / "relit" / "cli" / "side.exr"))
     np.testing.assert_array_equal(ours, theirs)
     v = relighter.visibility(sun)
-    assert v.shape == ours.shape[:2] and ((v == 0) | (v == 1)).all()
+    assert v.shape == ours.shape[:2] and ((v >= 0) & (v <= 1)).all()  # blurred at the edges
     w = relighter.weights(relighter.sun_direction)
     assert w["sun"] == pytest.approx((1, 1, 1)) and w["sky"] == pytest.approx((1, 1, 1))
     with pytest.raises(ValueError, match="sun_radiance"):

@@ -11,6 +11,7 @@
 #include "io/atomic_file.h"
 #include "io/image_io.h"
 #include "io/mesh_io.h"
+#include "pipeline/casters.h"
 
 namespace sunshift {
 namespace {
@@ -159,6 +160,10 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   WriteImage((out / "envmap.exr").string(), env.radiance, {}, false);
   timings["write_s"] = timer.Lap();
 
+  // Stage 8: a shadow caster per view from its layers (out/casters/<view>.ply).
+  const json casters = BuildAndWriteCasters(scene, tracer, pixels, plane.normal, options.out_dir, options.caster, progress);
+  timings["casters_s"] = timer.Lap();
+
   json report;
   report["format"] = "sunshift-lighting/1";
   report["scene"] = fs::absolute(scene.root).lexically_normal().string();  // relight finds the scene from anywhere
@@ -190,6 +195,9 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                       {"why", "per-pixel propagation and refinement (stages 6-7) are not built yet: "
                               "visibility comes from the labels (the proxy's where unlabelled), shadings from the proxy"}};
   report["views"] = views_report;
+  report["casters"] = {{"why", "thesis 4.1.2: shadow = label shadow or v_sun < 0.8, lifted along the sun by the "
+                                "proxy distance; clusters without proxy support kept as standing occluders"},
+                       {"views", casters}};
   report["timings"] = timings;
   WriteTextAtomically((out / "lighting.json").string(), report.dump(2) + "\n");
   return report;

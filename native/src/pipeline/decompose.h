@@ -14,6 +14,7 @@
 #include "lighting/gather.h"
 #include "lighting/irradiance.h"
 #include "lighting/sun_color.h"
+#include "relight/caster.h"
 
 namespace sunshift {
 
@@ -30,6 +31,7 @@ struct DecomposeOptions {
   // 0.65 against 0.835 for the proxy's own visibility (0.69 with the true L_sun), so the layers
   // keep the proxy's visibility until the labelling beats it (`--label-shadows` to run it).
   bool label_shadows = false;
+  CasterOptions caster;  // stage 8
 };
 
 // Runs the stages and writes: out/proxy_colored.ply, out/envmap.exr, out/layers/<view>.exr,

@@ -247,7 +247,8 @@ json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress
                                            (out_dir / "layers" / (view.name + ".exr")).string());
     if (model && proxy)
       proxy_relighter = MakeViewRelighter(view, scene.proxy, tracer_ptr, *model,
-                                          (out_dir / "baselines" / "proxy_only" / (view.name + ".exr")).string());
+                                          (out_dir / "baselines" / "proxy_only" / (view.name + ".exr")).string(),
+                                          ShadowSource::kProxy);
     for (const auto& [tag, dir] : tags) {
       const Image truth = ReadRgb((dir / (view.name + ".exr")).string(), w, h);
       std::optional<RelightResult> relit, proxy_relit;

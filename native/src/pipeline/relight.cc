@@ -13,6 +13,8 @@
 #include "io/atomic_file.h"
 #include "io/image_io.h"
 #include "lighting/gather.h"
+#include "pipeline/casters.h"
+#include "relight/caster.h"
 
 namespace sunshift {
 namespace {
@@ -134,7 +136,7 @@ RelightSession::RelightSession(const std::string& out_dir, const std::string& sc
 }
 
 ViewRelighter MakeViewRelighter(const View& view, const Mesh& proxy_mesh, std::shared_ptr<const RayTracer> proxy,
-                                const LightingModel& model, const std::string& layers_path) {
+                                const LightingModel& model, const std::string& layers_path, ShadowSource shadows) {
   const int w = view.camera.width(), h = view.camera.height();
   if (view.image.rgb.width() != w || view.image.rgb.height() != h)
     throw InternalError("MakeViewRelighter needs the view's photo loaded");
@@ -149,14 +151,24 @@ ViewRelighter MakeViewRelighter(const View& view, const Mesh& proxy_mesh, std::s
   auto geometry = std::make_shared<PixelLighting>(SplatVertexLighting(
       *proxy, view.camera, maps, VertexNormals(proxy_mesh), no_irradiance, model.sun_direction));
 
+  VisibilityFunction visibility;
+  std::string source;
+  if (shadows == ShadowSource::kCaster) {
+    // Stage 8's caster, rebuilt from these layers exactly as decompose built out/casters/<view>.ply.
+    const ViewCaster caster = BuildCasterFromLayers(view, *geometry, *layers, *proxy, model.sun_direction, model.up);
+    MoveToLight(view.image.rgb, caster.moved_to_light, &*layers);
+    auto shadow = std::make_shared<const NewSunVisibility>(view.camera, *geometry, *proxy, caster.mesh,
+                                                           caster.shadow_mask, model.sun_direction, model.up);
+    visibility = [shadow](const Eigen::Vector3d& sun) { return shadow->Compute(sun); };
+  } else {
+    visibility = [proxy, geometry](const Eigen::Vector3d& sun) {
+      Image v, cosine;
+      ProxySunVisibility(*proxy, *geometry, sun, PixelLightingOptions().ray_offset, &v, &cosine);
+      return v;
+    };
+  }
   RelightViewInputs inputs{view.name, view.camera, view.image.rgb, std::move(*layers), geometry->covered,
                            geometry->normal_world};
-  // v' from the proxy's shadow. (The shadow casters of stage 8 replace this where they have data.)
-  VisibilityFunction visibility = [proxy, geometry](const Eigen::Vector3d& sun) {
-    Image v, cosine;
-    ProxySunVisibility(*proxy, *geometry, sun, PixelLightingOptions().ray_offset, &v, &cosine);
-    return v;
-  };
   return ViewRelighter(std::move(inputs), model, std::move(visibility));
 }
 
@@ -234,7 +246,7 @@ json RelightViews(const RelightOptions& options, const Progress& progress) {
     views.push_back({{"name", relighter.name()},
                      {"shadow_fraction", result.shadow_fraction},
                      {"sky_pixels_recoloured", result.sky_pixels},
-                     {"visibility", "proxy shadow rays"}});
+                     {"visibility", "stage 8 caster + proxy where the view has no data"}});
   }
   progress.Report("relight", 1.0);
   json report;

@@ -24,10 +24,17 @@ LightingModel ReadLightingModel(const std::string& lighting_json_path, std::stri
 // is wrong (size, missing channel); nullopt if the file does not exist.
 std::optional<IntrinsicLayers> ReadLayersFile(const std::string& path, int width, int height);
 
+// Where v' comes from.
+enum class ShadowSource {
+  kCaster,  // stage 8's caster from the layers, plus the proxy where the view has no data (the method)
+  kProxy,   // shadow rays against the proxy alone (the proxy-only baseline)
+};
+
 // A view's relighter from a layers file (out/layers/<name>.exr or a baseline's) and the proxy.
 // Throws Error if the layers file is missing or does not fit the view.
 ViewRelighter MakeViewRelighter(const View& view, const Mesh& proxy_mesh, std::shared_ptr<const RayTracer> proxy,
-                                const LightingModel& model, const std::string& layers_path);
+                                const LightingModel& model, const std::string& layers_path,
+                                ShadowSource shadows = ShadowSource::kCaster);
 
 // An out folder opened for relighting: the scene (with its photos), the proxy's BVH, the model.
 class RelightSession {

@@ -1,0 +1,98 @@
+#include "pipeline/casters.h"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+
+#include "core/error.h"
+#include "io/image_io.h"
+#include "io/mesh_io.h"
+#include "pipeline/relight.h"
+
+namespace sunshift {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+ViewCaster BuildCasterFromLayers(const View& view, const PixelLighting& geometry, const IntrinsicLayers& layers,
+                                 const RayTracer& proxy, const Eigen::Vector3d& sun_direction, const Eigen::Vector3d& up,
+                                 const CasterOptions& options) {
+  const CasterInput input{view.camera, geometry, layers.visibility, layers.shadow_label, proxy, sun_direction, up};
+  return BuildViewCaster(input, options);
+}
+
+void MoveToLight(const Image& photo, const Mask& moved_to_light, IntrinsicLayers* layers) {
+  bool any = false;
+  for (size_t p = 0; p < moved_to_light.pixel_count(); ++p)
+    if (moved_to_light.values()[p]) {
+      layers->visibility.values()[p] = 1.0f;
+      if (layers->shadow_label.values()[p] == 0.0f) layers->shadow_label.values()[p] = 1.0f;
+      any = true;
+    }
+  if (!any) return;
+  Image reflectance;
+  DivideReflectance(photo, *layers, &reflectance);
+  for (size_t p = 0; p < moved_to_light.pixel_count(); ++p)
+    if (moved_to_light.values()[p])
+      for (int c = 0; c < 3; ++c) layers->reflectance.values()[p * 3 + c] = reflectance.values()[p * 3 + c];
+}
+
+json CasterCountsJson(const CasterCounts& c) {
+  return {{"covered_pixels", c.covered_pixels},
+          {"attached_pixels", c.attached_pixels},
+          {"shadow_pixels", c.shadow_pixels},
+          {"proxy_hits", c.proxy_hits},
+          {"filled_nearest", c.filled_nearest},
+          {"filled_standing", c.filled_standing},
+          {"clusters", c.clusters},
+          {"clusters_removed_small", c.clusters_removed_small},
+          {"clusters_removed_unsupported", c.clusters_removed_unsupported},
+          {"clusters_standing", c.clusters_standing},
+          {"pixels_moved_to_light", c.pixels_moved_to_light},
+          {"lit_rays", c.lit_rays},
+          {"triangles_built", c.triangles_built},
+          {"triangles_removed_lit", c.triangles_removed_lit}};
+}
+
+json BuildAndWriteCasters(const Scene& scene, const RayTracer& proxy, const std::vector<PixelLighting>& pixels,
+                          const Eigen::Vector3d& up, const std::string& out_dir, const CasterOptions& options,
+                          const Progress& progress) {
+  if (pixels.size() != scene.views.size()) throw InternalError("BuildAndWriteCasters: one PixelLighting per view");
+  json report = json::array();
+  const fs::path out(out_dir);
+  for (size_t k = 0; k < scene.views.size(); ++k) {
+    progress.Report("casters", static_cast<double>(k) / scene.views.size());
+    const View& view = scene.views[k];
+    const std::string layers_path = (out / "layers" / (view.name + ".exr")).string();
+    std::optional<IntrinsicLayers> layers = ReadLayersFile(layers_path, view.camera.width(), view.camera.height());
+    if (!layers) throw InternalError("stage 8 runs after the layers are written: " + layers_path);
+    const ViewCaster caster = BuildCasterFromLayers(view, pixels[k], *layers, proxy, scene.sun_direction, up, options);
+    // Removed clusters' pixels go to light in the layers themselves, so that every consumer (eval,
+    // relight, the Blender compositor) sees the same layers; rebuilding the caster from the
+    // rewritten layers gives the same caster.
+    if (caster.counts.pixels_moved_to_light > 0) {
+      MoveToLight(view.image.rgb, caster.moved_to_light, &*layers);
+      WriteImage(layers_path, PackLayers(*layers), LayerChannelNames(), false);
+    }
+    const fs::path path = out / "casters" / (view.name + ".ply");
+    json entry = CasterCountsJson(caster.counts);
+    entry["name"] = view.name;
+    if (caster.mesh.triangle_count() > 0) {
+      WritePly(path.string(), caster.mesh);
+      entry["file"] = fs::relative(path, out).generic_string();
+    } else {
+      // A view without cast shadows has no caster: no file (a PLY cannot be empty), and no stale one.
+      std::error_code ec;
+      fs::remove(path, ec);
+      entry["file"] = nullptr;
+      entry["why"] = "no cast-shadow pixels left after cluster removal: nothing to cast";
+    }
+    entry["vertices"] = caster.mesh.vertex_count();
+    entry["triangles"] = static_cast<size_t>(caster.mesh.triangles.rows());
+    report.push_back(entry);
+  }
+  progress.Report("casters", 1.0);
+  return report;
+}
+
+}  // namespace sunshift

@@ -79,7 +79,6 @@ def test_decompose_writes_a_caster_per_shadowed_view(native, decomposed):
             assert entry["shadow_pixels"] > 0 and entry["file"] == f"casters/{entry['name']}.ply"
         else:
             assert not path.exists() and entry["file"] is None and "no cast-shadow" in entry["why"]
-    assert any(entry["triangles"] for entry in report)
 
 
 def test_new_sun_writes_finite_views_previews_and_report(cli, native, decomposed):
@@ -181,6 +180,8 @@ def test_eval_on_the_sample_reports_the_gt_layer_bound(cli, tmp_path):
     assert r.returncode == 0, r.stderr
     r = cli("-q", "eval", sample, out, "--json", tmp_path / "report.json")
     assert r.returncode == 0, r.stderr
+    casters = json.loads((out / "lighting.json").read_text())["casters"]["views"]
+    assert sum(1 for c in casters if c["triangles"] > 0) >= 10  # the courtyard's views all see cast shadows
     report = json.loads((tmp_path / "report.json").read_text())
     relit = report["summary"]["relit"]
     assert sorted(relit) == ["az+10", "az+40", "el+15", "el-15"]

@@ -14,11 +14,21 @@ namespace sunshift {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
+namespace {
+constexpr double kMinClusterFraction = 1e-3;  // of the image's pixels: the cap on min_cluster_pixels
+}  // namespace
+
 ViewCaster BuildCasterFromLayers(const View& view, const PixelLighting& geometry, const IntrinsicLayers& layers,
                                  const RayTracer& proxy, const Eigen::Vector3d& sun_direction, const Eigen::Vector3d& up,
                                  const CasterOptions& options) {
   const CasterInput input{view.camera, geometry, layers.visibility, layers.shadow_label, proxy, sun_direction, up};
-  return BuildViewCaster(input, options);
+  // The thesis' 100-px minimum cluster is for its photos (megapixels); on a small image it would
+  // remove every shadow. Cap it at 0.1 % of the image (77 px at 320×240), never below 4 px.
+  CasterOptions scaled = options;
+  const double area = static_cast<double>(view.camera.width()) * view.camera.height();
+  scaled.min_cluster_pixels =
+      std::min(options.min_cluster_pixels, std::max(4, static_cast<int>(std::lround(kMinClusterFraction * area))));
+  return BuildViewCaster(input, scaled);
 }
 
 void MoveToLight(const Image& photo, const Mask& moved_to_light, IntrinsicLayers* layers) {

@@ -70,12 +70,14 @@ def scaled_scene(src, dst, scale):
     return size
 
 
-def median_ms(fn, repeat):
+def median_ms(fn, repeat, clock=time.perf_counter):
+    """Median over `repeat` calls; clock=time.process_time gives CPU time of all threads, which
+    says what a call costs when the shared machine's cores are free."""
     times = []
     for _ in range(repeat):
-        t = time.perf_counter()
+        t = clock()
         fn()
-        times.append((time.perf_counter() - t) * 1e3)
+        times.append((clock() - t) * 1e3)
     return statistics.median(times)
 
 
@@ -111,6 +113,7 @@ def main():
                 suns.append((math.cos(el) * math.sin(az), math.cos(el) * math.cos(az), math.sin(el)))
             relighter.relight(suns[0])  # warm caches (first-touch pages, TBB threads)
             relight = statistics.median(median_ms(lambda s=s: relighter.relight(s), 3) for s in suns)
+            relight_cpu = statistics.median(median_ms(lambda s=s: relighter.relight(s), 3, time.process_time) for s in suns)
             visibility = statistics.median(median_ms(lambda s=s: relighter.visibility(s), 3) for s in suns)
             weights = statistics.median(median_ms(lambda s=s: relighter.weights(s), 3) for s in suns)
             data, names = _native.read_channels(os.path.join(out, "layers", name + ".exr"))
@@ -122,17 +125,19 @@ def main():
             copy = median_ms(lambda: R.copy(), 5)
             rows.append({"view": name, "width": size[0], "height": size[1], "megapixels": megapixels,
                          "relight_ms": relight, "relight_ms_per_mp": relight / megapixels,
+                         "relight_cpu_ms": relight_cpu, "load_average_1min": os.getloadavg()[0],
                          "visibility_ms": visibility, "weights_ms": weights,
                          "baseline_numpy_recombine_ms": numpy_recombine, "baseline_copy_ms": copy,
                          "relight_over_numpy_recombine": relight / numpy_recombine if numpy_recombine > 0 else None})
         result = {"scene": args.scene, "scale": args.scale, "decompose_s": decompose_s, "views": rows,
                   "target_ms_per_mp": 50, "threads": os.cpu_count()}
         print(f"relight speed, {size[0]}x{size[1]} ({megapixels:.2f} MP), {args.suns} suns per view, "
-              f"{os.cpu_count()} cores (decompose {decompose_s:.1f} s)")
-        print(f"{'view':10} {'relight ms':>11} {'ms/MP':>7} {'v-prime ms':>10} {'weights ms':>10} "
+              f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} (decompose {decompose_s:.1f} s)")
+        print(f"{'view':10} {'relight ms':>11} {'ms/MP':>7} {'cpu ms':>7} {'v-prime ms':>10} {'weights ms':>10} "
               f"{'numpy R*S ms':>12} {'copy ms':>8} {'relight/numpy':>13}")
         for row in rows:
-            print(f"{row['view']:10} {row['relight_ms']:11.1f} {row['relight_ms_per_mp']:7.1f} {row['visibility_ms']:10.1f} "
+            print(f"{row['view']:10} {row['relight_ms']:11.1f} {row['relight_ms_per_mp']:7.1f} {row['relight_cpu_ms']:7.1f} "
+                  f"{row['visibility_ms']:10.1f} "
                   f"{row['weights_ms']:10.1f} {row['baseline_numpy_recombine_ms']:12.1f} {row['baseline_copy_ms']:8.1f} "
                   f"{row['relight_over_numpy_recombine']:13.2f}")
         if args.json:

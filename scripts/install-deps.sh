@@ -8,6 +8,8 @@ packages=(
   build-essential cmake pkg-config git
   # the host application and the Python it embeds (3.11)
   blender python3 python3-dev python3-numpy python3-pytest
+  # scripts/panel-screenshot.sh: Blender with a window on a virtual X display
+  xvfb xauth
   # bench/ plots (speed against error)
   python3-matplotlib
   # native dependencies (what each is for: README "Dependencies")

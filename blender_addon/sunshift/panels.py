@@ -19,17 +19,18 @@ class SUNSHIFT_PT_main(bpy.types.Panel):
         box.label(text="Scene", icon="FILE_FOLDER")
         box.prop(settings, "scene_path", text="")
         row = box.row(align=True)
-        row.operator("sunshift.check_scene", icon="CHECKMARK")
-        row.operator("sunshift.import_scene", icon="IMPORT")
+        row.operator("sunshift.check_scene", text="Check", icon="CHECKMARK")
+        row.operator("sunshift.import_scene", text="Import", icon="IMPORT")
         box.operator("sunshift.use_view", text="Use Selected View", icon="OUTLINER_OB_CAMERA")
 
         box = layout.box()
         box.label(text="Sun", icon="LIGHT_SUN")
         box.operator("sunshift.set_sun", icon="LIGHT_SUN")
+        box.label(text="Store the 3D cursor as:")
         row = box.row(align=True)
-        op = row.operator("sunshift.store_cursor", text="Cursor as Shadow", icon="PIVOT_CURSOR")
+        op = row.operator("sunshift.store_cursor", text="Shadow", icon="PIVOT_CURSOR")
         op.role = "SHADOW"
-        op = row.operator("sunshift.store_cursor", text="Cursor as Caster", icon="PIVOT_CURSOR")
+        op = row.operator("sunshift.store_cursor", text="Caster", icon="PIVOT_CURSOR")
         op.role = "CASTER"
         col = box.column(align=True)
         col.enabled = False  # read-only display of what is stored
@@ -41,7 +42,8 @@ class SUNSHIFT_PT_main(bpy.types.Panel):
         col = box.column(align=True)
         col.prop(settings, "latitude_deg")
         col.prop(settings, "longitude_deg")
-        col.prop(settings, "time")
+        col.label(text="Local time with UTC offset:")
+        col.prop(settings, "time", text="")
         col.operator("sunshift.sun_from_time", icon="TIME")
 
         box = layout.box()
@@ -54,16 +56,16 @@ class SUNSHIFT_PT_main(bpy.types.Panel):
         if len(settings.views):
             box.prop_search(settings, "view", settings, "views", icon="OUTLINER_OB_CAMERA")
             box.operator("sunshift.build_compositor", icon="NODETREE")
-            row = box.row(align=True)
-            row.operator("sunshift.light_like_plates", icon="WORLD")
-            row.operator("sunshift.project_plate", icon="MOD_UVPROJECT")
+            col = box.column(align=True)
+            col.operator("sunshift.light_like_plates", icon="WORLD")
+            col.operator("sunshift.project_plate", icon="MOD_UVPROJECT")
 
             box = layout.box()
             box.label(text="Relight", icon="LIGHT_SUN")
             box.prop(settings, "live_relight")
-            row = box.row(align=True)
-            row.prop(settings, "relight_tag")
-            row.operator("sunshift.bake_relit", icon="RENDER_STILL")
+            col = box.column(align=True)
+            col.prop(settings, "relight_tag")
+            col.operator("sunshift.bake_relit", icon="RENDER_STILL")
 
         if settings.status:
             layout.label(text=settings.status)

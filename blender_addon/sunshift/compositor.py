@@ -52,24 +52,41 @@ def _math(tree, blend_type, a, b, location):
     return node.outputs[0]
 
 
+def _group_sockets(group, in_out):
+    """The group's interface sockets; Blender 4.0 moved NodeTree.inputs/outputs to .interface."""
+    if hasattr(group, "interface"):
+        return [i for i in group.interface.items_tree if i.item_type == "SOCKET" and i.in_out == in_out]
+    return list(group.inputs if in_out == "INPUT" else group.outputs)
+
+
+def _socket_type(socket):
+    return getattr(socket, "socket_type", None) or socket.bl_socket_idname
+
+
+def _new_group_socket(group, in_out, socket_type, name):
+    if hasattr(group, "interface"):
+        return group.interface.new_socket(name, in_out=in_out, socket_type=socket_type)
+    return (group.inputs if in_out == "INPUT" else group.outputs).new(socket_type, name)
+
+
 def relight_group():
     """The node group "Sunshift Relight", created once (re-created if its interface was edited
     away). Returns the group."""
     group = bpy.data.node_groups.get(GROUP_NAME)
     wanted = [(name, socket_type) for name, socket_type, _ in LAYER_INPUTS + WEIGHT_INPUTS]
     if group is not None and group.bl_idname == "CompositorNodeTree" and \
-            [(s.name, s.bl_socket_idname) for s in group.inputs] == wanted and \
-            [s.name for s in group.outputs] == ["Image"]:
+            [(s.name, _socket_type(s)) for s in _group_sockets(group, "INPUT")] == wanted and \
+            [s.name for s in _group_sockets(group, "OUTPUT")] == ["Image"]:
         return group
     if group is not None:  # a stale or foreign group of that name: replace its contents
         group.name = GROUP_NAME + " (old)"
     group = bpy.data.node_groups.new(GROUP_NAME, "CompositorNodeTree")
     for name, socket_type, default in LAYER_INPUTS + WEIGHT_INPUTS:
-        socket = group.inputs.new(socket_type, name)
+        socket = _new_group_socket(group, "INPUT", socket_type, name)
         socket.default_value = default
         if socket_type == "NodeSocketFloat":
             socket.min_value = 0.0
-    group.outputs.new("NodeSocketColor", "Image")
+    _new_group_socket(group, "OUTPUT", "NodeSocketColor", "Image")
     nodes = group.nodes
     inputs = nodes.new("NodeGroupInput")
     inputs.location = (-800, 0)

@@ -79,7 +79,8 @@ def test_extension_manifest_is_valid_and_matches_bl_info():
 
 # APIs that Blender 4.x removed or changed incompatibly; the add-on must work in both 3.4 and 4.2+.
 REMOVED_IN_4X = ("import bgl", "bgl.", "calc_normals(", "use_auto_smooth", "face_maps", "vertex_colors",
-                 "loop_total =", "NodeSocketInterface", "user_preferences", "context.copy()")
+                 "loop_total =", "NodeSocketInterface", "user_preferences", "context.copy()",
+                 "inputs.new(", "outputs.new(")  # 4.0: node groups' sockets are in NodeTree.interface
 
 
 def test_addon_source_avoids_apis_removed_in_4x_and_absolute_imports():

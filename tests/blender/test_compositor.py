@@ -48,6 +48,7 @@ def test_compositor_group_equals_the_formula(run_blender, tmp_path):
     assert max_abs <= TOLERANCE_RELATIVE * scale, (max_abs, scale)
     # The unweighted recombination differs from this one by far more than the tolerance.
     unweighted = r * (s_ind + s_sky + v * s_sun)
+    print(f"unweighted recombination vs weighted: max abs {np.abs(unweighted - expected).max():.3g}")
     assert np.abs(unweighted - expected).max() > 100 * TOLERANCE_RELATIVE * scale
 
     # --- Relight ------------------------------------------------------------------------------------
@@ -73,6 +74,8 @@ def test_compositor_group_equals_the_formula(run_blender, tmp_path):
           f"max |native| {scale:.3g}, relative {diff.max() / scale:.3g}")
     assert diff.max() <= RELIGHT_TOLERANCE_RELATIVE * scale
     # Not trivially equal: the new sun moved the shadows.
+    print(f"native relight for the new sun vs the weighted photographed-sun recombination: max abs "
+          f"{np.abs(native - expected)[covered].max():.3g}")
     assert np.abs(native - expected)[covered].max() > 0.1 * scale
     # Baked plates: every view's EXR and PNG, the active view's equal to the live relight.
     assert result["baked_files"] == sorted([f"view_{i:03d}.{e}" for i in range(12) for e in ("exr", "png")] +

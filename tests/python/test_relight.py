@@ -50,6 +50,8 @@ def rotate_about_z(v, degrees):
 
 
 def test_photographed_sun_returns_the_photo(cli, native, decomposed):
+    """At the photographed sun the caster recasts the photographed shadow: v' equals the layers' v
+    except in the blurred band along shadow edges, and there the relit image is the photo exactly."""
     sun = lighting(decomposed)["sun"]["direction"]
     r = cli("-q", "relight", decomposed, "--sun-dir", *sun, "--tag", "same", "--sun-radiance", "fixed")
     assert r.returncode == 0, r.stderr
@@ -57,9 +59,20 @@ def test_photographed_sun_returns_the_photo(cli, native, decomposed):
     for view in scene.views:
         relit, _ = native.read_channels(str(decomposed / "relit" / "same" / f"{view.name}.exr"))
         photo = view.image
-        reflectance = rgb(layers(native, decomposed / "layers" / f"{view.name}.exr"), "reflectance")
+        layer = layers(native, decomposed / "layers" / f"{view.name}.exr")
+        reflectance = rgb(layer, "reflectance")
+        v_new = native.Relighter(str(decomposed), view.name).visibility(sun)
+        v_old = layer["visibility.V"]
+        covered = native.Relighter(str(decomposed), view.name).covered
+        same_v = np.abs(v_new - v_old) < 1e-6
+        # Shadow masks agree (IoU >= 0.85: the fixture's shadows are ~100 px, so the 3x3 opening shows)
+        # and the blurred band is a small part of the covered pixels.
+        a, b = (v_new < 0.5) & covered, (v_old < 0.5) & covered
+        if b.sum():
+            assert (a & b).sum() / (a | b).sum() >= 0.85, view.name
+        assert same_v[covered].mean() > 0.8, view.name
         # Where R was clamped to [0, 1] the layers cannot reproduce the photo; elsewhere exactly.
-        exact = ((reflectance > 0) & (reflectance < 1)).all(-1)
+        exact = ((reflectance > 0) & (reflectance < 1)).all(-1) & same_v
         assert exact.sum() > 0.2 * exact.size
         err = np.abs(relit - photo).max(-1) / np.maximum(photo.max(-1), 1e-3)
         assert err[exact].max() < 1e-4, view.name

@@ -30,7 +30,8 @@ def test_outputs_exist_are_finite_and_in_range(cli, native, tmp_path):
         r = np.stack([layer[f"reflectance.{c}"] for c in "RGB"], -1)
         assert (r >= 0).all() and (r <= 1).all()
         v = layer["visibility.V"]
-        assert set(np.unique(v)) <= {0.0, 1.0}  # proxy-only: ray-cast visibility is binary
+        assert ((v >= 0) & (v <= 1)).all()  # stage 6: matted penumbra between the binary labels
+        assert np.isin(v, [0.0, 1.0]).mean() > 0.5  # fractional only in the band along boundaries
         assert (out / "baselines" / "proxy_only" / f"{name}.exr").exists()
     env, _ = native.read_channels(str(out / "envmap.exr"))
     assert env.shape == (128, 256, 3) and np.isfinite(env).all() and (env >= 0).all()
@@ -87,7 +88,7 @@ def test_inputs_are_not_modified(cli, fixture_scene, tmp_path):
 
 def test_experimental_shadow_labels_run_and_stay_finite(cli, native, tmp_path):
     report = run(cli, FIXTURE_SCENE, tmp_path / "out", "--label-shadows")
-    assert report["layers"]["model"] == "shadow labels + proxy shadings"
+    assert report["layers"]["model"].startswith("shadow labels")
     for entry in report["views"]:
         assert entry["shadow_labels"]["why"]  # what ran, or why it was skipped
     for name in ("front", "side", "back"):
@@ -101,5 +102,5 @@ def test_experimental_shadow_labels_run_and_stay_finite(cli, native, tmp_path):
 
 def test_default_reports_why_labelling_did_not_run(cli, tmp_path):
     report = run(cli, FIXTURE_SCENE, tmp_path / "out")
-    assert report["layers"]["model"] == "proxy only"
+    assert report["layers"]["model"].startswith("proxy visibility")
     assert all("experimental" in v["shadow_labels"]["why"] for v in report["views"])

@@ -127,8 +127,10 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   // Stage 5: shadow labels per view; the layers take the labels' visibility. The proxy-only
   // layers are written beside them as the baseline later stages are measured against.
   json views_report = json::array();
+  double labels_s = 0, layers_s = 0;
   for (size_t k = 0; k < scene.views.size(); ++k) {
     progress.Report("shadow labels", static_cast<double>(k) / scene.views.size());
+    StageTimer view_timer;
     const View& view = scene.views[k];
     ViewShadowLabels labels;
     if (options.label_shadows) {
@@ -138,9 +140,13 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
     } else {
       labels.why = "skipped: stage 5 is experimental (run with --label-shadows); visibility from the proxy";
     }
+    labels_s += view_timer.Lap();
+    // Stage 6: penumbra matte from the binary visibility, shadings to pixels, R = I / S.
+    const PixelLayersResult layers = ComputePixelLayers(view, pixels[k], labels.pixel_labels, gathered.view_samples[k],
+                                                        irradiance, sun_color, options.pixel_layers);
+    layers_s += view_timer.Lap();
     const std::string name = view.name + ".exr";
-    WriteImage((out / "layers" / name).string(), PackLayers(LabelledLayers(view, pixels[k], labels.pixel_labels, sun_color)),
-               LayerChannelNames(), false);
+    WriteImage((out / "layers" / name).string(), PackLayers(layers.layers), LayerChannelNames(), false);
     WriteImage((out / "baselines" / "proxy_only" / name).string(), PackLayers(ProxyOnlyLayers(view, pixels[k], sun_color)),
                LayerChannelNames(), false);
     json entry = {{"name", view.name}, {"shadow_labels", {{"ran", labels.ran}, {"why", labels.why}}}};
@@ -151,10 +157,17 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                                      {"unlabelled_segments", labels.labelling.unlabelled},
                                      {"strong_edges", labels.labelling.strong_edges},
                                      {"weak_edges", labels.labelling.weak_edges}});
+    entry["layers"] = {{"band_pixels", layers.band_pixels},
+                       {"matte_iterations", layers.matte.iterations},
+                       {"matte_residual", Number(layers.matte.relative_residual)},
+                       {"shading_constraints", layers.constrained_pixels},
+                       {"message", layers.message}};
     views_report.push_back(entry);
   }
   progress.Report("shadow labels", 1.0);
-  timings["shadow_labels_s"] = timer.Lap();
+  timings["shadow_labels_s"] = labels_s;
+  timings["pixel_layers_s"] = layers_s;
+  timings["layers_write_s"] = timer.Lap() - labels_s - layers_s;
   double white = 1.0;
   WritePly((out / "proxy_colored.ply").string(), ColoredProxy(scene.proxy, gathered, &white));
   WriteImage((out / "envmap.exr").string(), env.radiance, {}, false);
@@ -191,9 +204,12 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   report["irradiance"] = {{"rays_per_vertex", options.irradiance.rays_per_vertex},
                           {"rays_traced", irradiance.rays_traced}, {"seed", options.irradiance.seed},
                           {"indirect", options.irradiance.compute_indirect}};
-  report["layers"] = {{"model", options.label_shadows ? "shadow labels + proxy shadings" : "proxy only"},
-                      {"why", "per-pixel propagation and refinement (stages 6-7) are not built yet: "
-                              "visibility comes from the labels (the proxy's where unlabelled), shadings from the proxy"}};
+  report["layers"] = {
+      {"model", options.label_shadows ? "shadow labels + matted penumbra (stage 6)" : "proxy visibility + matted penumbra (stage 6)"},
+      {"shadings", options.pixel_layers.propagate_shadings ? "image-guided propagation from the vertex pixels"
+                                                           : "splatted from the vertices (barycentric)"},
+      {"why", "binary visibility from the labels where labelling ran, the proxy's elsewhere; penumbra by Levin "
+              "matting in a band along its boundaries; R = I / S_tot (docs/solvers.md, stage 6)"}};
   report["views"] = views_report;
   report["casters"] = {{"why", "thesis 4.1.2: shadow = label shadow or v_sun < 0.8, lifted along the sun by the "
                                 "proxy distance; clusters without proxy support kept as standing occluders"},

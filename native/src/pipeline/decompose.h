@@ -8,6 +8,7 @@
 
 #include "core/progress.h"
 #include "intrinsic/layers.h"
+#include "intrinsic/pixel_layers.h"
 #include "intrinsic/shadow_labels.h"
 #include "io/scene.h"
 #include "lighting/envmap.h"
@@ -27,6 +28,7 @@ struct DecomposeOptions {
   PixelLightingOptions pixels;
   SunColorOptions sun_color;
   ShadowLabelOptions shadow_labels;
+  PixelLayersOptions pixel_layers;
   // Stage 5 is wired but not the default: on the bundled courtyard its labels score shadow F1
   // 0.65 against 0.835 for the proxy's own visibility (0.69 with the true L_sun), so the layers
   // keep the proxy's visibility until the labelling beats it (`--label-shadows` to run it).

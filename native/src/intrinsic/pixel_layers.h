@@ -1,0 +1,57 @@
+// Stage 6 of one view (thesis §3.4.2, DESIGN.md stage 6): per-pixel layers from the binary
+// shadow labels. Penumbra visibility by Levin matting from the tri-map of the binary visibility
+// (the labels where labelling ran, the proxy's ṽ elsewhere); S_sun, S_sky, S_ind propagated from
+// the projected vertices to the pixels by image-guided propagation with a band along the shadow
+// boundaries excluded, the band then filled by diffusion; R = I / S_tot with the clamp.
+#pragma once
+
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+#include "intrinsic/layers.h"
+#include "intrinsic/matting.h"
+#include "intrinsic/propagation.h"
+#include "io/scene.h"
+#include "lighting/gather.h"
+#include "lighting/irradiance.h"
+
+namespace sunshift {
+
+struct PixelLayersOptions {
+  // Unknown band of the tri-map: the pixels on either side of a binary shadow boundary, dilated
+  // by this many pixels (Chebyshev). 0 (a 2-px band) scored best on the courtyard: wider bands
+  // let the matte shrink the shadows (docs/solvers.md "Stage 6 on the courtyard").
+  int matte_band_px = 0;
+  MattingOptions matting;  // x4 coarse solve + guided upsampling, tolerance 1e-8 (docs/solvers.md)
+  // Shadings: true propagates the vertex values with the photo as guide (thesis §3.4.2); false
+  // keeps the barycentric splat of the vertex values (the proxy-only shadings).
+  bool propagate_shadings = false;
+  int shading_band_px = 3;  // band along shadow boundaries excluded from the propagation, then diffused
+  MattingOptions propagation = PropagationOptions();
+  ScreenedPoissonOptions diffusion;
+};
+
+struct PixelLayersResult {
+  IntrinsicLayers layers;
+  size_t band_pixels = 0;         // unknown pixels of the tri-map
+  size_t constrained_pixels = 0;  // pixels that carried a vertex value into the propagation
+  MatteResult matte;              // visibility solve (empty alpha when there was no boundary)
+  MatteResult shading;            // shading propagation (when propagate_shadings)
+  DiffusionFillResult fill;       // band fill of the propagated shadings
+  std::string message;            // one line: what ran, residuals, fallbacks
+};
+
+// binary_labels: 1 ch, 0 shadow / 1 light / 0.5 unlabelled (the stage-5 pixel labels), or empty
+// for none (the proxy's ṽ everywhere). samples: the view's projected vertices (stage 1).
+// Attached shadow (n·ω <= 0) stays v = 0; pixels the proxy does not cover get the proxy-only
+// convention (R = 0, shadings 0, v = 1, label 0.5).
+PixelLayersResult ComputePixelLayers(const View& view, const PixelLighting& lighting, const Image& binary_labels,
+                                     const std::vector<ViewSample>& samples, const VertexIrradiance& irradiance,
+                                     const Eigen::Vector3d& sun_color, const PixelLayersOptions& options = {});
+
+// Pixels within radius (Chebyshev) of a 4-neighbour pair of mask pixels whose binary values
+// differ. values: 1 ch, compared as value < 0.5; mask: where pixels take part.
+Mask BoundaryBand(const Image& values, const Mask& mask, int radius);
+
+}  // namespace sunshift

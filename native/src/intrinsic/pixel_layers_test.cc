@@ -1,0 +1,116 @@
+#include "intrinsic/pixel_layers.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+namespace sunshift {
+namespace {
+
+TEST(BoundaryBand, MarksBothSidesAndDilates) {
+  Image v(10, 3, 1, 1.0f);
+  for (int y = 0; y < 3; ++y)
+    for (int x = 0; x < 5; ++x) v.at(x, y) = 0.0f;  // shadow on x < 5
+  const Mask all(10, 3, 1, 1);
+  const Mask band0 = BoundaryBand(v, all, 0);
+  for (int x = 0; x < 10; ++x) EXPECT_EQ(band0.at(x, 1), (x == 4 || x == 5) ? 1 : 0) << x;
+  const Mask band2 = BoundaryBand(v, all, 2);
+  for (int x = 0; x < 10; ++x) EXPECT_EQ(band2.at(x, 0), (x >= 2 && x <= 7) ? 1 : 0) << x;
+  // A boundary against a pixel outside the mask is no boundary.
+  Mask part = all;
+  for (int y = 0; y < 3; ++y) part.at(4, y) = 0;
+  const Mask none = BoundaryBand(v, part, 1);
+  for (uint8_t b : none.values()) EXPECT_EQ(b, 0);
+}
+
+// A flat-albedo plane, sun-lit except a shadowed rectangle with a 4-px linear penumbra; the proxy
+// (and the labels) put the binary shadow edge in the middle of the penumbra.
+struct PenumbraCase {
+  static constexpr int kW = 64, kH = 48;
+  View view{"v", "", Camera(CameraModel::kPinhole, kW, kH, {50, 50, kW / 2.0, kH / 2.0}), {}};
+  PixelLighting lighting;
+  VertexIrradiance irradiance;
+  Image true_v{kW, kH, 1, 1.0f};
+  Eigen::Vector3d sun{2.0, 1.8, 1.5};
+  Eigen::Vector3f albedo{0.5f, 0.4f, 0.3f}, env{0.3f, 0.35f, 0.45f};
+
+  PenumbraCase() {
+    lighting.covered.Resize(kW, kH, 1, 1);
+    lighting.sun_cosine.Resize(kW, kH, 1, 0.8f);
+    lighting.visibility.Resize(kW, kH, 1, 1.0f);
+    lighting.sky_shading.Resize(kW, kH, 3);
+    lighting.indirect_shading.Resize(kW, kH, 3, 0.0f);
+    view.image.rgb.Resize(kW, kH, 3);
+    view.image.valid.Resize(kW, kH, 1, 1);
+    for (int y = 0; y < kH; ++y)
+      for (int x = 0; x < kW; ++x) {
+        // Penumbra x in [30, 34): v from 0 to 1; the binary edge at x = 32.
+        const float v = std::clamp((x - 30 + 0.5f) / 4.0f, 0.0f, 1.0f);
+        true_v.at(x, y) = v;
+        lighting.visibility.at(x, y) = x < 32 ? 0.0f : 1.0f;
+        for (int c = 0; c < 3; ++c) {
+          lighting.sky_shading.at(x, y, c) = env[c];
+          view.image.rgb.at(x, y, c) = albedo[c] * (v * static_cast<float>(sun[c]) * 0.8f + env[c]);
+        }
+      }
+  }
+};
+
+TEST(PixelLayers, MattesThePenumbraAndRecoversTheAlbedo) {
+  PenumbraCase scene;
+  PixelLayersOptions options;
+  options.matte_band_px = 2;
+  const PixelLayersResult out = ComputePixelLayers(scene.view, scene.lighting, Image(), {}, scene.irradiance,
+                                                   scene.sun, options);
+  EXPECT_EQ(out.band_pixels, static_cast<size_t>(6 * PenumbraCase::kH));
+  EXPECT_TRUE(out.matte.converged) << out.matte.message;
+  const IntrinsicLayers binary = ProxyOnlyLayers(scene.view, scene.lighting, scene.sun);
+  double worst_r = 0, worst_v = 0, binary_r = 0;
+  for (int y = 0; y < PenumbraCase::kH; ++y)
+    for (int x = 0; x < PenumbraCase::kW; ++x) {
+      worst_v = std::max(worst_v, std::abs(double(out.layers.visibility.at(x, y)) - scene.true_v.at(x, y)));
+      for (int c = 0; c < 3; ++c) {
+        worst_r = std::max(worst_r, std::abs(double(out.layers.reflectance.at(x, y, c)) - scene.albedo[c]));
+        binary_r = std::max(binary_r, std::abs(double(binary.reflectance.at(x, y, c)) - scene.albedo[c]));
+      }
+    }
+  // The binary visibility is off by up to 0.375 in the penumbra (R by 0.21 of 0.5); the matte
+  // follows the image's ramp (measured: v within 0.08, R within 0.093).
+  EXPECT_LT(worst_v, 0.1);
+  EXPECT_GT(binary_r, 0.15);
+  EXPECT_LT(worst_r, 0.5 * binary_r);
+  for (float v : out.layers.visibility.values()) EXPECT_TRUE(v >= 0.0f && v <= 1.0f);
+}
+
+TEST(PixelLayers, LabelsOverrideTheProxyAndAttachedShadowStaysZero) {
+  PenumbraCase scene;
+  // The labels put the whole image in light; a column faces away from the sun.
+  Image labels(PenumbraCase::kW, PenumbraCase::kH, 1, 1.0f);
+  for (int y = 0; y < PenumbraCase::kH; ++y) {
+    scene.lighting.sun_cosine.at(5, y) = 0.0f;
+    labels.at(0, y) = 0.5f;  // unlabelled: reported as such
+  }
+  const PixelLayersResult out =
+      ComputePixelLayers(scene.view, scene.lighting, labels, {}, scene.irradiance, scene.sun);
+  for (int y = 0; y < PenumbraCase::kH; ++y) {
+    EXPECT_EQ(out.layers.visibility.at(5, y), 0.0f);
+    EXPECT_EQ(out.layers.shadow_label.at(20, y), 1.0f);
+    EXPECT_GT(out.layers.visibility.at(20, y), 0.9f);
+    EXPECT_EQ(out.layers.shadow_label.at(0, y), 0.5f);
+  }
+}
+
+TEST(PixelLayers, NoBoundaryKeepsBinaryVisibilityAndBadBandThrows) {
+  PenumbraCase scene;
+  scene.lighting.visibility.Resize(PenumbraCase::kW, PenumbraCase::kH, 1, 1.0f);
+  const PixelLayersResult out = ComputePixelLayers(scene.view, scene.lighting, Image(), {}, scene.irradiance, scene.sun);
+  EXPECT_EQ(out.band_pixels, 0u);
+  for (float v : out.layers.visibility.values()) EXPECT_EQ(v, 1.0f);
+  for (float r : out.layers.reflectance.values()) EXPECT_TRUE(std::isfinite(r));
+  PixelLayersOptions bad;
+  bad.matte_band_px = -1;
+  EXPECT_THROW(ComputePixelLayers(scene.view, scene.lighting, Image(), {}, scene.irradiance, scene.sun, bad), Error);
+}
+
+}  // namespace
+}  // namespace sunshift

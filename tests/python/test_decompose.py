@@ -86,8 +86,8 @@ def test_inputs_are_not_modified(cli, fixture_scene, tmp_path):
     assert before == after
 
 
-def test_experimental_shadow_labels_run_and_stay_finite(cli, native, tmp_path):
-    report = run(cli, FIXTURE_SCENE, tmp_path / "out", "--label-shadows")
+def test_shadow_labels_run_by_default_and_stay_finite(cli, native, tmp_path):
+    report = run(cli, FIXTURE_SCENE, tmp_path / "out")
     assert report["layers"]["model"].startswith("shadow labels")
     for entry in report["views"]:
         assert entry["shadow_labels"]["why"]  # what ran, or why it was skipped
@@ -100,7 +100,7 @@ def test_experimental_shadow_labels_run_and_stay_finite(cli, native, tmp_path):
         assert ((v >= 0) & (v <= 1)).all()
 
 
-def test_default_reports_why_labelling_did_not_run(cli, tmp_path):
-    report = run(cli, FIXTURE_SCENE, tmp_path / "out")
+def test_no_label_shadows_reports_why_labelling_did_not_run(cli, tmp_path):
+    report = run(cli, FIXTURE_SCENE, tmp_path / "out", "--no-label-shadows")
     assert report["layers"]["model"].startswith("proxy visibility")
-    assert all("experimental" in v["shadow_labels"]["why"] for v in report["views"])
+    assert all("--no-label-shadows" in v["shadow_labels"]["why"] for v in report["views"])

@@ -58,9 +58,9 @@ int main(int argc, char** argv) {
   int rays = 256;
   decompose->add_option("--rays", rays, "hemisphere rays per vertex for sky and indirect shading")
       ->check(CLI::Range(1, 65536))->capture_default_str();
-  bool label_shadows = false;
-  decompose->add_flag("--label-shadows", label_shadows,
-                      "experimental: take visibility from the stage-5 shadow labels (not yet better than the proxy's)");
+  bool label_shadows = true;
+  decompose->add_flag("--label-shadows,!--no-label-shadows", label_shadows,
+                      "stage-5 shadow labels (default); --no-label-shadows keeps the proxy's visibility");
 
   CLI::App* relight = app.add_subcommand("relight", "re-render the decomposed views for a new sun");
   relight->add_option("OUT", out_dir, "folder written by decompose")->required();

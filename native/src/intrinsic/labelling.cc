@@ -455,4 +455,114 @@ ShadowLabelling LabelShadows(const Segmentation& segmentation, const std::vector
   return out;
 }
 
+ShadowLabelling LabelShadowsWithPrior(const Segmentation& segmentation, const std::vector<SegmentStats>& stats,
+                                      const SegmentReflectances& reflectances, const std::vector<float>& proxy_shadow,
+                                      const LabellingOptions& options, const ProxyPriorOptions& prior) {
+  const int n = segmentation.count;
+  if (static_cast<int>(proxy_shadow.size()) != n)
+    throw Error(Format("shadow labelling: ", n, " segments but ", proxy_shadow.size(), " proxy shadow fractions"));
+  for (float f : proxy_shadow)
+    if (!(f >= 0.0f && f <= 1.0f)) throw Error(Format("shadow labelling: proxy shadow fraction ", f, " not in [0, 1]"));
+  if (!(prior.prior_weight >= 0) || !(prior.thesis_weight >= 0) || !(prior.reference_weight >= 0) ||
+      !(prior.reference_radius >= 0) || prior.reference_k < 1 || prior.rounds < 1)
+    throw Error("shadow labelling: prior options need weights >= 0, reference_radius >= 0, reference_k >= 1, rounds >= 1");
+  const ShadowEnergy graph = BuildShadowEnergy(segmentation, stats, reflectances, options);
+  BinaryEnergy energy = graph.energy;
+  // Strong edges come first in the pairwise list (BuildShadowEnergy), then the spatial ones.
+  for (int e = 0; e < graph.strong_edges; ++e)
+    for (auto& row : energy.pairwise[static_cast<size_t>(e)].cost)
+      for (double& c : row) c *= prior.strong_weight;
+  for (size_t e = static_cast<size_t>(graph.strong_edges); e < energy.pairwise.size(); ++e)
+    for (auto& row : energy.pairwise[e].cost)
+      for (double& c : row) c *= prior.weak_weight;
+
+  std::vector<Eigen::Vector3f> r0(n), r1(n);
+  for (int s = 0; s < n; ++s) {
+    r0[s] = LogReflectance(reflectances.r0[s], options.log_epsilon);
+    r1[s] = LogReflectance(reflectances.r1[s], options.log_epsilon);
+  }
+  const double diagonal = std::hypot(segmentation.labels.width(), segmentation.labels.height());
+  const float radius2 = static_cast<float>(std::pow(prior.reference_radius * diagonal, 2));
+  // Reference candidates of each known segment: the known segments within the radius.
+  std::vector<std::vector<int>> near(n);
+  tbb::parallel_for(0, n, [&](int s) {
+    if (!reflectances.known[s]) return;
+    for (int t = 0; t < n; ++t)
+      if (t != s && reflectances.known[t] && (stats[t].centroid_px - stats[s].centroid_px).squaredNorm() <= radius2)
+        near[s].push_back(t);
+  });
+
+  std::vector<uint8_t> labels(n);
+  for (int s = 0; s < n; ++s) labels[s] = proxy_shadow[s] >= 0.5f ? 0 : 1;
+  ShadowLabelling out;
+  int round = 0;
+  for (; round < prior.rounds; ++round) {
+    tbb::parallel_for(0, n, [&](int s) {
+      const auto& thesis = graph.energy.unary[s];
+      double u0 = prior.thesis_weight * thesis[0] + prior.prior_weight * (1.0 - proxy_shadow[s]);
+      double u1 = prior.thesis_weight * thesis[1] + prior.prior_weight * proxy_shadow[s];
+      if (!near[s].empty()) {
+        std::vector<float> d0, d1;
+        d0.reserve(near[s].size());
+        d1.reserve(near[s].size());
+        for (int t : near[s]) {
+          const Eigen::Vector3f& rt = labels[t] ? r1[t] : r0[t];
+          d0.push_back((r0[s] - rt).cwiseAbs().sum());
+          d1.push_back((r1[s] - rt).cwiseAbs().sum());
+        }
+        const int k = std::min<int>(prior.reference_k, static_cast<int>(near[s].size()));
+        const double h0 = SumOfSmallest(&d0, k) / k, h1 = SumOfSmallest(&d1, k) / k;
+        if (prior.reference_cap > 0) {
+          // Absolute: a hypothesis whose best references are all farther than the cap gets the
+          // full cost; when neither matches (a material with no twin nearby) nothing is said.
+          u0 += prior.reference_weight * std::min(h0, prior.reference_cap) / prior.reference_cap;
+          u1 += prior.reference_weight * std::min(h1, prior.reference_cap) / prior.reference_cap;
+        } else {
+          const double e0 = h0 + h1 > 1e-12 ? h0 / (h0 + h1) : 0.5;
+          u0 += prior.reference_weight * e0;
+          u1 += prior.reference_weight * (1.0 - e0);
+        }
+      } else {
+        u0 += prior.reference_weight * (prior.reference_cap > 0 ? 1.0 : 0.5);
+        u1 += prior.reference_weight * (prior.reference_cap > 0 ? 1.0 : 0.5);
+      }
+      energy.unary[s] = {u0, u1};
+    });
+    const std::vector<uint8_t> next = MinimizeSubmodular(energy, &out.energy);
+    const bool same = next == labels;
+    labels = next;
+    if (same) {
+      ++round;
+      break;
+    }
+  }
+
+  out.k = graph.k;
+  out.strong_edges = graph.strong_edges;
+  out.weak_edges = graph.weak_edges;
+  out.equal_edges = graph.equal_edges;
+  out.labels.assign(n, 0);
+  for (int s = 0; s < n; ++s) {
+    out.labels[s] = static_cast<int8_t>(labels[s]);
+    const UnaryDecision d = graph.decisions[s];
+    if (d == UnaryDecision::kUnknown) ++out.unknown;
+    if (d == UnaryDecision::kUnknown || d == UnaryDecision::kEqual) continue;
+    ++out.unary_decided;
+    ++((d == UnaryDecision::kShadow || d == UnaryDecision::kShadowLocal) ? out.unary_shadow : out.unary_light);
+    if (d == UnaryDecision::kShadowLocal || d == UnaryDecision::kLightLocal) ++out.unary_local;
+  }
+  const ImageI& pixels = segmentation.labels;
+  out.pixel_labels.Resize(pixels.width(), pixels.height(), 1, 0.5f);
+  int changed = 0;
+  for (int s = 0; s < n; ++s) changed += (proxy_shadow[s] >= 0.5f ? 0 : 1) != labels[s];
+  for (size_t i = 0; i < pixels.pixel_count(); ++i) {
+    const int s = pixels.data()[i];
+    if (s >= 0) out.pixel_labels.data()[i] = static_cast<float>(out.labels[s]);
+  }
+  out.message = Format(n, " segments labelled with the proxy prior in ", round, " round(s); ", changed,
+                       " differ from the proxy's majority; thesis unary decided ", out.unary_decided, " (",
+                       out.unary_shadow, " shadow); ", out.unknown, " without samples; energy ", out.energy);
+  return out;
+}
+
 }  // namespace sunshift

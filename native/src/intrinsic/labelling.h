@@ -142,4 +142,33 @@ struct ShadowLabelling {
 ShadowLabelling LabelShadows(const Segmentation& segmentation, const std::vector<SegmentStats>& stats,
                              const SegmentReflectances& reflectances, const LabellingOptions& options = {});
 
+// ---- Labelling with the proxy as prior evidence ---------------------------------------------------
+// Beyond the thesis: the proxy's ray-cast ṽ is strong evidence where the proxy is good, and the
+// image (reflectance consistency with same-material neighbours) where it is not. The unary of
+// each segment adds, to the thesis' eq. 3.10–3.13 costs (scaled by thesis_weight):
+//   prior:     prior_weight · (fraction of the segment's pixels whose ṽ disagrees with x)
+//   reference: reference_weight · h_x / (h_0 + h_1), h_x = mean of the reference_k smallest
+//              D(R_s(x), R_t(y_t)) over the other segments t within reference_radius, y_t the
+//              current label of t (the proxy's majority in round 1, then the last cut's)
+// and the energy is minimised exactly again for `rounds` rounds (stopping early when no label
+// changes). Pairwise terms are the thesis' (eq. 3.14–3.16). docs/labelling.md has the numbers.
+struct ProxyPriorOptions {
+  double prior_weight = 1.0;
+  double thesis_weight = 1.0;
+  double reference_weight = 1.0;
+  double reference_radius = 0.08;  // centroid distance, fraction of the image diagonal
+  int reference_k = 3;
+  double reference_cap = 1.5;  // > 0: cost min(h_x, cap) / cap; 0: h_x / (h_0 + h_1)
+  int rounds = 3;
+  double strong_weight = 0.0;  // scale of the strong (eq. 3.14) pairwise costs: 0, measured
+  double weak_weight = 1.0;    // scale of the spatial (eq. 3.15, 3.16) pairwise costs
+};
+
+// proxy_shadow: per segment, the fraction of its pixels in the proxy's shadow (ṽ < 0.5), in
+// [0, 1] (Error otherwise, or for a size other than segmentation.count). Every segment gets a
+// label (the prior is evidence everywhere); `unary_decided` counts the thesis' decisions.
+ShadowLabelling LabelShadowsWithPrior(const Segmentation& segmentation, const std::vector<SegmentStats>& stats,
+                                      const SegmentReflectances& reflectances, const std::vector<float>& proxy_shadow,
+                                      const LabellingOptions& options = {}, const ProxyPriorOptions& prior = {});
+
 }  // namespace sunshift

@@ -506,6 +506,53 @@ TEST(LabelScene, SegmentsWithoutSamplesFollowTheirNeighbours) {
 }
 
 // Reported, never asserted (DESIGN.md): the graph is O(n²) in the segments with samples.
+// Fraction of each segment's pixels inside a (wrong) proxy shadow rectangle.
+std::vector<float> ProxyShadow(const Segmentation& seg, const Eigen::Vector4i& rect) {
+  std::vector<float> inside(seg.count, 0.0f);
+  std::vector<int> total(seg.count, 0);
+  for (int y = 0; y < seg.labels.height(); ++y)
+    for (int x = 0; x < seg.labels.width(); ++x) {
+      const int s = seg.labels.at(x, y);
+      if (s < 0) continue;
+      ++total[s];
+      inside[s] += x >= rect[0] && x < rect[2] && y >= rect[1] && y < rect[3];
+    }
+  for (int s = 0; s < seg.count; ++s) inside[s] = total[s] ? inside[s] / total[s] : 0.0f;
+  return inside;
+}
+
+TEST(LabelPrior, ImageEvidenceCorrectsAShiftedProxyShadow) {
+  const Scene scene = MakeScene(320, 240, kStripes, {60, 80, 260, 200}, false, 3, {0.02f, 0, 0, 0});
+  const Pipeline r = Label(scene, true);
+  // The proxy's shadow is 30 px too far right and 20 px too low (a displaced caster).
+  const std::vector<float> proxy = ProxyShadow(r.seg, {90, 100, 290, 220});
+  std::vector<int8_t> proxy_labels(r.seg.count);
+  for (int s = 0; s < r.seg.count; ++s) proxy_labels[s] = proxy[s] >= 0.5f ? 0 : 1;
+  const std::vector<int> truth = TruthPerSegment(r.seg, scene.shadow);
+  const double proxy_f1 = ShadowF1(proxy_labels, truth);
+  const ShadowLabelling result = LabelShadowsWithPrior(r.seg, r.stats, r.refl, proxy);
+  const double f1 = ShadowF1(result.labels, truth);
+  std::cout << "proxy F1 " << proxy_f1 << ", labels F1 " << f1 << "; " << result.message << "\n";
+  EXPECT_LT(proxy_f1, 0.8);
+  EXPECT_GE(f1, 0.98);
+}
+
+TEST(LabelPrior, WithoutImageEvidenceTheProxyDecides) {
+  // Shadow-free photo: the image says nothing (H₀ ≈ H₁), the proxy says "lit": every segment lit.
+  // With a proxy that wrongly claims a shadow, the reference evidence (lit twins all around) wins.
+  const Scene scene = MakeScene(320, 240, kStripes, {0, 0, 0, 0}, false, 5);
+  const Pipeline r = Label(scene, true);
+  const ShadowLabelling lit = LabelShadowsWithPrior(r.seg, r.stats, r.refl, std::vector<float>(r.seg.count, 0.0f));
+  for (int8_t l : lit.labels) EXPECT_EQ(l, 1);
+  const ShadowLabelling wrong = LabelShadowsWithPrior(r.seg, r.stats, r.refl, ProxyShadow(r.seg, {100, 100, 140, 140}));
+  int shadow = 0;
+  for (int8_t l : wrong.labels) shadow += l == 0;
+  EXPECT_EQ(shadow, 0) << wrong.message;
+  for (float v : wrong.pixel_labels.values()) EXPECT_TRUE(v == 0.0f || v == 1.0f);
+  EXPECT_THROW(LabelShadowsWithPrior(r.seg, r.stats, r.refl, {0.5f}), Error);
+  EXPECT_THROW(LabelShadowsWithPrior(r.seg, r.stats, r.refl, std::vector<float>(r.seg.count, 2.0f)), Error);
+}
+
 TEST(LabelTiming, SlicSegmentsOfAMegapixelView) {
   const Scene scene = MakeScene(1024, 768, kStripes, {200, 250, 800, 600}, false, 12);
   const Segmentation seg = SlicSegment(scene.image, Mask());

@@ -23,7 +23,9 @@ struct PixelLayersOptions {
   // by this many pixels (Chebyshev). 0 (a 2-px band) scored best on the courtyard: wider bands
   // let the matte shrink the shadows (docs/solvers.md "Stage 6 on the courtyard").
   int matte_band_px = 0;
-  MattingOptions matting;  // x4 coarse solve + guided upsampling, tolerance 1e-8 (docs/solvers.md)
+  // x2 coarse solve + guided upsampling, tolerance 1e-8: on the courtyard as accurate as the full
+  // solve for 1/6 of its time, x4 a little less accurate (docs/solvers.md "Stage 6").
+  MattingOptions matting = [] { MattingOptions m; m.coarse_factor = 2; return m; }();
   // Shadings: true propagates the vertex values with the photo as guide (thesis §3.4.2); false
   // keeps the barycentric splat of the vertex values (the proxy-only shadings).
   bool propagate_shadings = false;

@@ -68,7 +68,21 @@ ViewShadowLabels LabelViewShadows(const View& view, const PixelLighting& lightin
     }
   }
   const SegmentReflectances reflectances = AggregateSamples(segmentation, pixels, r0, r1);
-  out.labelling = LabelShadows(segmentation, stats, reflectances, options.labelling);
+  if (options.proxy_prior) {
+    // Fraction of each segment's pixels in the proxy's shadow (cast or attached).
+    std::vector<float> proxy_shadow(segmentation.count, 0.0f);
+    std::vector<int> pixel_count(segmentation.count, 0);
+    for (size_t p = 0; p < segmentation.labels.pixel_count(); ++p) {
+      const int s = segmentation.labels.data()[p];
+      if (s < 0) continue;
+      ++pixel_count[s];
+      proxy_shadow[s] += lighting.visibility.values()[p] < 0.5f;
+    }
+    for (int s = 0; s < segmentation.count; ++s) proxy_shadow[s] = pixel_count[s] ? proxy_shadow[s] / pixel_count[s] : 0.0f;
+    out.labelling = LabelShadowsWithPrior(segmentation, stats, reflectances, proxy_shadow, options.labelling, options.prior);
+  } else {
+    out.labelling = LabelShadows(segmentation, stats, reflectances, options.labelling);
+  }
   out.ran = true;
   out.segments = segmentation.count;
   out.samples = static_cast<int>(pixels.size());

@@ -22,6 +22,10 @@ struct ShadowLabelOptions {
   MeanShiftOptions mean_shift;
   SegmentStatsOptions stats;
   LabellingOptions labelling;
+  // The proxy's ṽ as prior evidence beside the image's (LabelShadowsWithPrior); false runs the
+  // thesis' labelling alone (LabelShadows).
+  bool proxy_prior = true;
+  ProxyPriorOptions prior;
   // "Model only what a scene needs": a view whose confident cast shadow covers less than this
   // fraction of its proxy pixels skips labelling and keeps the proxy's visibility.
   double min_shadow_fraction = 0.002;

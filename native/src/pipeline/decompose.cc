@@ -138,7 +138,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                                 confident_shadow.empty() ? ProxyCastShadowPixels(pixels[k]) : confident_shadow[k],
                                 options.shadow_labels);
     } else {
-      labels.why = "skipped: stage 5 is experimental (run with --label-shadows); visibility from the proxy";
+      labels.why = "skipped: --no-label-shadows; visibility from the proxy";
     }
     labels_s += view_timer.Lap();
     // Stage 6: penumbra matte from the binary visibility, shadings to pixels, R = I / S.

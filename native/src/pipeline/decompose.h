@@ -1,6 +1,6 @@
 // `sunshift decompose`: the pipeline stages in order, their outputs written to the out folder.
-// So far stages 1–4 (gather, environment, irradiance, sun colour), the proxy-only layers, and
-// optionally stage 5 (shadow labels, experimental); stages 6–7 are not built.
+// Stages 1–4 (gather, environment, irradiance, sun colour), 5 (shadow labels, unless turned off)
+// and 6 (per-pixel layers), and the proxy-only baseline layers.
 #pragma once
 
 #include <nlohmann/json.hpp>
@@ -29,10 +29,9 @@ struct DecomposeOptions {
   SunColorOptions sun_color;
   ShadowLabelOptions shadow_labels;
   PixelLayersOptions pixel_layers;
-  // Stage 5 is wired but not the default: on the bundled courtyard its labels score shadow F1
-  // 0.65 against 0.835 for the proxy's own visibility (0.69 with the true L_sun), so the layers
-  // keep the proxy's visibility until the labelling beats it (`--label-shadows` to run it).
-  bool label_shadows = false;
+  // Stage 5 labels (proxy prior + image evidence, docs/labelling.md): on the bundled courtyard
+  // shadow F1 0.912 and reflectance LMSE 0.0124 against 0.835 / 0.0241 for the proxy's visibility.
+  bool label_shadows = true;
   CasterOptions caster;  // stage 8
 };
 

@@ -314,7 +314,7 @@ PYBIND11_MODULE(_native, m) {
             text = Decompose(scene, options, p).dump();
           }
           return py::module_::import("json").attr("loads")(text);
-        }, py::arg("scene"), py::arg("out_dir"), py::arg("rays_per_vertex") = 256, py::arg("label_shadows") = false,
+        }, py::arg("scene"), py::arg("out_dir"), py::arg("rays_per_vertex") = 256, py::arg("label_shadows") = true,
         py::arg("progress") = py::none(), "runs `sunshift decompose`; returns the lighting.json report as a dict");
   m.def("evaluate", [](const Scene& scene, const std::string& out_dir, const py::object& progress) {
           const Progress p = ProgressFrom(progress);

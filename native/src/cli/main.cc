@@ -61,6 +61,8 @@ int main(int argc, char** argv) {
   bool label_shadows = true;
   decompose->add_flag("--label-shadows,!--no-label-shadows", label_shadows,
                       "stage-5 shadow labels (default); --no-label-shadows keeps the proxy's visibility");
+  bool refine = false;
+  decompose->add_flag("--refine", refine, "stage-7 S_env refinement and penumbra re-solve (off: no measured gain yet)");
 
   CLI::App* relight = app.add_subcommand("relight", "re-render the decomposed views for a new sun");
   relight->add_option("OUT", out_dir, "folder written by decompose")->required();
@@ -96,6 +98,7 @@ int main(int argc, char** argv) {
       options.out_dir = out_dir;
       options.irradiance.rays_per_vertex = rays;
       options.label_shadows = label_shadows;
+      options.refine = refine;
       const nlohmann::json report = sunshift::Decompose(scene, options, StderrProgress(quiet));
       const auto& color = report["sun"]["color"];
       std::cout << "sun colour " << color[0] << " " << color[1] << " " << color[2] << ", sky "

@@ -142,8 +142,11 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
     }
     labels_s += view_timer.Lap();
     // Stage 6: penumbra matte from the binary visibility, shadings to pixels, R = I / S.
-    const PixelLayersResult layers = ComputePixelLayers(view, pixels[k], labels.pixel_labels, gathered.view_samples[k],
+    PixelLayersResult layers = ComputePixelLayers(view, pixels[k], labels.pixel_labels, gathered.view_samples[k],
                                                         irradiance, sun_color, options.pixel_layers);
+    // Stage 7: S_env from same-reflectance pairs across the boundaries, penumbra re-solved.
+    RefinementResult refined;
+    if (options.refine) refined = RefineLayers(view.image.rgb, pixels[k].covered, &layers.layers, options.refinement);
     layers_s += view_timer.Lap();
     const std::string name = view.name + ".exr";
     WriteImage((out / "layers" / name).string(), PackLayers(layers.layers), LayerChannelNames(), false);
@@ -162,6 +165,10 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                        {"matte_residual", Number(layers.matte.relative_residual)},
                        {"shading_constraints", layers.constrained_pixels},
                        {"message", layers.message}};
+    entry["refinement"] = {{"ran", options.refine}, {"pairs", refined.pairs}, {"rejected", refined.rejected},
+                           {"penumbra_pixels", refined.penumbra_pixels}, {"env_rounds", refined.env.rounds},
+                           {"env_residual", Number(refined.env.relative_residual)},
+                           {"message", options.refine ? refined.message : "skipped"}};
     views_report.push_back(entry);
   }
   progress.Report("shadow labels", 1.0);

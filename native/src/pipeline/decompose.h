@@ -9,6 +9,7 @@
 #include "core/progress.h"
 #include "intrinsic/layers.h"
 #include "intrinsic/pixel_layers.h"
+#include "intrinsic/refinement.h"
 #include "intrinsic/shadow_labels.h"
 #include "io/scene.h"
 #include "lighting/envmap.h"
@@ -29,6 +30,10 @@ struct DecomposeOptions {
   SunColorOptions sun_color;
   ShadowLabelOptions shadow_labels;
   PixelLayersOptions pixel_layers;
+  // Stage 7 (thesis 3.5): built and measured, off by default: on the courtyard it moves the
+  // reflectance LMSE from 0.0124 to 0.0125 (0.0127 with the penumbra re-solve) for +3 s.
+  bool refine = false;
+  RefinementOptions refinement;
   // Stage 5 labels (proxy prior + image evidence, docs/labelling.md): on the bundled courtyard
   // shadow F1 0.912 and reflectance LMSE 0.0124 against 0.835 / 0.0241 for the proxy's visibility.
   bool label_shadows = true;

@@ -1,0 +1,43 @@
+// Stage 7 of one view (thesis §3.5, DESIGN.md stage 7): same-reflectance lit/shadow pixel pairs
+// across the shadow boundaries, the offset x_sl that equalises each pair's reflectance (eq. 3.19
+// as corrected in DESIGN.md), S_env^n by the screened least squares of §3.5.2 (RefineEnvShading,
+// w = 0.01, negative values re-constrained), and the penumbra v_sun re-solved from the closest pair.
+#pragma once
+
+#include <string>
+
+#include "intrinsic/layers.h"
+#include "intrinsic/propagation.h"
+
+namespace sunshift {
+
+struct RefinementOptions {
+  int walk_px = 8;               // walk at most this far from a boundary pixel to each side
+  float lit_threshold = 0.95f;   // a walk ends on the lit side at v >= this ...
+  float shadow_threshold = 0.05f;  // ... and on the shadow side at v <= this
+  int boundary_step = 2;         // use every n-th boundary pixel (in raster order) as a pair seed
+  // Same reflectance: D (Σ_c |ln R_l − ln R_s|, eq. 3.6) of the pair's stage-6 reflectances below this.
+  float max_reflectance_distance = 0.6f;
+  // Chromatic alignment (Guo et al. 2011): the lit/shadow ratio I_l / I_s of every channel within
+  // this factor of the one predicted by the layers, (S_sun + S_env) / S_env at the pair.
+  float max_ratio_error = 2.0f;
+  float min_intensity_gap = 0.02f;  // |I_l − I_s| / I_l per channel below this: pair rejected (eq. 3.19)
+  EnvRefinementOptions env;         // w = 0.01 (thesis §3.5.2)
+  bool resolve_penumbra = true;     // re-solve v in 0 < v < 1 from the closest pair
+};
+
+struct RefinementResult {
+  int pairs = 0;             // pairs kept
+  int rejected = 0;          // walks that found both sides but failed a test
+  size_t penumbra_pixels = 0;  // v re-solved
+  EnvRefinementResult env;
+  std::string message;
+};
+
+// Refines `layers` (stage 6 output) in place: sky and indirect shading are scaled by S_env^n / S_env
+// (their sum is what the pairs constrain), penumbra visibility re-solved, R = I / S_tot again.
+// covered: the proxy pixels. A view without pairs is left unchanged (message says so).
+RefinementResult RefineLayers(const Image& radiance, const Mask& covered, IntrinsicLayers* layers,
+                              const RefinementOptions& options = {});
+
+}  // namespace sunshift

@@ -112,5 +112,46 @@ TEST(PixelLayers, NoBoundaryKeepsBinaryVisibilityAndBadBandThrows) {
   EXPECT_THROW(ComputePixelLayers(scene.view, scene.lighting, Image(), {}, scene.irradiance, scene.sun, bad), Error);
 }
 
+// Hard cases (issue 5): finite outputs, the stated fallback, an assertion on the result.
+bool AllFinite(const IntrinsicLayers& l) {
+  for (const Image* im : {&l.reflectance, &l.sun_shading, &l.sky_shading, &l.indirect_shading, &l.visibility,
+                          &l.shadow_label})
+    for (float v : im->values())
+      if (!std::isfinite(v)) return false;
+  return true;
+}
+
+TEST(PixelLayersHardCases, AllShadowAndShadowFreeViewsKeepTheirBinaryVisibility) {
+  for (float label : {0.0f, 1.0f}) {
+    PenumbraCase scene;
+    const Image labels(PenumbraCase::kW, PenumbraCase::kH, 1, label);
+    const PixelLayersResult out = ComputePixelLayers(scene.view, scene.lighting, labels, {}, scene.irradiance, scene.sun);
+    EXPECT_TRUE(AllFinite(out.layers));
+    EXPECT_EQ(out.band_pixels, 0u);  // fallback: no boundary, no matte
+    for (float v : out.layers.visibility.values()) EXPECT_EQ(v, label);
+  }
+}
+
+TEST(PixelLayersHardCases, GrazingSunCavitiesAndSaturatedPixelsStayFinite) {
+  PenumbraCase scene;
+  for (int y = 0; y < PenumbraCase::kH; ++y)
+    for (int x = 0; x < PenumbraCase::kW; ++x) {
+      if (y < 8) scene.lighting.sun_cosine.at(x, y) = 1e-6f;  // grazing sun: S_sun ≈ 0
+      if (y >= 8 && y < 16)                                   // cavity: S_env = 0, in shadow
+        for (int c = 0; c < 3; ++c) scene.lighting.sky_shading.at(x, y, c) = 0.0f;
+      if (y >= 40) {  // saturated / non-finite pixels (masked by the reader)
+        scene.view.image.valid.at(x, y) = 0;
+        for (int c = 0; c < 3; ++c) scene.view.image.rgb.at(x, y, c) = y == 40 ? INFINITY : 1e30f;
+      }
+    }
+  const PixelLayersResult out = ComputePixelLayers(scene.view, scene.lighting, Image(), {}, scene.irradiance, scene.sun);
+  EXPECT_TRUE(AllFinite(out.layers));
+  // Cavity in shadow: no light at all, so R = 0 (the guarded division), never Inf.
+  for (int c = 0; c < 3; ++c) EXPECT_EQ(out.layers.reflectance.at(5, 12, c), 0.0f);
+  // Everything stays in range, the saturated rows included (R clamped to [0, 1]).
+  for (float r : out.layers.reflectance.values()) EXPECT_TRUE(r >= 0.0f && r <= kMaxReflectance);
+  for (float v : out.layers.visibility.values()) EXPECT_TRUE(v >= 0.0f && v <= 1.0f);
+}
+
 }  // namespace
 }  // namespace sunshift

@@ -68,5 +68,58 @@ TEST(Refinement, NoBoundaryLeavesTheLayersUnchanged) {
   EXPECT_EQ(layers.reflectance.values(), before.values());
 }
 
+TEST(RefinementHardCases, PairsWithEqualIntensitiesAreRejected) {
+  // A "boundary" in v that the image does not show (I_l ≈ I_s): eq. 3.19 would divide by ~0.
+  const int w = 40, h = 20;
+  Image radiance(w, h, 3, 0.3f);
+  IntrinsicLayers layers;
+  layers.sun_shading.Resize(w, h, 3, 1.0f);
+  layers.sky_shading.Resize(w, h, 3, 0.2f);
+  layers.indirect_shading.Resize(w, h, 3, 0.0f);
+  layers.visibility.Resize(w, h, 1, 1.0f);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < 20; ++x) layers.visibility.at(x, y) = 0.0f;
+  DivideReflectance(radiance, layers, &layers.reflectance);
+  RefinementOptions options;
+  options.max_reflectance_distance = 10.0f;  // only the intensity gap can reject them
+  options.max_ratio_error = 100.0f;
+  const RefinementResult result = RefineLayers(radiance, Mask(w, h, 1, 1), &layers, options);
+  EXPECT_EQ(result.pairs, 0);
+  EXPECT_GT(result.rejected, 0);
+  for (float r : layers.reflectance.values()) EXPECT_TRUE(std::isfinite(r));
+}
+
+TEST(RefinementHardCases, CavityWithZeroEnvShadingIsReconstrainedNotNegative) {
+  // Same as the boundary case, but a cavity strip with S_env = 0 right at the shadow side: the
+  // offsets pull S_env^n below 0 there unless re-constrained (thesis §3.5.2).
+  const int w = 80, h = 40;
+  Image radiance(w, h, 3);
+  IntrinsicLayers layers;
+  layers.sun_shading.Resize(w, h, 3, 2.0f);
+  layers.sky_shading.Resize(w, h, 3, 0.3f);
+  layers.indirect_shading.Resize(w, h, 3, 0.0f);
+  layers.visibility.Resize(w, h, 1, 1.0f);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      const bool shadow = x < 40;
+      layers.visibility.at(x, y) = shadow ? 0.0f : 1.0f;
+      const float true_env = 0.2f;  // layers overestimate S_env: offsets are negative
+      for (int c = 0; c < 3; ++c) radiance.at(x, y, c) = 0.5f * ((shadow ? 0.0f : 2.0f) + true_env);
+      if (x >= 30 && x < 34)
+        for (int c = 0; c < 3; ++c) layers.sky_shading.at(x, y, c) = 0.0f;
+    }
+  DivideReflectance(radiance, layers, &layers.reflectance);
+  RefinementOptions options;
+  options.max_reflectance_distance = 2.0f;
+  const RefinementResult result = RefineLayers(radiance, Mask(w, h, 1, 1), &layers, options);
+  EXPECT_GT(result.pairs, 0) << result.message;
+  EXPECT_GT(result.env.reconstrained, 0u) << result.message;  // the re-constraint ran
+  EXPECT_EQ(result.env.remaining_negative, 0u);
+  for (int i = 0; i < 3 * w * h; ++i) {
+    EXPECT_GE(layers.sky_shading.values()[i], 0.0f);
+    EXPECT_TRUE(std::isfinite(layers.reflectance.values()[i]));
+  }
+}
+
 }  // namespace
 }  // namespace sunshift

@@ -9,7 +9,7 @@ namespace sunshift {
 ViewShadowLabels LabelViewShadows(const View& view, const PixelLighting& lighting,
                                   const std::vector<ViewSample>& samples, const VertexIrradiance& irradiance,
                                   const Eigen::Vector3d& sun_color, size_t confident_shadow_pixels,
-                                  const ShadowLabelOptions& options) {
+                                  const ShadowLabelOptions& options, const Image* fused_shadow) {
   ViewShadowLabels out;
   size_t covered = 0;
   for (uint8_t c : lighting.covered.values()) covered += c;
@@ -22,8 +22,9 @@ ViewShadowLabels LabelViewShadows(const View& view, const PixelLighting& lightin
   Mask mask(view.camera.width(), view.camera.height(), 1, 0);
   for (size_t p = 0; p < mask.pixel_count(); ++p)
     mask.values()[p] = lighting.covered.values()[p] && view.image.valid.values()[p];
-  const Segmentation segmentation = options.segmenter == ShadowLabelOptions::Segmenter::kSlic
-                                        ? SlicSegment(view.image.rgb, mask, options.slic)
+  ShadowLabelOptions so = options;
+  const Segmentation segmentation = so.segmenter == ShadowLabelOptions::Segmenter::kSlic
+                                        ? SlicSegment(view.image.rgb, mask, so.slic)
                                         : MeanShiftSegment(view.image.rgb, mask, options.mean_shift);
   const std::vector<SegmentStats> stats = ComputeSegmentStats(segmentation, view.image.rgb, options.stats);
 
@@ -79,6 +80,20 @@ ViewShadowLabels LabelViewShadows(const View& view, const PixelLighting& lightin
       proxy_shadow[s] += lighting.visibility.values()[p] < 0.5f;
     }
     for (int s = 0; s < segmentation.count; ++s) proxy_shadow[s] = pixel_count[s] ? proxy_shadow[s] / pixel_count[s] : 0.0f;
+    if (fused_shadow && !fused_shadow->empty()) {
+      std::vector<float> votes(segmentation.count, 0.0f);
+      std::vector<int> voters(segmentation.count, 0);
+      for (size_t p = 0; p < segmentation.labels.pixel_count(); ++p) {
+        const int s = segmentation.labels.data()[p];
+        const float f = fused_shadow->values()[p];
+        if (s < 0 || f < 0.0f) continue;
+        votes[s] += f;
+        ++voters[s];
+      }
+      const float beta = static_cast<float>(options.fusion_weight);
+      for (int s = 0; s < segmentation.count; ++s)
+        if (voters[s] > 0) proxy_shadow[s] = (1.0f - beta) * proxy_shadow[s] + beta * votes[s] / voters[s];
+    }
     out.labelling = LabelShadowsWithPrior(segmentation, stats, reflectances, proxy_shadow, options.labelling, options.prior);
   } else {
     out.labelling = LabelShadows(segmentation, stats, reflectances, options.labelling);
@@ -91,6 +106,51 @@ ViewShadowLabels LabelViewShadows(const View& view, const PixelLighting& lightin
                    options.segmenter == ShadowLabelOptions::Segmenter::kSlic ? "SLIC" : "mean-shift", ") from ",
                    pixels.size(), options.pixel_sample_step > 0 ? " pixel" : " vertex", " samples: ", out.labelling.message);
   return out;
+}
+
+std::vector<Image> FuseLabelsAcrossViews(const std::vector<std::vector<ViewSample>>& samples,
+                                         const std::vector<Image>& pixel_labels,
+                                         const std::vector<const PixelLighting*>& lighting, int vertex_count) {
+  const size_t views = samples.size();
+  SUNSHIFT_CHECK(pixel_labels.size() == views && lighting.size() == views && vertex_count >= 0);
+  // Per vertex and view: -1 no vote, 0 shadow, 1 light.
+  std::vector<int> shadow_votes(static_cast<size_t>(vertex_count), 0), all_votes(static_cast<size_t>(vertex_count), 0);
+  std::vector<std::vector<int8_t>> vote(views);
+  auto vote_of = [&](size_t k, const ViewSample& s) -> int8_t {
+    const Image& labels = pixel_labels[k];
+    if (labels.empty()) return -1;
+    const int x = static_cast<int>(s.pixel.x()), y = static_cast<int>(s.pixel.y());
+    if (x < 0 || y < 0 || x >= labels.width() || y >= labels.height()) return -1;
+    if (!(lighting[k]->sun_cosine.at(x, y) > 0.0f)) return -1;
+    const float label = labels.at(x, y);
+    return label == 0.0f ? 0 : label == 1.0f ? 1 : -1;
+  };
+  for (size_t k = 0; k < views; ++k) {
+    vote[k].resize(samples[k].size());
+    for (size_t i = 0; i < samples[k].size(); ++i) {
+      const ViewSample& s = samples[k][i];
+      SUNSHIFT_CHECK(s.vertex >= 0 && s.vertex < vertex_count);
+      vote[k][i] = vote_of(k, s);
+      if (vote[k][i] < 0) continue;
+      ++all_votes[static_cast<size_t>(s.vertex)];
+      shadow_votes[static_cast<size_t>(s.vertex)] += vote[k][i] == 0;
+    }
+  }
+  std::vector<Image> fused(views);
+  for (size_t k = 0; k < views; ++k) {
+    if (pixel_labels[k].empty()) continue;
+    fused[k].Resize(pixel_labels[k].width(), pixel_labels[k].height(), 1, -1.0f);
+    for (size_t i = 0; i < samples[k].size(); ++i) {
+      const ViewSample& s = samples[k][i];
+      const int x = static_cast<int>(s.pixel.x()), y = static_cast<int>(s.pixel.y());
+      if (x < 0 || y < 0 || x >= fused[k].width() || y >= fused[k].height()) continue;
+      const size_t v = static_cast<size_t>(s.vertex);
+      const int own = vote[k][i] < 0 ? 0 : 1, own_shadow = vote[k][i] == 0;
+      const int others = all_votes[v] - own;
+      if (others > 0) fused[k].at(x, y) = static_cast<float>(shadow_votes[v] - own_shadow) / others;
+    }
+  }
+  return fused;
 }
 
 IntrinsicLayers LabelledLayers(const View& view, const PixelLighting& lighting, const Image& pixel_labels,

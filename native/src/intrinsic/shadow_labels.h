@@ -26,6 +26,10 @@ struct ShadowLabelOptions {
   // thesis' labelling alone (LabelShadows).
   bool proxy_prior = true;
   ProxyPriorOptions prior;
+  // Multi-view fusion (beyond the thesis): a segment's prior becomes
+  // (1 − fusion_weight) · proxy fraction + fusion_weight · the other views' shadow votes of the
+  // vertices that project into it (FuseLabelsAcrossViews), where it has any.
+  double fusion_weight = 0.5;
   // "Model only what a scene needs": a view whose confident cast shadow covers less than this
   // fraction of its proxy pixels skips labelling and keeps the proxy's visibility.
   double min_shadow_fraction = 0.002;
@@ -47,7 +51,14 @@ struct ViewShadowLabels {
 ViewShadowLabels LabelViewShadows(const View& view, const PixelLighting& lighting,
                                   const std::vector<ViewSample>& samples, const VertexIrradiance& irradiance,
                                   const Eigen::Vector3d& sun_color, size_t confident_shadow_pixels,
-                                  const ShadowLabelOptions& options = {});
+                                  const ShadowLabelOptions& options = {}, const Image* fused_shadow = nullptr);
+
+// Per view, at the pixels of its projected vertices: the fraction of the OTHER views that label
+// the vertex shadow (among those that see it sun-facing and labelled it), -1 elsewhere and where
+// no other view voted. Leave-one-out, so that a view's own labels do not vote for themselves.
+std::vector<Image> FuseLabelsAcrossViews(const std::vector<std::vector<ViewSample>>& samples,
+                                         const std::vector<Image>& pixel_labels,
+                                         const std::vector<const PixelLighting*>& lighting, int vertex_count);
 
 // Layers with the labels' visibility: light → 1 (0 where the surface faces away from the sun),
 // shadow → 0, unlabelled → the proxy's ṽ; shadings from the proxy; R = I / S.

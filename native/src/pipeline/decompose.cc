@@ -128,19 +128,40 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   // layers are written beside them as the baseline later stages are measured against.
   json views_report = json::array();
   double labels_s = 0, layers_s = 0;
+  StageTimer labels_timer;
+  std::vector<ViewShadowLabels> all_labels(scene.views.size());
   for (size_t k = 0; k < scene.views.size(); ++k) {
     progress.Report("shadow labels", static_cast<double>(k) / scene.views.size());
+    if (options.label_shadows) {
+      all_labels[k] = LabelViewShadows(scene.views[k], pixels[k], gathered.view_samples[k], irradiance, sun_color,
+                                       confident_shadow.empty() ? ProxyCastShadowPixels(pixels[k]) : confident_shadow[k],
+                                       options.shadow_labels);
+    } else {
+      all_labels[k].why = "skipped: --no-label-shadows; visibility from the proxy";
+    }
+  }
+  // Multi-view fusion: every view relabelled with the other views' votes at its vertices.
+  if (options.label_shadows && options.fuse_views && scene.views.size() > 1) {
+    std::vector<Image> first;
+    std::vector<const PixelLighting*> lighting;
+    for (size_t k = 0; k < scene.views.size(); ++k) {
+      first.push_back(all_labels[k].pixel_labels);
+      lighting.push_back(&pixels[k]);
+    }
+    const std::vector<Image> fused = FuseLabelsAcrossViews(gathered.view_samples, first, lighting,
+                                                           static_cast<int>(scene.proxy.vertex_count()));
+    for (size_t k = 0; k < scene.views.size(); ++k)
+      if (all_labels[k].ran)
+        all_labels[k] = LabelViewShadows(scene.views[k], pixels[k], gathered.view_samples[k], irradiance, sun_color,
+                                         confident_shadow.empty() ? ProxyCastShadowPixels(pixels[k]) : confident_shadow[k],
+                                         options.shadow_labels, &fused[k]);
+  }
+  labels_s = labels_timer.Lap();
+  for (size_t k = 0; k < scene.views.size(); ++k) {
+    progress.Report("layers", static_cast<double>(k) / scene.views.size());
     StageTimer view_timer;
     const View& view = scene.views[k];
-    ViewShadowLabels labels;
-    if (options.label_shadows) {
-      labels = LabelViewShadows(view, pixels[k], gathered.view_samples[k], irradiance, sun_color,
-                                confident_shadow.empty() ? ProxyCastShadowPixels(pixels[k]) : confident_shadow[k],
-                                options.shadow_labels);
-    } else {
-      labels.why = "skipped: --no-label-shadows; visibility from the proxy";
-    }
-    labels_s += view_timer.Lap();
+    const ViewShadowLabels& labels = all_labels[k];
     // Stage 6: penumbra matte from the binary visibility, shadings to pixels, R = I / S.
     PixelLayersResult layers = ComputePixelLayers(view, pixels[k], labels.pixel_labels, gathered.view_samples[k],
                                                         irradiance, sun_color, options.pixel_layers);
@@ -171,7 +192,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                            {"message", options.refine ? refined.message : "skipped"}};
     views_report.push_back(entry);
   }
-  progress.Report("shadow labels", 1.0);
+  progress.Report("layers", 1.0);
   timings["shadow_labels_s"] = labels_s;
   timings["pixel_layers_s"] = layers_s;
   timings["layers_write_s"] = timer.Lap() - labels_s - layers_s;

@@ -38,6 +38,9 @@ struct DecomposeOptions {
   // shadow F1 0.912 and reflectance LMSE 0.0124 against 0.835 / 0.0241 for the proxy's visibility.
   bool label_shadows = true;
   CasterOptions caster;  // stage 8
+  // Multi-view fusion: stage 5 twice, the second pass with the other views' votes at the vertices
+  // (FuseLabelsAcrossViews). Off: on the courtyard F1 0.912 -> 0.911 (weight 0.5), 0.910 (0.8), +1.4 s.
+  bool fuse_views = false;
 };
 
 // Runs the stages and writes: out/proxy_colored.ply, out/envmap.exr, out/layers/<view>.exr,

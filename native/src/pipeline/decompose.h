@@ -30,17 +30,17 @@ struct DecomposeOptions {
   SunColorOptions sun_color;
   ShadowLabelOptions shadow_labels;
   PixelLayersOptions pixel_layers;
+  // Stage 5 labels (proxy prior + image evidence, docs/labelling.md): on the bundled courtyard
+  // shadow F1 0.912 and reflectance LMSE 0.0124 against 0.835 / 0.0241 for the proxy's visibility.
+  bool label_shadows = true;
+  // Multi-view fusion: stage 5 twice, the second pass with the other views' votes at the vertices
+  // (FuseLabelsAcrossViews). Off: on the courtyard F1 0.912 -> 0.911 (weight 0.5), 0.910 (0.8), +1.4 s.
+  bool fuse_views = false;
   // Stage 7 (thesis 3.5): built and measured, off by default: on the courtyard it moves the
   // reflectance LMSE from 0.0124 to 0.0125 (0.0127 with the penumbra re-solve) for +3 s.
   bool refine = false;
   RefinementOptions refinement;
-  // Stage 5 labels (proxy prior + image evidence, docs/labelling.md): on the bundled courtyard
-  // shadow F1 0.912 and reflectance LMSE 0.0124 against 0.835 / 0.0241 for the proxy's visibility.
-  bool label_shadows = true;
   CasterOptions caster;  // stage 8
-  // Multi-view fusion: stage 5 twice, the second pass with the other views' votes at the vertices
-  // (FuseLabelsAcrossViews). Off: on the courtyard F1 0.912 -> 0.911 (weight 0.5), 0.910 (0.8), +1.4 s.
-  bool fuse_views = false;
 };
 
 // Runs the stages and writes: out/proxy_colored.ply, out/envmap.exr, out/layers/<view>.exr,

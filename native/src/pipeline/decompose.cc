@@ -127,20 +127,50 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   // Stage 5: shadow labels per view; the layers take the labels' visibility. The proxy-only
   // layers are written beside them as the baseline later stages are measured against.
   json views_report = json::array();
+  double labels_s = 0, layers_s = 0;
+  StageTimer labels_timer;
+  std::vector<ViewShadowLabels> all_labels(scene.views.size());
   for (size_t k = 0; k < scene.views.size(); ++k) {
     progress.Report("shadow labels", static_cast<double>(k) / scene.views.size());
-    const View& view = scene.views[k];
-    ViewShadowLabels labels;
     if (options.label_shadows) {
-      labels = LabelViewShadows(view, pixels[k], gathered.view_samples[k], irradiance, sun_color,
-                                confident_shadow.empty() ? ProxyCastShadowPixels(pixels[k]) : confident_shadow[k],
-                                options.shadow_labels);
+      all_labels[k] = LabelViewShadows(scene.views[k], pixels[k], gathered.view_samples[k], irradiance, sun_color,
+                                       confident_shadow.empty() ? ProxyCastShadowPixels(pixels[k]) : confident_shadow[k],
+                                       options.shadow_labels);
     } else {
-      labels.why = "skipped: stage 5 is experimental (run with --label-shadows); visibility from the proxy";
+      all_labels[k].why = "skipped: --no-label-shadows; visibility from the proxy";
     }
+  }
+  // Multi-view fusion: every view relabelled with the other views' votes at its vertices.
+  if (options.label_shadows && options.fuse_views && scene.views.size() > 1) {
+    std::vector<Image> first;
+    std::vector<const PixelLighting*> lighting;
+    for (size_t k = 0; k < scene.views.size(); ++k) {
+      first.push_back(all_labels[k].pixel_labels);
+      lighting.push_back(&pixels[k]);
+    }
+    const std::vector<Image> fused = FuseLabelsAcrossViews(gathered.view_samples, first, lighting,
+                                                           static_cast<int>(scene.proxy.vertex_count()));
+    for (size_t k = 0; k < scene.views.size(); ++k)
+      if (all_labels[k].ran)
+        all_labels[k] = LabelViewShadows(scene.views[k], pixels[k], gathered.view_samples[k], irradiance, sun_color,
+                                         confident_shadow.empty() ? ProxyCastShadowPixels(pixels[k]) : confident_shadow[k],
+                                         options.shadow_labels, &fused[k]);
+  }
+  labels_s = labels_timer.Lap();
+  for (size_t k = 0; k < scene.views.size(); ++k) {
+    progress.Report("layers", static_cast<double>(k) / scene.views.size());
+    StageTimer view_timer;
+    const View& view = scene.views[k];
+    const ViewShadowLabels& labels = all_labels[k];
+    // Stage 6: penumbra matte from the binary visibility, shadings to pixels, R = I / S.
+    PixelLayersResult layers = ComputePixelLayers(view, pixels[k], labels.pixel_labels, gathered.view_samples[k],
+                                                        irradiance, sun_color, options.pixel_layers);
+    // Stage 7: S_env from same-reflectance pairs across the boundaries, penumbra re-solved.
+    RefinementResult refined;
+    if (options.refine) refined = RefineLayers(view.image.rgb, pixels[k].covered, &layers.layers, options.refinement);
+    layers_s += view_timer.Lap();
     const std::string name = view.name + ".exr";
-    WriteImage((out / "layers" / name).string(), PackLayers(LabelledLayers(view, pixels[k], labels.pixel_labels, sun_color)),
-               LayerChannelNames(), false);
+    WriteImage((out / "layers" / name).string(), PackLayers(layers.layers), LayerChannelNames(), false);
     WriteImage((out / "baselines" / "proxy_only" / name).string(), PackLayers(ProxyOnlyLayers(view, pixels[k], sun_color)),
                LayerChannelNames(), false);
     json entry = {{"name", view.name}, {"shadow_labels", {{"ran", labels.ran}, {"why", labels.why}}}};
@@ -151,10 +181,21 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                                      {"unlabelled_segments", labels.labelling.unlabelled},
                                      {"strong_edges", labels.labelling.strong_edges},
                                      {"weak_edges", labels.labelling.weak_edges}});
+    entry["layers"] = {{"band_pixels", layers.band_pixels},
+                       {"matte_iterations", layers.matte.iterations},
+                       {"matte_residual", Number(layers.matte.relative_residual)},
+                       {"shading_constraints", layers.constrained_pixels},
+                       {"message", layers.message}};
+    entry["refinement"] = {{"ran", options.refine}, {"pairs", refined.pairs}, {"rejected", refined.rejected},
+                           {"penumbra_pixels", refined.penumbra_pixels}, {"env_rounds", refined.env.rounds},
+                           {"env_residual", Number(refined.env.relative_residual)},
+                           {"message", options.refine ? refined.message : "skipped"}};
     views_report.push_back(entry);
   }
-  progress.Report("shadow labels", 1.0);
-  timings["shadow_labels_s"] = timer.Lap();
+  progress.Report("layers", 1.0);
+  timings["shadow_labels_s"] = labels_s;
+  timings["pixel_layers_s"] = layers_s;
+  timings["layers_write_s"] = timer.Lap() - labels_s - layers_s;
   double white = 1.0;
   WritePly((out / "proxy_colored.ply").string(), ColoredProxy(scene.proxy, gathered, &white));
   WriteImage((out / "envmap.exr").string(), env.radiance, {}, false);
@@ -191,9 +232,12 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   report["irradiance"] = {{"rays_per_vertex", options.irradiance.rays_per_vertex},
                           {"rays_traced", irradiance.rays_traced}, {"seed", options.irradiance.seed},
                           {"indirect", options.irradiance.compute_indirect}};
-  report["layers"] = {{"model", options.label_shadows ? "shadow labels + proxy shadings" : "proxy only"},
-                      {"why", "per-pixel propagation and refinement (stages 6-7) are not built yet: "
-                              "visibility comes from the labels (the proxy's where unlabelled), shadings from the proxy"}};
+  report["layers"] = {
+      {"model", options.label_shadows ? "shadow labels + matted penumbra (stage 6)" : "proxy visibility + matted penumbra (stage 6)"},
+      {"shadings", options.pixel_layers.propagate_shadings ? "image-guided propagation from the vertex pixels"
+                                                           : "splatted from the vertices (barycentric)"},
+      {"why", "binary visibility from the labels where labelling ran, the proxy's elsewhere; penumbra by Levin "
+              "matting in a band along its boundaries; R = I / S_tot (docs/solvers.md, stage 6)"}};
   report["views"] = views_report;
   report["casters"] = {{"why", "thesis 4.1.2: shadow = label shadow or v_sun < 0.8, lifted along the sun by the "
                                 "proxy distance; clusters without proxy support kept as standing occluders"},

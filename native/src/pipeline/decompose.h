@@ -1,6 +1,6 @@
 // `sunshift decompose`: the pipeline stages in order, their outputs written to the out folder.
-// So far stages 1–4 (gather, environment, irradiance, sun colour), the proxy-only layers, and
-// optionally stage 5 (shadow labels, experimental); stages 6–7 are not built.
+// Stages 1–4 (gather, environment, irradiance, sun colour), 5 (shadow labels, unless turned off)
+// and 6 (per-pixel layers), and the proxy-only baseline layers.
 #pragma once
 
 #include <nlohmann/json.hpp>
@@ -8,6 +8,8 @@
 
 #include "core/progress.h"
 #include "intrinsic/layers.h"
+#include "intrinsic/pixel_layers.h"
+#include "intrinsic/refinement.h"
 #include "intrinsic/shadow_labels.h"
 #include "io/scene.h"
 #include "lighting/envmap.h"
@@ -27,10 +29,17 @@ struct DecomposeOptions {
   PixelLightingOptions pixels;
   SunColorOptions sun_color;
   ShadowLabelOptions shadow_labels;
-  // Stage 5 is wired but not the default: on the bundled courtyard its labels score shadow F1
-  // 0.65 against 0.835 for the proxy's own visibility (0.69 with the true L_sun), so the layers
-  // keep the proxy's visibility until the labelling beats it (`--label-shadows` to run it).
-  bool label_shadows = false;
+  PixelLayersOptions pixel_layers;
+  // Stage 5 labels (proxy prior + image evidence, docs/labelling.md): on the bundled courtyard
+  // shadow F1 0.912 and reflectance LMSE 0.0124 against 0.835 / 0.0241 for the proxy's visibility.
+  bool label_shadows = true;
+  // Multi-view fusion: stage 5 twice, the second pass with the other views' votes at the vertices
+  // (FuseLabelsAcrossViews). Off: on the courtyard F1 0.912 -> 0.911 (weight 0.5), 0.910 (0.8), +1.4 s.
+  bool fuse_views = false;
+  // Stage 7 (thesis 3.5): built and measured, off by default: on the courtyard it moves the
+  // reflectance LMSE from 0.0124 to 0.0125 (0.0127 with the penumbra re-solve) for +3 s.
+  bool refine = false;
+  RefinementOptions refinement;
   CasterOptions caster;  // stage 8
 };
 

@@ -5,7 +5,6 @@
 #include <filesystem>
 
 #include "core/error.h"
-#include "io/image_io.h"
 #include "io/mesh_io.h"
 #include "pipeline/relight.h"
 
@@ -29,22 +28,6 @@ ViewCaster BuildCasterFromLayers(const View& view, const PixelLighting& geometry
   scaled.min_cluster_pixels =
       std::min(options.min_cluster_pixels, std::max(4, static_cast<int>(std::lround(kMinClusterFraction * area))));
   return BuildViewCaster(input, scaled);
-}
-
-void MoveToLight(const Image& photo, const Mask& moved_to_light, IntrinsicLayers* layers) {
-  bool any = false;
-  for (size_t p = 0; p < moved_to_light.pixel_count(); ++p)
-    if (moved_to_light.values()[p]) {
-      layers->visibility.values()[p] = 1.0f;
-      if (layers->shadow_label.values()[p] == 0.0f) layers->shadow_label.values()[p] = 1.0f;
-      any = true;
-    }
-  if (!any) return;
-  Image reflectance;
-  DivideReflectance(photo, *layers, &reflectance);
-  for (size_t p = 0; p < moved_to_light.pixel_count(); ++p)
-    if (moved_to_light.values()[p])
-      for (int c = 0; c < 3; ++c) layers->reflectance.values()[p * 3 + c] = reflectance.values()[p * 3 + c];
 }
 
 json CasterCountsJson(const CasterCounts& c) {
@@ -74,16 +57,10 @@ json BuildAndWriteCasters(const Scene& scene, const RayTracer& proxy, const std:
     progress.Report("casters", static_cast<double>(k) / scene.views.size());
     const View& view = scene.views[k];
     const std::string layers_path = (out / "layers" / (view.name + ".exr")).string();
-    std::optional<IntrinsicLayers> layers = ReadLayersFile(layers_path, view.camera.width(), view.camera.height());
+    const std::optional<IntrinsicLayers> layers =
+        ReadLayersFile(layers_path, view.camera.width(), view.camera.height());
     if (!layers) throw InternalError("stage 8 runs after the layers are written: " + layers_path);
     const ViewCaster caster = BuildCasterFromLayers(view, pixels[k], *layers, proxy, scene.sun_direction, up, options);
-    // Removed clusters' pixels go to light in the layers themselves, so that every consumer (eval,
-    // relight, the Blender compositor) sees the same layers; rebuilding the caster from the
-    // rewritten layers gives the same caster.
-    if (caster.counts.pixels_moved_to_light > 0) {
-      MoveToLight(view.image.rgb, caster.moved_to_light, &*layers);
-      WriteImage(layers_path, PackLayers(*layers), LayerChannelNames(), false);
-    }
     const fs::path path = out / "casters" / (view.name + ".ply");
     json entry = CasterCountsJson(caster.counts);
     entry["name"] = view.name;

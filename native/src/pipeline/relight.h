@@ -26,7 +26,9 @@ std::optional<IntrinsicLayers> ReadLayersFile(const std::string& path, int width
 
 // Where v' comes from.
 enum class ShadowSource {
-  kCaster,  // stage 8's caster from the layers, plus the proxy where the view has no data (the method)
+  // The method: stage 8's caster from the layers plus the proxy where the view has no data, applied
+  // as a change to the layers' visibility, v' = clamp(v + V(ω') − V(ω)).
+  kCaster,
   kProxy,   // shadow rays against the proxy alone (the proxy-only baseline)
 };
 

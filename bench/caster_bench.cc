@@ -1,20 +1,19 @@
 // Measures the shadow caster (stage 8) and the new-sun visibility v' (stage 9) on a scene with
 // ground truth (the bundled samples/courtyard):
 //
-//   build/bin/caster_bench samples/courtyard [--repeat 5] [--threads N] [--speed-only]
+//   build/bin/caster_bench samples/courtyard [--repeat 5] [--threads N] [--speed-only | --accuracy-only]
 //
 // 1. Speed: one view's pose re-imaged as a synthetic 1000x1000 pinhole view of the proxy; the
 //    caster from the proxy's own visibility; ms per call of BuildViewCaster, of the per-view
 //    precomputation and of NewSunVisibility::Compute (rays / morphology / blur), minimum of
 //    --repeat runs, beside ProxySunVisibility (the proxy-only v', rtcOccluded1M streams) in the
 //    same run. Times are for comparison within one run: the machine is shared.
-// 2. Accuracy, per GT relit sun: IoU of the relit shadow (v' < 0.5) against the GT relit shadow,
-//    with casters built from the GT visibility (upper bound: perfect labels) and from the proxy's
-//    visibility, beside the proxy-only v' and the unmoved GT shadow. The GT relit shadow is not
-//    stored, so it is read off the GT relit image: with the GT reflectance R and environment
-//    shading E, q = lum(I') / lum(R·E) is ~1 in shadow and 1 + L·cos/E lit; a pixel is shadow when q
-//    is below the midpoint, on pixels where that gap is large (cos' >= 0.25). The same estimator on
-//    the input image is scored against the GT visibility to say how far it can be trusted.
+// 2. Accuracy, per GT relit sun: IoU of the relit shadow (v' < 0.5) against the GT relit shadow
+//    (gt/relit/<tag>/<view>/visibility.exr < 0.5) on covered non-sky pixels, with casters built from
+//    the GT visibility (upper bound: perfect labels) and from the proxy's visibility (what
+//    `decompose` writes today), beside the proxy-only v' and the unmoved GT shadow, and ablations.
+// 3. One caster for all views (FuseCasters) against per-view casters: the same IoU, and the
+//    agreement of the relit shadows of overlapping views at the proxy vertices both see.
 #include <tbb/global_control.h>
 
 #include <chrono>
@@ -67,7 +66,6 @@ PixelLighting Lighting(const RayTracer& tracer, const Camera& camera, const Poin
   return SplatVertexLighting(tracer, camera, maps, normals, irradiance, sun);
 }
 
-float Luminance(const float* rgb) { return 0.2126f * rgb[0] + 0.7152f * rgb[1] + 0.0722f * rgb[2]; }
 
 Image ReadGt(const fs::path& path, int channels) {
   std::vector<std::string> names;
@@ -89,17 +87,18 @@ struct Iou {
 
 int main(int argc, char** argv) try {
   if (argc < 2) {
-    std::fprintf(stderr, "usage: caster_bench SCENE [--repeat N] [--threads N] [--speed-only]\n");
+    std::fprintf(stderr, "usage: caster_bench SCENE [--repeat N] [--threads N] [--speed-only | --accuracy-only]\n");
     return 1;
   }
   const std::string folder = argv[1];
   int repeat = 5, threads = 0;
-  bool speed_only = false;
+  bool speed_only = false, accuracy_only = false;
   for (int i = 2; i < argc; ++i) {
     const std::string arg = argv[i];
     if (arg == "--repeat" && i + 1 < argc) repeat = std::max(1, std::atoi(argv[++i]));
     if (arg == "--threads" && i + 1 < argc) threads = std::max(1, std::atoi(argv[++i]));
     if (arg == "--speed-only") speed_only = true;
+    if (arg == "--accuracy-only") accuracy_only = true;
   }
   // --threads 1 gives clean single-core times (no TBB spinning, less sensitive to other jobs).
   std::unique_ptr<tbb::global_control> limit;
@@ -112,7 +111,9 @@ int main(int argc, char** argv) try {
   const fs::path gt = scene.gt_path ? fs::path(*scene.gt_path) : fs::path(folder) / "gt";
 
   std::map<std::string, Eigen::Vector3d> relit_suns;
+  relit_suns["original"] = scene.sun_direction;  // scored against the GT visibility itself
   for (const auto& entry : fs::directory_iterator(gt / "relit")) {
+    if (!entry.is_directory()) continue;
     std::ifstream file(entry.path() / "sun.json");
     const nlohmann::json j = nlohmann::json::parse(file);
     relit_suns[entry.path().filename().string()] =
@@ -120,7 +121,7 @@ int main(int argc, char** argv) try {
   }
 
   // ---- 1. speed on a 1000x1000 view ---------------------------------------------------------
-  {
+  if (!accuracy_only) {
     const Camera& c0 = scene.views[0].camera;
     const double scale = 1000.0 / std::max(c0.width(), c0.height());
     const Camera camera(CameraModel::kPinhole, 1000, 1000,
@@ -179,7 +180,6 @@ int main(int argc, char** argv) try {
 
   // ---- 2. accuracy against the GT relit suns ------------------------------------------------
   std::map<std::string, std::map<std::string, Iou>> iou;  // method -> tag -> IoU
-  Iou estimator;
   size_t counts_standing = 0, counts_clusters = 0;
   // Kept for the fusion experiment (3.).
   struct Kept {
@@ -198,41 +198,14 @@ int main(int argc, char** argv) try {
     const fs::path dir = gt / view.name;
     kept[vi].gt_vis = ReadGt(dir / "visibility.exr", 1);
     const Image& gt_vis = kept[vi].gt_vis;
-    const Image reflectance = ReadGt(dir / "reflectance.exr", 3);
-    const Image sky = ReadGt(dir / "sky_shading.exr", 3), ind = ReadGt(dir / "indirect_shading.exr", 3);
     const Image sky_mask = ReadGt(dir / "sky_mask.exr", 1);
-    std::vector<float> re(static_cast<size_t>(w) * h, 0.0f);  // lum(R · E)
-    for (size_t p = 0; p < re.size(); ++p) {
-      float rgb[3];
-      for (int c = 0; c < 3; ++c)
-        rgb[c] = reflectance.values()[3 * p + c] * (sky.values()[3 * p + c] + ind.values()[3 * p + c]);
-      re[p] = Luminance(rgb);
-    }
-    // L_sun from the GT: lum of sun_shading / cos on lit pixels is L; use the scene's GT lighting.
-    std::ifstream lfile(gt / "lighting.json");
-    const nlohmann::json lj = nlohmann::json::parse(lfile);
-    const float sun_lum = 0.2126f * lj["sun_color"][0].get<float>() + 0.7152f * lj["sun_color"][1].get<float>() +
-                          0.0722f * lj["sun_color"][2].get<float>();
-    // GT shadow mask of an image under sun `omega` by the ratio estimator (valid: returns 0/1, -1 invalid).
-    auto gt_shadow = [&](const Image& image, const Eigen::Vector3d& omega) {
-      std::vector<int> mask(re.size(), -1);
-      for (size_t p = 0; p < re.size(); ++p) {
-        if (!lighting.covered.values()[p] || sky_mask.values()[p] > 0.5f || re[p] < 1e-4f) continue;
-        const float cosine = Eigen::Map<const Eigen::Vector3f>(lighting.normal_world.data() + 3 * p).dot(omega.cast<float>());
-        if (cosine < 0.25f) continue;
-        float rgb_r[3];
-        for (int c = 0; c < 3; ++c) rgb_r[c] = reflectance.values()[3 * p + c];
-        const float q = Luminance(image.data() + 3 * p) / re[p];
-        const float lit_q = 1.0f + Luminance(rgb_r) * sun_lum * cosine / re[p];
-        mask[p] = q < 0.5f * (1.0f + lit_q) ? 1 : 0;
-      }
+    // Scored pixels: covered by the proxy and not sky (as `sunshift eval`); truth = GT v < 0.5.
+    auto gt_shadow = [&](const Image& visibility) {
+      std::vector<int> mask(visibility.pixel_count(), -1);
+      for (size_t p = 0; p < mask.size(); ++p)
+        if (lighting.covered.values()[p] && sky_mask.values()[p] <= 0.5f) mask[p] = visibility.values()[p] < 0.5f ? 1 : 0;
       return mask;
     };
-    {
-      const std::vector<int> m = gt_shadow(view.image.rgb, sun);
-      for (size_t p = 0; p < m.size(); ++p)
-        if (m[p] >= 0) estimator.Add(m[p] == 1, gt_vis.values()[p] < 0.5f);
-    }
     const Image labels(w, h, 1, 0.5f);
     std::map<std::string, std::unique_ptr<NewSunVisibility>> methods;
     struct Method {
@@ -241,6 +214,8 @@ int main(int argc, char** argv) try {
       UnsupportedClusters policy;
       ProxyShadow proxy_shadow;
       bool filters = true;  // morphology and blur
+      double shadow_visibility = 0.8;  // τ_s
+      int min_cluster_pixels = 100;
     };
     const std::vector<Method> variants = {
         {"caster(GT v)", &gt_vis, UnsupportedClusters::kStanding, ProxyShadow::kUncontradicted},
@@ -253,11 +228,15 @@ int main(int argc, char** argv) try {
         {"caster(proxy v) +all proxy", &lighting.visibility, UnsupportedClusters::kStanding, ProxyShadow::kAll},
         {"caster(proxy v) no proxy", &lighting.visibility, UnsupportedClusters::kStanding, ProxyShadow::kNone},
         {"caster(GT v) no filters", &gt_vis, UnsupportedClusters::kStanding, ProxyShadow::kUncontradicted, false},
+        {"caster(GT v) tau_s 0.5", &gt_vis, UnsupportedClusters::kStanding, ProxyShadow::kUncontradicted, true, 0.5},
+        {"caster(GT v) clusters >= 10 px", &gt_vis, UnsupportedClusters::kStanding, ProxyShadow::kUncontradicted, true, 0.8, 10},
         {"caster(proxy v) +all, no filters", &lighting.visibility, UnsupportedClusters::kStanding, ProxyShadow::kAll, false},
     };
     for (const Method& m : variants) {
       CasterOptions options;
       options.unsupported_clusters = m.policy;
+      options.shadow_visibility = m.shadow_visibility;
+      options.min_cluster_pixels = m.min_cluster_pixels;
       const ViewCaster caster = BuildViewCaster({camera, lighting, *m.visibility, labels, proxy, sun, scene.up}, options);
       if (m.name == "caster(GT v)") {
         counts_standing += caster.counts.clusters_standing;
@@ -275,8 +254,8 @@ int main(int argc, char** argv) try {
           std::make_unique<NewSunVisibility>(camera, lighting, proxy, caster.mesh, caster.shadow_mask, sun, scene.up, relight_options);
     }
     for (const auto& [tag, new_sun] : relit_suns) {
-      const Image relit = ReadImageRgb((gt / "relit" / tag / (view.name + ".exr")).string(), ColorSpace::kLinear, w, h).rgb;
-      kept[vi].truth[tag] = gt_shadow(relit, new_sun);
+      kept[vi].truth[tag] = tag == "original" ? gt_shadow(gt_vis)
+                                              : gt_shadow(ReadGt(gt / "relit" / tag / view.name / "visibility.exr", 1));
       const std::vector<int>& truth = kept[vi].truth[tag];
       auto score = [&](const std::string& method, const std::function<bool(size_t)>& shadow) {
         for (size_t p = 0; p < truth.size(); ++p)
@@ -383,9 +362,9 @@ int main(int argc, char** argv) try {
   }
 
   std::printf("\naccuracy: relit shadow IoU (v' < 0.5) against the GT relit shadow, all %zu views\n", scene.views.size());
-  std::printf("  (GT relit shadow read off the GT relit image; the same estimator on the input image scores IoU %.3f "
-              "against the GT visibility; %zu of %zu GT-visibility clusters used the standing prior)\n",
-              estimator.Value(), counts_standing, counts_clusters);
+  std::printf("  (covered non-sky pixels, truth gt/relit/<tag>/<view>/visibility.exr < 0.5; %zu of %zu GT-visibility "
+              "clusters used the standing prior)\n",
+              counts_standing, counts_clusters);
   std::printf("  %-36s", "method");
   for (const auto& [tag, s] : relit_suns) std::printf(" %8s", tag.c_str());
   std::printf("\n");

@@ -3,6 +3,10 @@
 // Per view, the shadow pixels are lifted towards the sun by their distance to the proxy along the
 // sun ray, triangulated in image space into a 2.5-D "caster" sheet that, by construction, casts
 // exactly the photographed shadow at the original sun; moving the sun moves that shadow.
+// Triangulation: 2 triangles per 2x2 block of grid vertices, the vertices being the lifted shadow
+// pixels plus a ring of their lit neighbours placed half a pixel out, so that the sheet covers
+// whole shadow pixels (centre-only vertices leave the boundary pixels' rays on the sheet's edge,
+// where Embree hits or misses them at random: half a pixel of shadow lost all round).
 //
 // Receiver points: each pixel's point is the proxy point its camera ray hits (the view's position
 // map, PixelLighting::position_world), not the thesis' "depth of the closest projected vertex".
@@ -34,7 +38,8 @@ enum class UnsupportedClusters {
 
 struct CasterOptions {
   double shadow_visibility = 0.8;   // τ_s: shadow where v_sun < τ_s (or labelled shadow), thesis §4.1.2
-  int max_lit_hits = 3;             // ε: a caster triangle hit by more lit-pixel sun rays is removed
+  int max_lit_hits = 3;             // ε: a caster triangle crossed by more lit-pixel sun rays goes
+                                    // (every crossing along a ray counts, not only the first)
   int min_cluster_pixels = 100;     // smaller 8-connected shadow clusters go to light
   double min_cluster_proxy_hits = 0.3;  // fraction of a cluster's sun rays that must hit the proxy
   // kStanding: the occluder is taken to be a vertical prism (along `up`) of one height standing on
@@ -63,7 +68,7 @@ struct CasterCounts {
   size_t pixels_moved_to_light = 0;
   size_t lit_rays = 0;              // lit pixels' sun rays traced against the caster
   size_t triangles_built = 0;
-  size_t triangles_removed_lit = 0; // hit by more than max_lit_hits lit rays
+  size_t triangles_removed_lit = 0; // crossed by more than max_lit_hits lit rays
 };
 
 struct CasterInput {

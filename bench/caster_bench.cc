@@ -216,6 +216,7 @@ int main(int argc, char** argv) try {
       bool filters = true;  // morphology and blur
       double shadow_visibility = 0.8;  // τ_s
       int min_cluster_pixels = 100;
+      bool relative = false;  // NewSunVisibility::SetPhotographedVisibility(the caster's v)
     };
     const std::vector<Method> variants = {
         {"caster(GT v)", &gt_vis, UnsupportedClusters::kStanding, ProxyShadow::kUncontradicted},
@@ -229,6 +230,8 @@ int main(int argc, char** argv) try {
         {"caster(proxy v) no proxy", &lighting.visibility, UnsupportedClusters::kStanding, ProxyShadow::kNone},
         {"caster(GT v) no filters", &gt_vis, UnsupportedClusters::kStanding, ProxyShadow::kUncontradicted, false},
         {"caster(GT v) tau_s 0.5", &gt_vis, UnsupportedClusters::kStanding, ProxyShadow::kUncontradicted, true, 0.5},
+        {"caster(GT v) relative to v", &gt_vis, UnsupportedClusters::kStanding, ProxyShadow::kUncontradicted, true, 0.8, 100, true},
+        {"caster(proxy v) relative to v", &lighting.visibility, UnsupportedClusters::kStanding, ProxyShadow::kUncontradicted, true, 0.8, 100, true},
         {"caster(GT v) clusters >= 10 px", &gt_vis, UnsupportedClusters::kStanding, ProxyShadow::kUncontradicted, true, 0.8, 10},
         {"caster(proxy v) +all, no filters", &lighting.visibility, UnsupportedClusters::kStanding, ProxyShadow::kAll, false},
     };
@@ -252,6 +255,7 @@ int main(int argc, char** argv) try {
       }
       methods[m.name] =
           std::make_unique<NewSunVisibility>(camera, lighting, proxy, caster.mesh, caster.shadow_mask, sun, scene.up, relight_options);
+      if (m.relative) methods[m.name]->SetPhotographedVisibility(*m.visibility, sun);
     }
     for (const auto& [tag, new_sun] : relit_suns) {
       kept[vi].truth[tag] = tag == "original" ? gt_shadow(gt_vis)

@@ -894,6 +894,20 @@ struct NewSunVisibility::Workspace {
 
 NewSunVisibility::~NewSunVisibility() = default;
 
+void NewSunVisibility::SetPhotographedVisibility(const Image& visibility, const Eigen::Vector3d& original_sun) {
+  CheckSize("photographed visibility", visibility.width(), visibility.height(), visibility.channels(), width_,
+            height_, 1);
+  for (const float x : visibility.values())
+    if (!std::isfinite(x)) throw Error("relight: the photographed visibility has a non-finite value");
+  photographed_ = Image();  // F(ω) itself is absolute
+  Image filtered;
+  Compute(original_sun, &filtered);
+  // F without the attached-shadow zeroing: attached pixels take v' = 0 anyway.
+  photographed_filtered_ = filtered;
+  photographed_ = visibility;
+  for (float& x : photographed_.values()) x = std::clamp(x, 0.0f, 1.0f);
+}
+
 Image NewSunVisibility::Compute(const Eigen::Vector3d& sun_direction, NewSunStats* stats) const {
   Image out;
   Compute(sun_direction, &out, stats);
@@ -1000,7 +1014,17 @@ void NewSunVisibility::Compute(const Eigen::Vector3d& sun_direction, Image* out,
   if (options_.blur_sigma_px > 0.0) MaskedBlur(&visibility, domain, w, h, options_.blur_sigma_px, ws.blur);
   if (out->width() != w || out->height() != h || out->channels() != 1) out->Resize(w, h, 1);
   float* v = out->data();
-  for (size_t p = 0; p < n; ++p) v[p] = attached[p] ? 0.0f : visibility[p];
+  if (photographed_.empty()) {
+    for (size_t p = 0; p < n; ++p) v[p] = attached[p] ? 0.0f : visibility[p];
+  } else {
+    // Relative to the photo: v + F(ω') − F(ω) (SetPhotographedVisibility).
+    const float* photo = photographed_.data();
+    const float* reference = photographed_filtered_.data();
+    for (size_t p = 0; p < n; ++p) {
+      const float f = covered_.values()[p] ? visibility[p] : 1.0f;
+      v[p] = attached[p] ? 0.0f : std::clamp(photo[p] + (f - reference[p]), 0.0f, 1.0f);
+    }
+  }
   local.blur_ms = MillisecondsSince(start);
   local.blur_cpu_ms = CpuMillisecondsSince(cpu_start);
   if (stats) *stats = local;

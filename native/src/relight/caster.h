@@ -183,6 +183,14 @@ class NewSunVisibility {
   // The same into `visibility`, reusing its buffer when it already has the view's size.
   void Compute(const Eigen::Vector3d& sun_direction, Image* visibility, NewSunStats* stats = nullptr) const;
 
+  // Optional: relight relative to the photographed visibility v (the layers' v_sun, 1 channel, the
+  // view's size, values in [0, 1]). Compute() then returns clamp(v + F(ω') − F(ω), 0, 1), F being
+  // the filtered caster visibility above, so the photographed sun gives back v exactly (its soft
+  // penumbrae too), a shadow the caster moves leaves and arrives as F says, and a shadow the caster
+  // could not rebuild stays where it was photographed. Throws Error on a size mismatch or a
+  // non-finite value.
+  void SetPhotographedVisibility(const Image& visibility, const Eigen::Vector3d& original_sun);
+
   // Proxy triangles in the relight scene beside the caster (all with kAll, none with kNone).
   size_t proxy_triangles_without_data() const { return unobserved_triangles_; }
 
@@ -196,6 +204,8 @@ class NewSunVisibility {
   Points3f origins_;   // per pixel (row y * width + x): point + offset · n; 0 off the proxy
   Points3f normals_;   // per pixel unit normal; 0 off the proxy
   size_t unobserved_triangles_ = 0;
+  Image photographed_;           // v of the photo (empty: not relative)
+  Image photographed_filtered_;  // F(ω) of the caster at the photographed sun
   std::unique_ptr<Embree> embree_;
   std::unique_ptr<Workspace> workspace_;
 };

@@ -301,6 +301,28 @@ TEST(Caster, FusionRemovesWhatAnotherViewSeesLit) {
   EXPECT_GE(b.BoxIoU(b_fused.Compute(kSun), box, kSun), 0.98);
 }
 
+// Relative to the photographed visibility: the photographed sun returns it exactly, soft values
+// included; a moved sun moves the shadow as the caster does.
+TEST(Caster, RelativeToThePhotoReturnsItAtThePhotographedSun) {
+  const Box box;
+  const Scene scene(ObliqueCamera(), Plane(20.0f), kSun);
+  Image visibility = scene.BoxVisibility(box, kSun);
+  // A soft penumbra the binary caster cannot produce: 0.3 on one row of shadow pixels.
+  for (int x = 0; x < 480; ++x)
+    if (visibility.at(x, 200) == 0.0f) visibility.at(x, 200) = 0.3f;
+  const ViewCaster caster =
+      BuildViewCaster({scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, kSun});
+  NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun);
+  relight.SetPhotographedVisibility(visibility, kSun);
+  const Image same = relight.Compute(kSun);
+  EXPECT_EQ(same.values(), visibility.values());  // the ground faces the sun: no attached pixel
+  const Eigen::Vector3d moved = SunFrom(235.0, 40.0);
+  const Image v = relight.Compute(moved);
+  ASSERT_TRUE(AllFiniteIn01(v));
+  EXPECT_GE(scene.BoxIoU(v, box, moved), 0.9);
+  EXPECT_THROW(relight.SetPhotographedVisibility(Image(10, 10, 1, 1.0f), kSun), Error);
+}
+
 TEST(Caster, GrazingSunStaysFiniteAndReproducesTheShadow) {
   const Box box;
   const Eigen::Vector3d sun = SunFrom(225.0, 4.0);  // shadow ~14 m long

@@ -3,6 +3,10 @@
 // Per view, the shadow pixels are lifted towards the sun by their distance to the proxy along the
 // sun ray, triangulated in image space into a 2.5-D "caster" sheet that, by construction, casts
 // exactly the photographed shadow at the original sun; moving the sun moves that shadow.
+// Triangulation: 2 triangles per 2x2 block of grid vertices, the vertices being the lifted shadow
+// pixels plus a ring of their lit neighbours placed half a pixel out, so that the sheet covers
+// whole shadow pixels (centre-only vertices leave the boundary pixels' rays on the sheet's edge,
+// where Embree hits or misses them at random: half a pixel of shadow lost all round).
 //
 // Receiver points: each pixel's point is the proxy point its camera ray hits (the view's position
 // map, PixelLighting::position_world), not the thesis' "depth of the closest projected vertex".
@@ -34,7 +38,8 @@ enum class UnsupportedClusters {
 
 struct CasterOptions {
   double shadow_visibility = 0.8;   // τ_s: shadow where v_sun < τ_s (or labelled shadow), thesis §4.1.2
-  int max_lit_hits = 3;             // ε: a caster triangle hit by more lit-pixel sun rays is removed
+  int max_lit_hits = 3;             // ε: a caster triangle crossed by more lit-pixel sun rays goes
+                                    // (every crossing along a ray counts, not only the first)
   int min_cluster_pixels = 100;     // smaller 8-connected shadow clusters go to light
   double min_cluster_proxy_hits = 0.3;  // fraction of a cluster's sun rays that must hit the proxy
   // kStanding: the occluder is taken to be a vertical prism (along `up`) of one height standing on
@@ -63,7 +68,7 @@ struct CasterCounts {
   size_t pixels_moved_to_light = 0;
   size_t lit_rays = 0;              // lit pixels' sun rays traced against the caster
   size_t triangles_built = 0;
-  size_t triangles_removed_lit = 0; // hit by more than max_lit_hits lit rays
+  size_t triangles_removed_lit = 0; // crossed by more than max_lit_hits lit rays
 };
 
 struct CasterInput {
@@ -178,6 +183,14 @@ class NewSunVisibility {
   // The same into `visibility`, reusing its buffer when it already has the view's size.
   void Compute(const Eigen::Vector3d& sun_direction, Image* visibility, NewSunStats* stats = nullptr) const;
 
+  // Optional: relight relative to the photographed visibility v (the layers' v_sun, 1 channel, the
+  // view's size, values in [0, 1]). Compute() then returns clamp(v + F(ω') − F(ω), 0, 1), F being
+  // the filtered caster visibility above, so the photographed sun gives back v exactly (its soft
+  // penumbrae too), a shadow the caster moves leaves and arrives as F says, and a shadow the caster
+  // could not rebuild stays where it was photographed. Throws Error on a size mismatch or a
+  // non-finite value.
+  void SetPhotographedVisibility(const Image& visibility, const Eigen::Vector3d& original_sun);
+
   // Proxy triangles in the relight scene beside the caster (all with kAll, none with kNone).
   size_t proxy_triangles_without_data() const { return unobserved_triangles_; }
 
@@ -191,6 +204,8 @@ class NewSunVisibility {
   Points3f origins_;   // per pixel (row y * width + x): point + offset · n; 0 off the proxy
   Points3f normals_;   // per pixel unit normal; 0 off the proxy
   size_t unobserved_triangles_ = 0;
+  Image photographed_;           // v of the photo (empty: not relative)
+  Image photographed_filtered_;  // F(ω) of the caster at the photographed sun
   std::unique_ptr<Embree> embree_;
   std::unique_ptr<Workspace> workspace_;
 };

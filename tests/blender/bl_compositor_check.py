@@ -8,6 +8,7 @@ too. The lamp keyframed over frames, a frame change relights again. Bake Relit P
 argv after "--": SCENE OUT_DIR RENDER_EXR VIEW W_SUN W_SKY_R W_SKY_G W_SKY_B W_IND RELIT_RENDER_EXR
 NEW_SUN_X NEW_SUN_Y NEW_SUN_Z. Prints SUNSHIFT_RESULT {json}; a failed assert exits non-zero.
 """
+import math
 import json
 import os
 import sys
@@ -84,8 +85,11 @@ settings.live_relight = True  # relights now, for the photographed sun
 relit_name = relight.relit_image_name(view)
 r = relight.relighter(out_dir, view)
 photographed = Vector(r.sun_direction)
+# The lamp holds the photographed sun in float32: compare with the native relight for the lamp's own
+# direction (a 1e-7 rad change can flip a shadow-edge pixel's ray).
 result["photographed_relit_vs_native"] = float(np.abs(
-    image_pixels(bpy.data.images[relit_name]) - r.relight(tuple(photographed))).max())
+    image_pixels(bpy.data.images[relit_name]) - r.relight(tuple(relight.lamp_direction()))).max())
+result["lamp_vs_photographed_deg"] = math.degrees(Vector(relight.lamp_direction()).angle(photographed))
 point_lamp(new_sun)
 bpy.context.view_layer.update()  # the depsgraph handler relights (at once in background mode)
 expected = r.relight(tuple(new_sun))

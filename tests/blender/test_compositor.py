@@ -57,6 +57,7 @@ def test_compositor_group_equals_the_formula(run_blender, tmp_path):
     assert result["native_max"] > 0.1
     for key in ("photographed_relit_vs_native", "live_vs_native", "frame_vs_native"):
         assert result[key] <= 1e-6 * result["native_max"], (key, result[key])
+    assert result["lamp_vs_photographed_deg"] < 1e-3  # Set Sun from Scene points the lamp at the photographed sun
     assert 5.0 < result["halfway_angle_deg"] < 60.0
     assert result["group_w_sun"] == pytest.approx(result["new_sun_weights"]["sun"], rel=1e-6)
     assert result["status"].startswith("Live relight: 'view_003'")

@@ -156,22 +156,15 @@ ViewRelighter MakeViewRelighter(const View& view, const Mesh& proxy_mesh, std::s
   if (shadows == ShadowSource::kCaster) {
     // Stage 8's caster, rebuilt from these layers exactly as decompose built out/casters/<view>.ply.
     const ViewCaster caster = BuildCasterFromLayers(view, *geometry, *layers, *proxy, model.sun_direction, model.up);
-    auto shadow = std::make_shared<const NewSunVisibility>(view.camera, *geometry, *proxy, caster.mesh,
-                                                           caster.shadow_mask, model.sun_direction, model.up);
+    auto shadow = std::make_shared<NewSunVisibility>(view.camera, *geometry, *proxy, caster.mesh, caster.shadow_mask,
+                                                     model.sun_direction, model.up);
     // Delta visibility: v' = clamp(v + V(ω') − V(ω)), v the layers' visibility, V the caster's (and
     // the proxy's) shadow. Where the shadow geometry does not change, the layers' own penumbra and
     // the shadows the caster does not hold (removed small clusters) stay as decomposed; where it
     // moves, v' follows it; at ω' = ω, v' = v and the photo comes back exactly.
-    auto before = std::make_shared<const Image>(shadow->Compute(model.sun_direction));
-    auto decomposed = std::make_shared<const Image>(layers->visibility);
-    visibility = [shadow, before, decomposed](const Eigen::Vector3d& sun) {
-      Image v = shadow->Compute(sun);
-      float* out = v.values().data();
-      const float* v0 = before->values().data();
-      const float* vd = decomposed->values().data();
-      for (size_t p = 0; p < v.pixel_count(); ++p) out[p] = std::clamp(vd[p] + out[p] - v0[p], 0.0f, 1.0f);
-      return v;
-    };
+    shadow->SetPhotographedVisibility(layers->visibility, model.sun_direction);
+    std::shared_ptr<const NewSunVisibility> fixed = shadow;
+    visibility = [fixed](const Eigen::Vector3d& sun) { return fixed->Compute(sun); };
   } else {
     visibility = [proxy, geometry](const Eigen::Vector3d& sun) {
       Image v, cosine;

@@ -32,3 +32,12 @@ def cli():
     def run(*args):
         return subprocess.run([path, *map(str, args)], capture_output=True, text=True, timeout=120)
     return run
+
+
+@pytest.fixture(scope="session")
+def decomposed_fixture(tmp_path_factory, cli):
+    """`sunshift decompose` of the fixture scene, once per session (tests may add relit/ folders)."""
+    out = tmp_path_factory.mktemp("decomposed") / "out"
+    r = cli("-q", "decompose", FIXTURE_SCENE, "-o", out)
+    assert r.returncode == 0, r.stderr
+    return out

@@ -4,7 +4,6 @@ module's Relighter gives the CLI's pixels; outputs are deterministic and inputs 
 import hashlib
 import json
 import os
-import subprocess
 import math
 import pathlib
 
@@ -16,13 +15,9 @@ from conftest import FIXTURE_SCENE, SOURCE_DIR
 VIEWS = ("front", "side", "back")
 
 
-@pytest.fixture(scope="module")
-def decomposed(tmp_path_factory):
-    cli = os.environ.get("SUNSHIFT_CLI", os.path.join(SOURCE_DIR, "build", "bin", "sunshift"))
-    out = tmp_path_factory.mktemp("relight") / "out"
-    r = subprocess.run([cli, "-q", "decompose", FIXTURE_SCENE, "-o", out], capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr
-    return out
+@pytest.fixture()
+def decomposed(decomposed_fixture):
+    return decomposed_fixture
 
 
 def lighting(out):

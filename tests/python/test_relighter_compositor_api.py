@@ -3,22 +3,15 @@ photographed sun, L_sun · sun_cosine is the layers' S_sun where the proxy cover
 recombination R · (S_ind + S_sky + v' · L_sun · cosine) with the native weights gives the native
 relit pixels for a new sun."""
 import json
-import os
-import subprocess
 
 import numpy as np
 import pytest
 
-from conftest import FIXTURE_SCENE, SOURCE_DIR
 
 
-@pytest.fixture(scope="module")
-def decomposed(tmp_path_factory):
-    cli = os.environ.get("SUNSHIFT_CLI", os.path.join(SOURCE_DIR, "build", "bin", "sunshift"))
-    out = tmp_path_factory.mktemp("relighter") / "out"
-    r = subprocess.run([cli, "-q", "decompose", FIXTURE_SCENE, "-o", out], capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr
-    return out
+@pytest.fixture()
+def decomposed(decomposed_fixture):
+    return decomposed_fixture
 
 
 def rgb(data, names, layer):

@@ -110,6 +110,62 @@ Eigen::Vector3d EnvironmentMap::Direction(int x, int y) const {
   return frame * local;
 }
 
+void FillBelowHorizon(EnvironmentMap* env, const Eigen::Vector3d& fallback, const EnvMapOptions& options) {
+  const int w = env->width, h = env->height;
+  const size_t texels = static_cast<size_t>(w) * h;
+  // Holes below the horizon: Laplace diffusion from the known texels below the horizon
+  // (Gauss-Seidel, wrapping in azimuth), starting from their mean. The sky is not a boundary:
+  // texels above the horizon are left out of the stencil (zero flux through the horizon), else
+  // bright blue sky bleeds into the ground and into S_ind.
+  std::vector<uint8_t> known(texels, 0);
+  std::vector<uint8_t> below(static_cast<size_t>(h), 0);  // per row: texel centres below the horizon
+  for (int y = 0; y < h; ++y) below[static_cast<size_t>(y)] = env->Direction(0, y).dot(env->frame.col(2)) <= 0.0;
+  Eigen::Vector3d below_mean = Eigen::Vector3d::Zero();
+  size_t below_known = 0, unknown = 0;
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      const size_t t = static_cast<size_t>(y) * w + x;
+      known[t] = env->observed.at(x, y) || env->sky.at(x, y);
+      if (!known[t]) {
+        ++unknown;
+      } else if (env->Direction(x, y).dot(env->frame.col(2)) <= 0.0) {
+        below_mean += Eigen::Map<const Eigen::Vector3f>(env->radiance.pixel(x, y)).cast<double>();
+        ++below_known;
+      }
+    }
+  below_mean = below_known > 0 ? Eigen::Vector3d(below_mean / below_known) : fallback;
+  double scale = 0.0;
+  for (float v : env->radiance.values()) scale += v;
+  scale = std::max(scale / std::max<size_t>(1, env->radiance.values().size()), 1e-6);
+  for (size_t t = 0; t < texels; ++t)
+    if (!known[t])
+      for (int c = 0; c < 3; ++c) env->radiance.values()[t * 3 + c] = static_cast<float>(below_mean[c]);
+  env->diffusion_residual = 0.0;
+  if (unknown > 0) {
+    for (env->diffusion_iterations = 0; env->diffusion_iterations < options.diffusion_max_iterations;) {
+      ++env->diffusion_iterations;
+      double max_change = 0.0;
+      for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) {
+          const size_t t = static_cast<size_t>(y) * w + x;
+          if (known[t]) continue;
+          const int xl = (x + w - 1) % w, xr = (x + 1) % w;
+          const int yd = std::min(h - 1, y + 1);
+          const int yu = below[static_cast<size_t>(std::max(0, y - 1))] ? std::max(0, y - 1) : y;
+          for (int c = 0; c < 3; ++c) {
+            float& v = env->radiance.at(x, y, c);
+            const float next = 0.25f * (env->radiance.at(xl, y, c) + env->radiance.at(xr, y, c) +
+                                        env->radiance.at(x, yu, c) + env->radiance.at(x, yd, c));
+            max_change = std::max(max_change, static_cast<double>(std::abs(next - v)));
+            v = next;
+          }
+        }
+      env->diffusion_residual = max_change / scale;
+      if (env->diffusion_residual < options.diffusion_tolerance) break;
+    }
+  }
+}
+
 EnvironmentMap BuildEnvironmentMap(const std::vector<View>& views, const std::vector<ViewMaps>& maps,
                                    const Eigen::Vector3d& sun_direction, const Eigen::Vector3d& horizon_normal,
                                    const EnvMapOptions& options, const Progress& progress) {
@@ -186,52 +242,7 @@ EnvironmentMap BuildEnvironmentMap(const std::vector<View>& views, const std::ve
       env.sky.at(x, y) = 1;
     }
 
-  // Holes below the horizon: Laplace diffusion from the known texels (Gauss-Seidel, wrapping in
-  // azimuth), starting from the mean of the known texels below the horizon.
-  std::vector<uint8_t> known(texels, 0);
-  Eigen::Vector3d below_mean = Eigen::Vector3d::Zero();
-  size_t below_known = 0, unknown = 0;
-  for (int y = 0; y < h; ++y)
-    for (int x = 0; x < w; ++x) {
-      const size_t t = static_cast<size_t>(y) * w + x;
-      known[t] = env.observed.at(x, y) || env.sky.at(x, y);
-      if (!known[t]) {
-        ++unknown;
-      } else if (env.Direction(x, y).dot(env.frame.col(2)) <= 0.0) {
-        below_mean += Eigen::Map<const Eigen::Vector3f>(env.radiance.pixel(x, y)).cast<double>();
-        ++below_known;
-      }
-    }
-  below_mean = below_known > 0 ? Eigen::Vector3d(below_mean / below_known) : 0.5 * sky_mean;
-  double scale = 0.0;
-  for (float v : env.radiance.values()) scale += v;
-  scale = std::max(scale / std::max<size_t>(1, env.radiance.values().size()), 1e-6);
-  for (size_t t = 0; t < texels; ++t)
-    if (!known[t])
-      for (int c = 0; c < 3; ++c) env.radiance.values()[t * 3 + c] = static_cast<float>(below_mean[c]);
-  env.diffusion_residual = 0.0;
-  if (unknown > 0) {
-    for (env.diffusion_iterations = 0; env.diffusion_iterations < options.diffusion_max_iterations;) {
-      ++env.diffusion_iterations;
-      double max_change = 0.0;
-      for (int y = 0; y < h; ++y)
-        for (int x = 0; x < w; ++x) {
-          const size_t t = static_cast<size_t>(y) * w + x;
-          if (known[t]) continue;
-          const int xl = (x + w - 1) % w, xr = (x + 1) % w;
-          const int yu = std::max(0, y - 1), yd = std::min(h - 1, y + 1);
-          for (int c = 0; c < 3; ++c) {
-            float& v = env.radiance.at(x, y, c);
-            const float next = 0.25f * (env.radiance.at(xl, y, c) + env.radiance.at(xr, y, c) +
-                                        env.radiance.at(x, yu, c) + env.radiance.at(x, yd, c));
-            max_change = std::max(max_change, static_cast<double>(std::abs(next - v)));
-            v = next;
-          }
-        }
-      env.diffusion_residual = max_change / scale;
-      if (env.diffusion_residual < options.diffusion_tolerance) break;
-    }
-  }
+  FillBelowHorizon(&env, 0.5 * sky_mean, options);
   progress.Report("environment", 1.0);
   return env;
 }

@@ -62,6 +62,13 @@ struct EnvironmentMap {
   Eigen::Vector3d Direction(int x, int y) const;  // texel centre direction
 };
 
+// Fills the texels that are neither observed nor sky (all below the horizon) by Laplace diffusion
+// from the known texels below the horizon; the sky is not a boundary (zero flux through the
+// horizon), so sky radiance does not leak into the ground. Starts from the mean of the known
+// texels below the horizon, or `fallback` when there are none. Sets diffusion_iterations and
+// diffusion_residual (last max change relative to the mean radiance of the map).
+void FillBelowHorizon(EnvironmentMap* env, const Eigen::Vector3d& fallback, const EnvMapOptions& options = {});
+
 EnvironmentMap BuildEnvironmentMap(const std::vector<View>& views, const std::vector<ViewMaps>& maps,
                                    const Eigen::Vector3d& sun_direction, const Eigen::Vector3d& horizon_normal,
                                    const EnvMapOptions& options = {}, const Progress& progress = Progress());

@@ -316,6 +316,68 @@ PYBIND11_MODULE(_native, m) {
           return py::module_::import("json").attr("loads")(text);
         }, py::arg("scene"), py::arg("out_dir"), py::arg("rays_per_vertex") = 256, py::arg("label_shadows") = true,
         py::arg("progress") = py::none(), "runs `sunshift decompose`; returns the lighting.json report as a dict");
+  m.def("vertex_lighting", [](const Scene& scene, int rays_per_vertex, const py::object& env_radiance,
+                              const py::object& env_sky, bool attenuate_indirect) {
+          // Stages 1-3 as decompose runs them; env_radiance (H, W, 3) [+ env_sky (H, W) bool]
+          // replaces the estimated environment map (same frame and size), e.g. by a ground truth.
+          DecomposeOptions options;
+          options.irradiance.rays_per_vertex = rays_per_vertex;
+          options.irradiance.attenuate_indirect = attenuate_indirect;
+          py::gil_scoped_release release;
+          const RayTracer tracer(scene.proxy);
+          std::vector<ViewMaps> maps;
+          for (const View& view : scene.views) maps.push_back(RenderViewMaps(tracer, view.camera));
+          const VertexRadiance gathered = GatherVertexRadiance(scene.proxy, scene.views, maps, options.gather);
+          const MainPlane plane = FindMainPlane(scene.proxy, scene.up, options.main_plane);
+          EnvironmentMap env = BuildEnvironmentMap(scene.views, maps, scene.sun_direction, plane.normal, options.environment);
+          if (!env_radiance.is_none()) {
+            py::gil_scoped_acquire gil;
+            const Image radiance = FromNumpy(env_radiance.cast<py::array_t<float, py::array::c_style | py::array::forcecast>>());
+            if (radiance.width() != env.width || radiance.height() != env.height || radiance.channels() != 3)
+              throw Error(Format("env_radiance must be ", env.height, "x", env.width, "x3"));
+            env.radiance = radiance;
+            if (!env_sky.is_none()) {
+              const Image sky = FromNumpy(env_sky.cast<py::array_t<float, py::array::c_style | py::array::forcecast>>());
+              if (sky.width() != env.width || sky.height() != env.height || sky.channels() != 1)
+                throw Error(Format("env_sky must be ", env.height, "x", env.width));
+              for (size_t t = 0; t < sky.pixel_count(); ++t) env.sky.values()[t] = sky.values()[t] > 0.5f;
+            }
+          }
+          const VertexIrradiance irradiance = ComputeVertexIrradiance(
+              tracer, gathered.normals, gathered.median_radiance, gathered.view_count, env, scene.sun_direction,
+              options.irradiance);
+          py::gil_scoped_acquire gil;
+          py::dict d;
+          d["normals"] = gathered.normals;
+          d["median_radiance"] = gathered.median_radiance;
+          d["view_count"] = gathered.view_count;
+          py::list samples;
+          for (const auto& view : gathered.view_samples) {
+            py::array_t<int> vertex(static_cast<py::ssize_t>(view.size()));
+            py::array_t<float> pixel({static_cast<py::ssize_t>(view.size()), py::ssize_t{2}});
+            for (size_t i = 0; i < view.size(); ++i) {
+              vertex.mutable_data()[i] = view[i].vertex;
+              pixel.mutable_data()[2 * i] = view[i].pixel.x();
+              pixel.mutable_data()[2 * i + 1] = view[i].pixel.y();
+            }
+            samples.append(py::make_tuple(vertex, pixel));
+          }
+          d["view_samples"] = samples;
+          d["sky_shading"] = irradiance.sky_shading;
+          d["indirect_shading"] = irradiance.indirect_shading;
+          d["sun_visibility"] = irradiance.sun_visibility;
+          d["sun_cosine"] = irradiance.sun_cosine;
+          d["env_frame"] = env.frame;
+          d["env_radiance"] = ToNumpy(env.radiance);
+          d["env_sky"] = ToNumpy(env.sky, true);
+          d["env_observed"] = ToNumpy(env.observed, true);
+          d["sky_turbidity"] = env.sky_fit.turbidity;
+          d["sky_scale"] = env.sky_fit.scale;
+          d["sky_residual"] = env.sky_fit.rms_relative_residual;
+          return d;
+        }, py::arg("scene"), py::arg("rays_per_vertex") = 256, py::arg("env_radiance") = py::none(),
+        py::arg("env_sky") = py::none(), py::arg("attenuate_indirect") = IrradianceOptions().attenuate_indirect,
+        "stages 1-3 per vertex (for bench/lighting.py); optionally with a given environment map");
   m.def("evaluate", [](const Scene& scene, const std::string& out_dir, const py::object& progress) {
           const Progress p = ProgressFrom(progress);
           std::string text;

@@ -14,7 +14,8 @@ Prints:
   - per-vertex S_sky and S_ind against the GT layers sampled at the vertices (median over the views
     that see the vertex): bias (Σ est / Σ GT − 1) per channel and the spread (median |est/GT − 1|),
     for (a) the estimated environment map, (b) the true sky above the horizon through our own
-    irradiance code, which splits the S_sky error into environment map vs visibility from the proxy.
+    irradiance code, which splits the S_sky error into environment map vs visibility from the proxy;
+    (c) as (b) with the thesis' cosine attenuation of proxy bounces (off by default).
 """
 import argparse
 import json
@@ -164,8 +165,8 @@ def main():
     runs = {"estimated env": base}
     env_b = np.where(above[..., None], gt_env, env).astype(np.float32)
     runs["true sky above horizon"] = _native.vertex_lighting(scene, args.rays, env_b, above.astype(np.float32))
-    runs["true sky, no cos attenuation"] = _native.vertex_lighting(scene, args.rays, env_b, above.astype(np.float32),
-                                                                   attenuate_indirect=False)
+    runs["true sky, thesis' cos attenuation of S_ind"] = _native.vertex_lighting(
+        scene, args.rays, env_b, above.astype(np.float32), attenuate_indirect=True)
     results["vertices"] = {}
     for name, r in runs.items():
         results["vertices"][name] = {

@@ -227,8 +227,45 @@ EnvironmentMap BuildEnvironmentMap(const std::vector<View>& views, const std::ve
   // Unseen sky above the horizon: the fitted Perez/Preetham sky, or the mean observed sky colour.
   env.sky_fit = FitSky(sky_samples, sun_direction, env.frame.col(2), options.sky_fit);
   // A fit that hit its iteration cap is still a usable sky; one without samples is not.
-  env.sky_model_used = env.sky_fit.samples_used >= options.sky_fit.min_samples && env.sky_fit.scale.allFinite() &&
-                       env.sky_fit.scale.maxCoeff() > 0.0 && std::isfinite(env.sky_fit.turbidity);
+  const auto usable = [&](const SkyFit& fit) {
+    return fit.samples_used >= options.sky_fit.min_samples && fit.scale.allFinite() && fit.scale.maxCoeff() > 0.0 &&
+           std::isfinite(fit.turbidity);
+  };
+  env.sky_model_used = usable(env.sky_fit);
+  // Second detector pass: the colour test misses the whitish sky near the horizon (on the
+  // courtyard, 820 observed texels, 7.8 % of the upper hemisphere's solid angle, that the true sky
+  // matches within 9 %). An observed texel above the horizon whose radiance agrees with the fitted
+  // model in luminance and chromaticity is sky too; the model is then refitted on all of them.
+  if (env.sky_model_used && options.sky_model_agreement > 1.0) {
+    size_t added = 0;
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        if (!env.observed.at(x, y) || env.sky.at(x, y)) continue;
+        const Eigen::Vector3d dir = env.Direction(x, y);
+        if (dir.dot(env.frame.col(2)) <= 0.0 ||
+            dir.dot(sun_direction) > std::cos(options.sun_exclusion_deg * kPi / 180.0))
+          continue;
+        const Eigen::Vector3d value = Eigen::Map<const Eigen::Vector3f>(env.radiance.pixel(x, y)).cast<double>();
+        const Eigen::Vector3d model =
+            env.sky_fit.scale.cwiseProduct(PreethamSkyRgb(dir, sun_direction, env.frame.col(2), env.sky_fit.turbidity));
+        const double total = value.sum(), model_total = model.sum();
+        if (!(total > 0.0) || !(model_total > 0.0)) continue;
+        const double ratio = total / model_total;
+        const Eigen::Vector2d chroma(value.x() / total - model.x() / model_total, value.y() / total - model.y() / model_total);
+        if (ratio < 1.0 / options.sky_model_agreement || ratio > options.sky_model_agreement ||
+            chroma.norm() > options.sky_model_max_chroma_distance)
+          continue;
+        env.sky.at(x, y) = 1;
+        ++added;
+        sky_samples.push_back({dir, value, std::sin((y + 0.5) / h * kPi)});
+      }
+    env.model_detected_sky_texels = added;
+    if (added > 0) {
+      const SkyFit refit = FitSky(sky_samples, sun_direction, env.frame.col(2), options.sky_fit);
+      if (usable(refit)) env.sky_fit = refit;
+      env.observed_sky_texels += added;
+    }
+  }
   progress.Report("environment", 0.6);
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) {

@@ -41,6 +41,11 @@ struct EnvMapOptions {
   // Colour sky detector: blue dominates (b >= r and b >= g) and b / (r + g + b) above this.
   double sky_min_blue_fraction = 0.345;
   double sun_exclusion_deg = 5.0;  // texels this close to the sun are not sky samples (disc, glare)
+  // Second detector pass (see BuildEnvironmentMap): an observed non-blue texel above the horizon
+  // is sky when its luminance is within this factor of the fitted model's and its rg chromaticity
+  // within sky_model_max_chroma_distance; <= 1 turns the pass off.
+  double sky_model_agreement = 1.5;
+  double sky_model_max_chroma_distance = 0.05;
   SkyFitOptions sky_fit;
   double diffusion_tolerance = 1e-5;  // max change per sweep, relative to the mean radiance
   int diffusion_max_iterations = 4000;
@@ -57,6 +62,7 @@ struct EnvironmentMap {
   int diffusion_iterations = 0;
   double diffusion_residual = 0.0;  // last max change, relative to the mean radiance
   size_t observed_sky_texels = 0, observed_texels = 0;
+  size_t model_detected_sky_texels = 0;  // of observed_sky_texels, added by the model-agreement pass
 
   int TexelIndex(const Eigen::Vector3d& direction) const;
   Eigen::Vector3d Direction(int x, int y) const;  // texel centre direction

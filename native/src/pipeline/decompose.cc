@@ -222,6 +222,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   report["environment_map"] = {{"width", env.width}, {"height", env.height},
                                {"observed_texels", env.observed_texels},
                                {"observed_sky_texels", env.observed_sky_texels},
+                               {"model_detected_sky_texels", env.model_detected_sky_texels},
                                {"diffusion_iterations", env.diffusion_iterations},
                                {"diffusion_residual", Number(env.diffusion_residual)},
                                // Columns tangent, bitangent, up: texel (x, y) looks along frame ·

@@ -154,3 +154,24 @@ def test_describe_scene(native):
     scene = native.load_scene(FIXTURE_SCENE)
     text = native.describe_scene(scene)
     assert "12 vertices, 14 triangles" in text and "OPENCV" in text
+
+
+def test_vertex_lighting_with_a_given_constant_sky(native):
+    """Stages 1-3 through the binding bench/lighting.py uses: with a constant sky L above the
+    horizon, no vertex gets more than L of sky shading, and upward-facing unoccluded ground gets L."""
+    scene = native.load_scene(FIXTURE_SCENE)
+    base = native.vertex_lighting(scene, 64)
+    h, w = base["env_radiance"].shape[:2]
+    sky = np.array([0.2, 0.3, 0.5], np.float32)
+    frame = np.asarray(base["env_frame"])
+    theta = (np.arange(h) + 0.5) / h * np.pi
+    above = np.repeat((np.cos(theta) > 0)[:, None], w, 1)
+    env = np.where(above[..., None], sky, 0.0).astype(np.float32)
+    r = native.vertex_lighting(scene, 64, env, above.astype(np.float32))
+    s = np.asarray(r["sky_shading"])
+    assert np.all(s <= sky + 1e-5)
+    up = np.asarray(r["normals"]) @ frame[:, 2] > 0.999
+    assert up.any()
+    assert np.allclose(s[up].max(0), sky, rtol=1e-5)
+    with pytest.raises(ValueError, match="env_radiance must be"):
+        native.vertex_lighting(scene, 16, np.zeros((4, 8, 3), np.float32))

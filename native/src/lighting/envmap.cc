@@ -116,7 +116,10 @@ void FillBelowHorizon(EnvironmentMap* env, const Eigen::Vector3d& fallback, cons
   // Holes below the horizon: Laplace diffusion from the known texels below the horizon
   // (Gauss-Seidel, wrapping in azimuth), starting from their mean. The sky is not a boundary:
   // texels above the horizon are left out of the stencil (zero flux through the horizon), else
-  // bright blue sky bleeds into the ground and into S_ind.
+  // bright blue sky bleeds into the ground and into S_ind. Observed texels further below the
+  // horizon than distant_ground_deg are not boundary either (they are overwritten): a pixel that
+  // looks that steeply down past the proxy sees nearby ground through a hole of the proxy, not
+  // distant surroundings (courtyard: lit paving, 0.45, against 0.19-0.30 for the grass beyond).
   std::vector<uint8_t> known(texels, 0);
   std::vector<uint8_t> below(static_cast<size_t>(h), 0);  // per row: texel centres below the horizon
   for (int y = 0; y < h; ++y) below[static_cast<size_t>(y)] = env->Direction(0, y).dot(env->frame.col(2)) <= 0.0;
@@ -125,7 +128,8 @@ void FillBelowHorizon(EnvironmentMap* env, const Eigen::Vector3d& fallback, cons
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) {
       const size_t t = static_cast<size_t>(y) * w + x;
-      known[t] = env->observed.at(x, y) || env->sky.at(x, y);
+      const double elevation_deg = std::asin(std::clamp(env->Direction(x, y).dot(env->frame.col(2)), -1.0, 1.0)) * 180.0 / kPi;
+      known[t] = env->sky.at(x, y) || (env->observed.at(x, y) && elevation_deg > -options.distant_ground_deg);
       if (!known[t]) {
         ++unknown;
       } else if (env->Direction(x, y).dot(env->frame.col(2)) <= 0.0) {

@@ -47,6 +47,9 @@ struct EnvMapOptions {
   double sky_model_agreement = 1.5;
   double sky_model_max_chroma_distance = 0.05;
   SkyFitOptions sky_fit;
+  // Observed texels below the horizon count as distant ground only down to this depression angle;
+  // steeper ones are refilled by the diffusion (see FillBelowHorizon).
+  double distant_ground_deg = 10.0;
   double diffusion_tolerance = 1e-5;  // max change per sweep, relative to the mean radiance
   int diffusion_max_iterations = 4000;
 };
@@ -68,9 +71,9 @@ struct EnvironmentMap {
   Eigen::Vector3d Direction(int x, int y) const;  // texel centre direction
 };
 
-// Fills the texels that are neither observed nor sky (all below the horizon) by Laplace diffusion
-// from the known texels below the horizon; the sky is not a boundary (zero flux through the
-// horizon), so sky radiance does not leak into the ground. Starts from the mean of the known
+// Fills the texels below the horizon that are not observed within options.distant_ground_deg of
+// it by Laplace diffusion from the observed ones there; the sky is not a boundary (zero flux
+// through the horizon), so sky radiance does not leak into the ground. Starts from the mean of the known
 // texels below the horizon, or `fallback` when there are none. Sets diffusion_iterations and
 // diffusion_residual (last max change relative to the mean radiance of the map).
 void FillBelowHorizon(EnvironmentMap* env, const Eigen::Vector3d& fallback, const EnvMapOptions& options = {});

@@ -134,16 +134,21 @@ TEST(FillBelowHorizon, SkyDoesNotLeakIntoTheGround) {
   for (int y = 0; y < env.height; ++y)
     for (int x = 0; x < env.width; ++x) {
       const bool above = env.Direction(x, y).z() > 0.0;
-      const bool band = y == env.height / 2 + 3 && x < env.width / 2;  // ground seen in half the azimuths
-      const Eigen::Vector3f value = above ? sky : band ? ground : Eigen::Vector3f::Zero();
+      // Distant ground seen just below the horizon in half the azimuths; a bright patch seen
+      // steeply down (through a hole of the proxy), which is not distant and must be refilled.
+      const bool band = y == env.height / 2 && x < env.width / 2;
+      const bool hole = y == env.height - 6 && x > 40 && x < 44;
+      const Eigen::Vector3f value = above ? sky : band ? ground : hole ? Eigen::Vector3f(0.5f, 0.5f, 0.4f)
+                                                                        : Eigen::Vector3f::Zero();
       for (int c = 0; c < 3; ++c) env.radiance.at(x, y, c) = value[c];
       env.sky.at(x, y) = above;
-      env.observed.at(x, y) = above || band;
+      env.observed.at(x, y) = above || band || hole;
     }
   EnvMapOptions options;
   options.diffusion_tolerance = 1e-7;
   FillBelowHorizon(&env, Eigen::Vector3d::Constant(0.5), options);
-  // The only boundary below the horizon is the ground band: the harmonic fill is that constant.
+  // The only boundary below the horizon is the distant-ground band: the harmonic fill is that
+  // constant, over the hole's texels too.
   for (int y = env.height / 2; y < env.height; ++y)
     for (int x = 0; x < env.width; ++x)
       for (int c = 0; c < 3; ++c) ASSERT_NEAR(env.radiance.at(x, y, c), ground[c], 1e-4f) << x << "," << y;

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Stages 1-3 against the ground truth, per vertex and per environment-map region.
+"""Stages 1-4 against the ground truth, per vertex and per environment-map region.
 
     /usr/bin/python3 bench/lighting.py samples/courtyard --gt-sky /tmp/gt_sky.exr [--json R.json]
 
@@ -15,6 +15,7 @@ Prints:
     that see the vertex): bias (Σ est / Σ GT − 1) per channel and the spread (median |est/GT − 1|),
     for (a) the estimated environment map, (b) the true sky above the horizon through our own
     irradiance code, which splits the S_sky error into environment map vs visibility from the proxy;
+    and L_sun (eq. 3.5, stage 4) from each;
     (c) as (b) with the thesis' cosine attenuation of proxy bounces (off by default).
 """
 import argparse
@@ -168,6 +169,15 @@ def main():
     runs["true sky, thesis' cos attenuation of S_ind"] = _native.vertex_lighting(
         scene, args.rays, env_b, above.astype(np.float32), attenuate_indirect=True)
     results["vertices"] = {}
+    results["sun_color"] = {}
+    with open(os.path.join(scene.gt_path, "lighting.json")) as fh:
+        sun_gt = np.array(json.load(fh)["sun_color"])
+    for name, r in runs.items():
+        est = np.asarray(r["sun_color"])
+        cos = est @ sun_gt / max(np.linalg.norm(est) * np.linalg.norm(sun_gt), 1e-12)
+        results["sun_color"][name] = {"estimate": est.tolist(), "gt": sun_gt.tolist(), "pairs": r["sun_color_pairs"],
+                                      "relative_error": float(np.linalg.norm(est - sun_gt) / np.linalg.norm(sun_gt)),
+                                      "angle_deg": float(np.degrees(np.arccos(np.clip(cos, -1, 1))))}
     for name, r in runs.items():
         results["vertices"][name] = {
             "sky_shading": compare(np.asarray(r["sky_shading"], np.float64), gt["sky_shading"], 1e-3),
@@ -190,6 +200,9 @@ def print_report(r):
     for k, v in r["env_vs_gt"].items():
         print(f"  {k:50}{v['texels']:7d}{100 * v['solid_angle_fraction']:7.1f}   "
               + " ".join(f"{x:5.3f}" for x in v["ratio"]))
+    for name, c in r["sun_color"].items():
+        print(f"L_sun, {name}: {np.round(c['estimate'], 4).tolist()} (gt {np.round(c['gt'], 4).tolist()}): "
+              f"error {100 * c['relative_error']:.1f} %, angle {c['angle_deg']:.2f} deg, {c['pairs']} pairs")
     for name, layers in r["vertices"].items():
         print(f"per vertex, {name}:")
         for layer, c in layers.items():

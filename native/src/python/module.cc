@@ -346,8 +346,19 @@ PYBIND11_MODULE(_native, m) {
           const VertexIrradiance irradiance = ComputeVertexIrradiance(
               tracer, gathered.normals, gathered.median_radiance, gathered.view_count, env, scene.sun_direction,
               options.irradiance);
+          // Stage 4 on these shadings (eq. 3.5), as decompose runs it.
+          std::vector<PixelLighting> pixels;
+          std::vector<SunColorView> inputs;
+          for (size_t k = 0; k < scene.views.size(); ++k)
+            pixels.push_back(SplatVertexLighting(tracer, scene.views[k].camera, maps[k], gathered.normals, irradiance,
+                                                 scene.sun_direction, options.pixels));
+          for (size_t k = 0; k < scene.views.size(); ++k)
+            inputs.push_back({&scene.views[k].image.rgb, &scene.views[k].image.valid, &maps[k], &pixels[k]});
+          const SunColorEstimate sun = EstimateSunColor(inputs, options.sun_color);
           py::gil_scoped_acquire gil;
           py::dict d;
+          d["sun_color"] = sun.color;
+          d["sun_color_pairs"] = sun.pairs;
           d["normals"] = gathered.normals;
           d["median_radiance"] = gathered.median_radiance;
           d["view_count"] = gathered.view_count;
@@ -377,7 +388,7 @@ PYBIND11_MODULE(_native, m) {
           return d;
         }, py::arg("scene"), py::arg("rays_per_vertex") = 256, py::arg("env_radiance") = py::none(),
         py::arg("env_sky") = py::none(), py::arg("attenuate_indirect") = IrradianceOptions().attenuate_indirect,
-        "stages 1-3 per vertex (for bench/lighting.py); optionally with a given environment map");
+        "stages 1-4 (per-vertex shadings, sun colour) for bench/lighting.py; optionally with a given environment map");
   m.def("evaluate", [](const Scene& scene, const std::string& out_dir, const py::object& progress) {
           const Progress p = ProgressFrom(progress);
           std::string text;

@@ -15,6 +15,7 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 option(SUNSHIFT_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(SUNSHIFT_WERROR "Treat warnings as errors" OFF)
 option(SUNSHIFT_BUILD_TESTS "Build the GoogleTest unit tests and register all tests with CTest" ON)
+option(SUNSHIFT_FUZZ "Build only the libFuzzer targets (clang; preset \"fuzz\", scripts/test-fuzz.sh)" OFF)
 
 add_compile_options(-Wall -Wextra -Wpedantic -Wshadow -Wno-unused-parameter)
 if(SUNSHIFT_WERROR)
@@ -50,6 +51,12 @@ if(SUNSHIFT_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   include(GoogleTest)
+endif()
+
+if(SUNSHIFT_FUZZ)
+  # Only the fuzz targets: no clang-built module may land in blender_addon/sunshift/.
+  add_subdirectory(native/fuzz)
+  return()
 endif()
 
 add_subdirectory(native)

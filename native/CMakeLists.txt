@@ -25,6 +25,7 @@ set_target_properties(_native PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${SUNSHIFT_ADD
 
 if(SUNSHIFT_BUILD_TESTS)
   file(GLOB_RECURSE SUNSHIFT_TEST_SOURCES CONFIGURE_DEPENDS src/*_test.cc)
+  list(APPEND SUNSHIFT_TEST_SOURCES fuzz/inputs.cc fuzz/regression_test.cc)  # replays tests/fuzz/
   add_executable(sunshift_tests ${SUNSHIFT_TEST_SOURCES})
   target_link_libraries(sunshift_tests PRIVATE sunshift_core GTest::gtest_main embree TBB::tbb
                         nlohmann_json::nlohmann_json)

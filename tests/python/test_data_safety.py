@@ -143,9 +143,11 @@ def test_a_killed_run_leaves_no_partial_file_under_a_final_name(cli, native, fix
     assert not runs[-1][2], runs  # the last one ran to the end
 
 
-def test_a_later_run_ignores_leftover_temporaries(cli, native, fixture_scene, tmp_path):
-    """A killed run may leave hidden temporaries: the next run into the same folder must still
-    produce complete outputs, and nothing may read a temporary as an output."""
+def test_a_later_run_removes_stale_temporaries_and_keeps_live_ones(cli, native, fixture_scene, tmp_path):
+    """A killed run leaves hidden temporaries (".<stem>.tmp<pid>_<n><ext>"). Policy
+    (RemoveStaleTemporaries, native/src/io/atomic_file.cc): the next run removes, in every folder it
+    writes, the temporaries of processes that no longer exist; temporaries of a live process (a
+    concurrent run) and every other file stay; nothing reads a temporary as an output."""
     out = tmp_path / "out"
     r = cli("-q", "decompose", fixture_scene, "-o", out)
     assert r.returncode == 0, r.stderr
@@ -158,15 +160,56 @@ def test_a_later_run_ignores_leftover_temporaries(cli, native, fixture_scene, tm
     half = (reference / "layers" / "front.exr").read_bytes()
     stale = out / "layers" / f".front.tmp{dead_pid}_0.exr"
     stale.write_bytes(half[: len(half) // 2])
+    stale_top = out / f".lighting.tmp{dead_pid}_7.json"
+    stale_top.write_text("{ half")
     (out / "layers" / "side.exr").write_bytes(b"an older, different output")
+    live = out / "layers" / f".back.tmp{os.getpid()}_3.exr"  # this test process: alive
+    live.write_bytes(b"a concurrent writer's unfinished file")
+    others = [out / "layers" / f".front.tmpX{dead_pid}_0.exr", out / "notes.txt"]
+    for path in others:
+        path.write_text("not Sunshift's temporary")
+    r = cli("-q", "decompose", fixture_scene, "-o", out)
+    assert r.returncode == 0, r.stderr
+    assert not stale.exists() and not stale_top.exists()
+    assert live.read_bytes() == b"a concurrent writer's unfinished file"
+    for path in others:
+        assert path.read_text() == "not Sunshift's temporary"
+        path.unlink()
+    live.unlink()
+    finals, temporaries = split_outputs(out)
+    expected, _ = split_outputs(reference)
+    assert finals == expected and temporaries == []
+    for rel in finals:
+        assert_complete(native, str(out / rel), str(reference / rel))
+
+
+def test_a_killed_run_leaves_only_temporaries_the_next_run_removes(cli, native, fixture_scene, tmp_path):
+    """A real SIGKILL while the outputs are written, then a second run into the same folder: every
+    temporary the first left is gone, every output is complete."""
+    reference = tmp_path / "reference"
+    r = cli("-q", "decompose", fixture_scene, "-o", reference)
+    assert r.returncode == 0, r.stderr
+    expected, _ = split_outputs(reference)
+    left = []
+    for attempt in range(40):
+        out = tmp_path / f"out{attempt}"
+        proc = subprocess.Popen([cli_path(), "-q", "decompose", str(fixture_scene), "-o", str(out)],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        while proc.poll() is None:
+            _, temporaries = split_outputs(out) if out.exists() else ([], [])
+            if temporaries:  # a write is under way: kill it there
+                proc.send_signal(signal.SIGKILL)
+                break
+        proc.wait(timeout=120)
+        if proc.returncode == -signal.SIGKILL:
+            _, left = split_outputs(out)
+            if left:
+                break
+    assert left, "no kill landed while a temporary existed in 40 runs"
     r = cli("-q", "decompose", fixture_scene, "-o", out)
     assert r.returncode == 0, r.stderr
     finals, temporaries = split_outputs(out)
-    expected, _ = split_outputs(reference)
+    assert temporaries == [], (left, temporaries)
     assert finals == expected
     for rel in finals:
         assert_complete(native, str(out / rel), str(reference / rel))
-    # The writer does not clean a dead process's temporaries (they accumulate, one per killed
-    # write); record it so a change in that behaviour is visible here.
-    assert temporaries in ([], [os.path.join("layers", stale.name)]), temporaries
-    print("leftover temporaries after a second run:", temporaries)

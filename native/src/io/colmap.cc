@@ -45,9 +45,7 @@ struct Intrinsics {
   std::vector<double> params;
 };
 
-std::map<int, Intrinsics> ReadCameras(const std::string& path) {
-  std::ifstream file(path);
-  if (!file) throw Error(Format(path, ": file not found or unreadable"));
+std::map<int, Intrinsics> ReadCameras(std::istream& file, const std::string& path) {
   std::map<int, Intrinsics> cameras;
   std::string line;
   for (int number = 1; std::getline(file, line); ++number) {
@@ -84,10 +82,16 @@ std::vector<ColmapImage> ReadColmapText(const std::string& folder) {
   namespace fs = std::filesystem;
   const std::string cameras_path = (fs::path(folder) / "cameras.txt").string();
   const std::string images_path = (fs::path(folder) / "images.txt").string();
-  const std::map<int, Intrinsics> cameras = ReadCameras(cameras_path);
+  std::ifstream cameras(cameras_path);
+  if (!cameras) throw Error(Format(cameras_path, ": file not found or unreadable"));
+  std::ifstream images(images_path);
+  if (!images) throw Error(Format(images_path, ": file not found or unreadable"));
+  return ParseColmapText(cameras, cameras_path, images, images_path);
+}
 
-  std::ifstream file(images_path);
-  if (!file) throw Error(Format(images_path, ": file not found or unreadable"));
+std::vector<ColmapImage> ParseColmapText(std::istream& cameras_text, const std::string& cameras_path,
+                                         std::istream& file, const std::string& images_path) {
+  const std::map<int, Intrinsics> cameras = ReadCameras(cameras_text, cameras_path);
   std::vector<ColmapImage> images;
   std::set<int> ids;
   std::set<std::string> names;

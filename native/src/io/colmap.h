@@ -2,6 +2,7 @@
 // Format: https://colmap.github.io/format.html#text-format
 #pragma once
 
+#include <istream>
 #include <map>
 #include <string>
 #include <vector>
@@ -21,6 +22,10 @@ struct ColmapImage {
 // unknown model, wrong parameter count, non-positive focal length, an image naming a missing
 // camera id, duplicate image ids or names, malformed numbers.
 std::vector<ColmapImage> ReadColmapText(const std::string& folder);
+
+// The same from two streams (the fuzz targets feed bytes); the paths only name the text in errors.
+std::vector<ColmapImage> ParseColmapText(std::istream& cameras, const std::string& cameras_path,
+                                         std::istream& images, const std::string& images_path);
 
 // Writes the two files (PINHOLE etc. as given, one camera per image), atomically.
 void WriteColmapText(const std::string& folder, const std::vector<ColmapImage>& images);

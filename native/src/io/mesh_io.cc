@@ -23,24 +23,33 @@ std::string Lower(std::string s) {
   return s;
 }
 
-// Bytes of a binary PLY scalar; unknown names count 1 (the check below only needs a lower bound).
+// Bytes of a binary PLY scalar type; 0 for a name that is not one.
 int PlyScalarBytes(const std::string& type) {
+  if (type == "char" || type == "uchar" || type == "int8" || type == "uint8") return 1;
   if (type == "short" || type == "ushort" || type == "int16" || type == "uint16") return 2;
   if (type == "int" || type == "uint" || type == "float" || type == "int32" || type == "uint32" ||
       type == "float32")
     return 4;
   if (type == "double" || type == "float64") return 8;
-  return 1;
+  return 0;
 }
 
-// Assimp allocates what a PLY header declares before reading the data: a corrupt header claiming
-// 2e9 vertices costs ~24 GB and a minute, or the OOM killer (inside Blender: the artist's session).
-// Refuse element counts the file is too small to hold. Only the header is read; Assimp parses the rest.
-void CheckPlyHeaderAgainstFileSize(const std::string& path) {
+bool IsPlyIntegerType(const std::string& type) {
+  return PlyScalarBytes(type) > 0 && type != "float" && type != "double" && type != "float32" &&
+         type != "float64";
+}
+
+// Reads and checks the PLY header before Assimp sees the file. Assimp 5.2 allocates what a header
+// declares before reading the data (a header claiming 2e9 vertices costs ~24 GB, or the OOM killer:
+// inside Blender, the artist's session), loops forever on a header without end_header, and leaks
+// on malformed property lines (all found by fuzz_mesh). So: every header line must be well formed
+// (format, comment, obj_info, element NAME COUNT, property TYPE NAME, property list TYPE TYPE NAME,
+// end_header), and the element counts must fit in the bytes after the header.
+void CheckPlyHeader(const std::string& path) {
   std::ifstream file(path, std::ios::binary);
   std::string line;
   if (!std::getline(file, line) || line.rfind("ply", 0) != 0) return;  // Assimp says what is wrong
-  bool binary = false;
+  bool binary = false, has_format = false;
   struct Element {
     std::string name;
     unsigned long long count = 0;
@@ -48,30 +57,49 @@ void CheckPlyHeaderAgainstFileSize(const std::string& path) {
   };
   std::vector<Element> elements;
   bool header_ends = false;
-  for (int lines = 0; lines < 10000 && std::getline(file, line); ++lines) {
+  for (int number = 2; number < 10000 && std::getline(file, line); ++number) {
     std::istringstream in(line);
-    std::string word, a, b;
-    in >> word >> a >> b;
+    std::vector<std::string> t;
+    for (std::string token; in >> token;) t.push_back(token);
+    const auto bad = [&](const std::string& what) {
+      return Error(Format(path, ": PLY header line ", number, ": ", what, " (corrupt file?)"));
+    };
+    if (t.empty()) continue;
+    const std::string& word = t[0];
     if (word == "end_header") {
       header_ends = true;
       break;
     }
+    if (word == "comment" || word == "obj_info") continue;
     if (word == "format") {
-      binary = a != "ascii";
+      if (t.size() != 3 || (t[1] != "ascii" && t[1] != "binary_little_endian" && t[1] != "binary_big_endian"))
+        throw bad("expected 'format ascii|binary_little_endian|binary_big_endian VERSION'");
+      binary = t[1] != "ascii";
+      has_format = true;
     } else if (word == "element") {
-      Element element{a};
-      try {
-        element.count = std::stoull(b);
-      } catch (const std::exception&) {
-        throw Error(Format(path, ": PLY header declares '", b, "' ", a, " elements, not a count"));
-      }
+      if (t.size() != 3) throw bad("expected 'element NAME COUNT'");
+      Element element{t[1]};
+      if (t[2].find_first_not_of("0123456789") != std::string::npos || t[2].size() > 19)
+        throw Error(Format(path, ": PLY header declares '", t[2], "' ", t[1], " elements, not a count"));
+      element.count = std::stoull(t[2]);
       elements.push_back(element);
-    } else if (word == "property" && !elements.empty()) {
+    } else if (word == "property") {
+      if (elements.empty()) throw bad("a property before any element");
+      const bool list = t.size() == 5 && t[1] == "list";
+      if (list ? !(IsPlyIntegerType(t[2]) && PlyScalarBytes(t[3]) > 0)
+               : !(t.size() == 3 && PlyScalarBytes(t[1]) > 0))
+        throw bad("expected 'property TYPE NAME' or 'property list INTEGER_TYPE TYPE NAME' with PLY "
+                  "types (char, uchar, short, ushort, int, uint, float, double, int8 ... float64)");
       // A list may be empty: its minimum is its length field alone.
-      elements.back().min_bytes += binary ? PlyScalarBytes(a == "list" ? b : a) : 2;
+      elements.back().min_bytes += binary ? PlyScalarBytes(list ? t[2] : t[1]) : 2;
+    } else {
+      throw bad(Format("unknown keyword '", word, "'"));
     }
   }
-  if (!header_ends) return;  // Assimp reports it
+  if (!header_ends)
+    throw Error(Format(path, ": PLY header has no 'end_header' line within its first 10000 lines "
+                             "(truncated or corrupt file)"));
+  if (!has_format) throw Error(Format(path, ": PLY header has no 'format' line (corrupt file?)"));
   const long double data_bytes =
       static_cast<long double>(std::filesystem::file_size(path)) - static_cast<long double>(file.tellg());
   long double needed = 0;
@@ -94,7 +122,7 @@ Mesh ReadMesh(const std::string& path) {
   if (ext != ".ply" && ext != ".obj")
     throw Error(Format(path, ": unsupported mesh format '", ext, "' (expected .ply or .obj)"));
 
-  if (ext == ".ply") CheckPlyHeaderAgainstFileSize(path);
+  if (ext == ".ply") CheckPlyHeader(path);
 
   Assimp::Importer importer;
   // No vertex joining for PLY, so vertex i of the file stays vertex i. OBJ stores separate
@@ -102,7 +130,17 @@ Mesh ReadMesh(const std::string& path) {
   unsigned flags = aiProcess_Triangulate | aiProcess_ValidateDataStructure | aiProcess_SortByPType;
   if (ext == ".obj") flags |= aiProcess_JoinIdenticalVertices;
   importer.SetPropertyInteger(AI_CONFIG_PP_SBP_REMOVE, aiPrimitiveType_POINT | aiPrimitiveType_LINE);
-  const aiScene* scene = importer.ReadFile(path, flags);
+  // Read without post-processing first: Assimp 5.2 crashes (SIGBUS) inside ReadFile's
+  // post-processing on a face with no indices, which a corrupt ascii PLY gives (found by fuzz_mesh).
+  // ApplyPostProcessing validates the data structure before its other steps.
+  const aiScene* scene = importer.ReadFile(path, 0);
+  if (scene == nullptr)
+    throw Error(Format(path, ": cannot read mesh: ", importer.GetErrorString()));
+  for (unsigned m = 0; m < scene->mNumMeshes; ++m)
+    for (unsigned f = 0; f < scene->mMeshes[m]->mNumFaces; ++f)
+      if (scene->mMeshes[m]->mFaces[f].mNumIndices == 0 || scene->mMeshes[m]->mFaces[f].mIndices == nullptr)
+        throw Error(Format(path, ": cannot read mesh: face ", f, " has no vertex indices (corrupt file?)"));
+  scene = importer.ApplyPostProcessing(flags);
   if (scene == nullptr)
     throw Error(Format(path, ": cannot read mesh: ", importer.GetErrorString()));
 

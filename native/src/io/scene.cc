@@ -118,15 +118,10 @@ Eigen::Vector3d ResolveSunDirection(const SunSpec& sun, const Eigen::Vector3d& u
   return direction;
 }
 
-Scene LoadScene(const std::string& folder, const SceneLoadOptions& options, const Progress& progress) {
-  std::error_code ec;
-  if (!fs::is_directory(folder, ec)) throw Error(Format(folder, ": scene folder not found"));
-  const std::string json_path = (fs::path(folder) / "scene.json").string();
-  std::ifstream file(json_path);
-  if (!file) throw Error(Format(json_path, ": file not found or unreadable"));
+SceneFile ParseSceneFile(std::istream& text, const std::string& folder, const std::string& json_path) {
   json doc;
   try {
-    doc = json::parse(file);
+    doc = json::parse(text);
   } catch (const json::exception& e) {
     // parse_error, and out_of_range for a number that overflows a double (1e999).
     throw Error(Format(json_path, ": invalid JSON: ", e.what()));
@@ -136,26 +131,46 @@ Scene LoadScene(const std::string& folder, const SceneLoadOptions& options, cons
   if (format != kFormat)
     throw Error(Format(json_path, ": format is '", format, "', expected '", kFormat, "'"));
 
-  Scene scene;
-  scene.root = folder;
+  SceneFile file;
   const fs::path root(folder);
-  const fs::path images_dir = root / StringField(doc, "images", json_path, std::string("images"));
-  const fs::path colmap_dir = root / StringField(doc, "colmap", json_path, std::string("sparse"));
-  scene.proxy_path = (root / StringField(doc, "proxy", json_path)).string();
-  if (doc.contains("up")) scene.up = Vector3Field(doc, "up", json_path);
-  if (!(scene.up.norm() > 1e-9)) throw Error(Format(json_path, ": 'up' must be a non-zero vector"));
-  scene.up.normalize();
+  file.images_dir = (root / StringField(doc, "images", json_path, std::string("images"))).string();
+  file.colmap_dir = (root / StringField(doc, "colmap", json_path, std::string("sparse"))).string();
+  file.proxy_path = (root / StringField(doc, "proxy", json_path)).string();
+  if (doc.contains("up")) file.up = Vector3Field(doc, "up", json_path);
+  if (!(file.up.norm() > 1e-9)) throw Error(Format(json_path, ": 'up' must be a non-zero vector"));
+  file.up.normalize();
   const std::string space = StringField(doc, "color_space", json_path, std::string("srgb"));
   if (space == "srgb")
-    scene.integer_color_space = ColorSpace::kSrgb;
+    file.integer_color_space = ColorSpace::kSrgb;
   else if (space == "linear")
-    scene.integer_color_space = ColorSpace::kLinear;
+    file.integer_color_space = ColorSpace::kLinear;
   else
     throw Error(Format(json_path, ": color_space is '", space, "', expected 'linear' or 'srgb'"));
-  scene.sun = ParseSun(Field(doc, "sun", json_path), json_path);
-  scene.sun_direction = ResolveSunDirection(scene.sun, scene.up, json_path);
+  file.sun = ParseSun(Field(doc, "sun", json_path), json_path);
+  file.sun_direction = ResolveSunDirection(file.sun, file.up, json_path);
   if (doc.contains("gt") && !doc["gt"].is_null())
-    scene.gt_path = (root / StringField(doc, "gt", json_path)).string();
+    file.gt_path = (root / StringField(doc, "gt", json_path)).string();
+  return file;
+}
+
+Scene LoadScene(const std::string& folder, const SceneLoadOptions& options, const Progress& progress) {
+  std::error_code ec;
+  if (!fs::is_directory(folder, ec)) throw Error(Format(folder, ": scene folder not found"));
+  const std::string json_path = (fs::path(folder) / "scene.json").string();
+  std::ifstream json_file(json_path);
+  if (!json_file) throw Error(Format(json_path, ": file not found or unreadable"));
+  const SceneFile file = ParseSceneFile(json_file, folder, json_path);
+
+  Scene scene;
+  scene.root = folder;
+  const fs::path images_dir(file.images_dir);
+  const fs::path colmap_dir(file.colmap_dir);
+  scene.proxy_path = file.proxy_path;
+  scene.up = file.up;
+  scene.integer_color_space = file.integer_color_space;
+  scene.sun = file.sun;
+  scene.sun_direction = file.sun_direction;
+  scene.gt_path = file.gt_path;
 
   progress.Report("load scene", 0.0);
   scene.proxy = ReadMesh(scene.proxy_path);

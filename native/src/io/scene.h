@@ -2,6 +2,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <istream>
 #include <optional>
 #include <string>
 #include <vector>
@@ -49,6 +50,21 @@ struct Scene {
   ColorSpace integer_color_space = ColorSpace::kSrgb;
   std::optional<std::string> gt_path;  // the ground-truth folder, when the scene has one
 };
+
+// What scene.json says, validated and resolved; paths are joined to the scene folder.
+struct SceneFile {
+  std::string images_dir, colmap_dir, proxy_path;
+  Eigen::Vector3d up = Eigen::Vector3d::UnitZ();               // normalised
+  SunSpec sun;
+  Eigen::Vector3d sun_direction = Eigen::Vector3d::Zero();     // resolved, unit, towards the sun
+  ColorSpace integer_color_space = ColorSpace::kSrgb;
+  std::optional<std::string> gt_path;
+};
+
+// Parses and validates scene.json text (LoadScene's first step; the fuzz target feeds it bytes).
+// json_path only names the text in errors. Throws Error for invalid JSON, missing or mistyped
+// fields, an unknown format or colour space, or an unusable sun.
+SceneFile ParseSceneFile(std::istream& text, const std::string& folder, const std::string& json_path);
 
 struct SceneLoadOptions {
   bool load_images = true;  // false: check headers only (sizes against cameras)

@@ -1,0 +1,261 @@
+"""Numerical properties of `sunshift decompose` over random generated scenes (issue 8, item 4).
+
+Each scene (seeded: the same scenes on every run) is a ground plane with random boxes and a wall,
+2-3 small cameras of random COLMAP models, a sun from grazing (0.5 deg) to near the zenith, and
+images either ray-traced from the proxy (Lambert sun with cast shadows + sky + noise; some faces
+at cos ~ 0 or facing away from the sun) or pure random values. Half the scenes give the sun colour in
+scene.json; the others make decompose estimate it from cast-shadow boundaries, which may fail only
+with the documented reason. Every run must give:
+  - finite values in every layer, the environment map, the coloured proxy and lighting.json;
+  - reflectance in the documented clamp [0, 1], visibility in [0, 1], shadings >= 0,
+    shadow labels in {0, 0.5, 1};
+  - every solver's residual reported in lighting.json (diffusion fill of the environment map,
+    sky fit; the shadow-label min cut's energy when stage 5 runs);
+  - the same bytes from two runs (lighting.json: the same apart from its timings).
+"""
+import json
+import math
+import os
+
+import numpy as np
+import pytest
+
+SEED = 20261213
+SCENES = 6
+LAYERS = ("reflectance", "sun_shading", "sky_shading", "indirect_shading")
+
+
+def box(center, size, height, angle):
+    """8 corners and 12 outward triangles of a box standing on z = 0, turned by angle about z."""
+    c, s = math.cos(angle), math.sin(angle)
+    corners = []
+    for z in (0.0, height):
+        for y in (-size[1] / 2, size[1] / 2):
+            for x in (-size[0] / 2, size[0] / 2):
+                corners.append([center[0] + c * x - s * y, center[1] + s * x + c * y, z])
+    quads = [(0, 2, 3, 1), (4, 5, 7, 6), (0, 1, 5, 4), (2, 6, 7, 3), (0, 4, 6, 2), (1, 3, 7, 5)]
+    faces = [f for a, b, c_, d in quads for f in ([a, b, c_], [a, c_, d])]
+    return corners, faces
+
+
+def random_proxy(rng):
+    half = rng.uniform(4, 8)
+    vertices = [[-half, -half, 0], [half, -half, 0], [half, half, 0], [-half, half, 0]]
+    faces = [[0, 1, 2], [0, 2, 3]]
+    parts = [box(rng.uniform(-2.5, 2.5, 2), rng.uniform(0.3, 2.5, 2), rng.uniform(0.3, 3), rng.uniform(0, math.pi))
+             for _ in range(rng.integers(1, 4))]
+    # A thin wall: a two-sided vertical quad, lit at grazing incidence for many suns.
+    wall_x = rng.uniform(-3, 3)
+    parts.append(([[wall_x, -2, 0], [wall_x, 2, 0], [wall_x, 2, 2.5], [wall_x, -2, 2.5]],
+                  [[0, 1, 2], [0, 2, 3], [0, 2, 1], [0, 3, 2]]))
+    for corners, part_faces in parts:
+        offset = len(vertices)
+        vertices += corners
+        faces += [[offset + i for i in f] for f in part_faces]
+    return np.array(vertices, np.float32), np.array(faces, np.int32)
+
+
+def random_sun(rng, kind):
+    elevation = {"grazing": rng.uniform(0.5, 3), "low": rng.uniform(5, 20), "mid": rng.uniform(20, 70),
+                 "zenith": rng.uniform(85, 89.5)}[kind]
+    azimuth = rng.uniform(0, 2 * math.pi)
+    e = math.radians(elevation)
+    return np.array([math.cos(e) * math.cos(azimuth), math.cos(e) * math.sin(azimuth), math.sin(e)])
+
+
+def look_at(center, target):
+    """COLMAP world->camera (R, t) for a camera at center looking at target, world Z up."""
+    forward = target - center
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, [0, 0, 1.0])
+    right /= np.linalg.norm(right)
+    down = np.cross(forward, right)
+    r = np.stack([right, down, forward])
+    return r, -r @ center
+
+
+def random_camera(rng, native):
+    width = int(rng.choice([24, 40, 64]))
+    height = width * 3 // 4
+    f = width * rng.uniform(0.7, 1.4)
+    cx, cy = width / 2 + rng.uniform(-1, 1), height / 2 + rng.uniform(-1, 1)
+    model, params = [
+        ("PINHOLE", [f, f * rng.uniform(0.98, 1.02), cx, cy]),
+        ("SIMPLE_PINHOLE", [f, cx, cy]),
+        ("SIMPLE_RADIAL", [f, cx, cy, rng.uniform(-0.05, 0.05)]),
+        ("OPENCV", [f, f, cx, cy, rng.uniform(-0.05, 0.05), rng.uniform(-0.01, 0.01), 1e-3, -1e-3]),
+    ][rng.integers(0, 4)]
+    azimuth = rng.uniform(0, 2 * math.pi)
+    radius = rng.uniform(7, 12)
+    center = np.array([radius * math.cos(azimuth), radius * math.sin(azimuth), rng.uniform(1.5, 7)])
+    r, t = look_at(center, np.array([*rng.uniform(-1, 1, 2), 0.5]))
+    q = native.qvec_from_rotation(r)
+    return native.Camera(model, width, height, params, q, t), model, params, q, t
+
+
+def render(native, tracer, mesh, camera, sun, rng):
+    """Lambert sun with cast shadows + constant sky shading, per-face albedo, a little noise."""
+    h, w = camera.height, camera.width
+    ys, xs = np.mgrid[0:h, 0:w]
+    pixels = np.stack([xs.ravel() + 0.5, ys.ravel() + 0.5], 1).astype(np.float64)
+    dirs, ok = camera.unproject(pixels)
+    origins = np.tile(camera.center, (len(dirs), 1)).astype(np.float32)
+    hits = tracer.intersect(origins, dirs.astype(np.float32))
+    tri = hits["triangle"]
+    hit = (tri >= 0) & ok
+    points = origins + dirs.astype(np.float32) * np.where(hit, hits["t"], 0)[:, None]
+    v, f = mesh.vertices, mesh.triangles[np.maximum(tri, 0)]
+    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    cos = np.clip(n @ sun, 0, None)
+    lit = ~tracer.occluded((points + 1e-3 * n).astype(np.float32), np.tile(sun, (len(points), 1)).astype(np.float32))
+    albedos = rng.uniform(0.05, 0.9, (len(mesh.triangles), 3))
+    sun_color = rng.uniform(0.6, 1.4, 3)
+    sky_shading = rng.uniform(0.05, 0.4, 3)
+    radiance = albedos[np.maximum(tri, 0)] * (sun_color * (cos * lit)[:, None] + sky_shading)
+    image = np.where(hit[:, None], radiance, rng.uniform(0.2, 1.0, 3))
+    image *= 1 + rng.normal(0, 0.01, image.shape)
+    return np.clip(image, 0, None).astype(np.float32).reshape(h, w, 3)
+
+
+def make_scene(native, root, rng, index):
+    """Writes one random scene folder; returns (scene folder, whether scene.json gives the sun colour)."""
+    vertices, triangles = random_proxy(rng)
+    mesh = native.Mesh(vertices, triangles)
+    tracer = native.RayTracer(mesh)
+    sun = random_sun(rng, ["grazing", "mid", "zenith", "low", "grazing", "mid"][index % 6])
+    random_images = index % 3 == 2
+    give_color = random_images or index % 2 == 1
+    folder = root / f"scene{index}"
+    os.makedirs(folder / "images")
+    os.makedirs(folder / "sparse")
+    native.write_ply(str(folder / "proxy.ply"), mesh)
+    cameras, images = [], []
+    for i in range(1, int(rng.integers(2, 4)) + 1):
+        camera, model, params, q, t = random_camera(rng, native)
+        if random_images:
+            image = rng.uniform(0, 2, (camera.height, camera.width, 3)).astype(np.float32)
+        else:
+            image = render(native, tracer, mesh, camera, sun, rng)
+        name = f"view{i}.exr"
+        if i == 2:  # one 8-bit sRGB photo (clipped pixels get masked)
+            name = f"view{i}.png"
+            srgb = np.clip(image, 0, 1)
+            srgb = np.where(srgb <= 0.0031308, srgb * 12.92, 1.055 * np.power(srgb, 1 / 2.4) - 0.055)
+            native.write_image(str(folder / "images" / name), srgb.astype(np.float32), half=False)
+        else:
+            native.write_image(str(folder / "images" / name), image)
+        cameras.append(f"{i} {model} {camera.width} {camera.height} " + " ".join(repr(float(p)) for p in params))
+        images.append(f"{i} " + " ".join(repr(float(x)) for x in q) + " " +
+                      " ".join(repr(float(x)) for x in t) + f" {i} {name}\n")
+    (folder / "sparse" / "cameras.txt").write_text("\n".join(cameras) + "\n")
+    (folder / "sparse" / "images.txt").write_text("\n".join(images))
+    sun_spec = {"direction": sun.tolist()}
+    if give_color:
+        sun_spec["color"] = rng.uniform(0.5, 1.5, 3).tolist()
+    doc = {"format": "sunshift-scene/1", "proxy": "proxy.ply", "up": [0, 0, 1],
+           "color_space": "srgb", "sun": sun_spec}
+    (folder / "scene.json").write_text(json.dumps(doc))
+    return folder, give_color
+
+
+def finite_numbers(value, where="lighting.json"):
+    """Every number in a JSON document, with its path."""
+    if isinstance(value, dict):
+        for k, v in value.items():
+            yield from finite_numbers(v, f"{where}.{k}")
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            yield from finite_numbers(v, f"{where}[{i}]")
+    elif isinstance(value, (int, float)) and not isinstance(value, bool):
+        yield where, value
+
+
+def output_bytes(out):
+    """{relative path: bytes} of every output but lighting.json, and lighting.json without timings."""
+    files = {}
+    for path in sorted(p for p in out.rglob("*") if p.is_file()):
+        files[str(path.relative_to(out))] = path.read_bytes()
+    report = json.loads(files.pop("lighting.json"))
+    report.pop("timings")
+    return files, report
+
+
+def check_outputs(native, out, report, label_shadows):
+    for where, number in finite_numbers(report):
+        assert math.isfinite(number), where
+    assert min(report["sun"]["color"]) > 0
+    env = report["environment_map"]
+    # Gauss-Seidel hole fill: tolerance 1e-5, cap 4000 sweeps (lighting/envmap.h); a capped run
+    # still reports its last residual, which stays small on these scenes.
+    assert 0 <= env["diffusion_iterations"] <= 4000 and 0 <= env["diffusion_residual"] < 1e-3, env
+    sky = report["sky"]
+    assert {"converged", "iterations", "rms_relative_residual", "message"} <= sky.keys(), sky
+    if sky["iterations"] == 0:  # too few sky samples: the fit did not run, and the report says why
+        assert "skipped" in sky["message"] and sky["model"].startswith("constant"), sky
+    else:
+        assert sky["rms_relative_residual"] >= 0, sky
+    for view in report["views"]:
+        labels = view["shadow_labels"]
+        assert labels["ran"] == label_shadows or "why" in labels, labels
+        if labels["ran"]:
+            assert labels["energy"] >= 0, labels  # the exact min cut's energy (a sum of costs in [0, 1])
+
+    names = sorted(p.stem for p in (out / "layers").glob("*.exr"))
+    assert names == sorted(v["name"] for v in report["views"])
+    for name in names:
+        for folder in ("layers", os.path.join("baselines", "proxy_only")):
+            path = out / folder / f"{name}.exr"
+            data, channels = native.read_channels(str(path))
+            assert np.isfinite(data).all(), path
+            layer = {c: data[..., i] for i, c in enumerate(channels)}
+            if folder != "layers":
+                continue
+            reflectance = np.stack([layer[f"reflectance.{c}"] for c in "RGB"], -1)
+            assert reflectance.min() >= 0 and reflectance.max() <= 1, (path, reflectance.min(), reflectance.max())
+            for shading in LAYERS[1:]:
+                assert min(layer[f"{shading}.{c}"].min() for c in "RGB") >= 0, (path, shading)
+            visibility = layer["visibility.V"]
+            assert visibility.min() >= 0 and visibility.max() <= 1, path
+            assert set(np.unique(layer["shadow_label.V"])) <= {0.0, 0.5, 1.0}, path
+    env_map, _ = native.read_channels(str(out / "envmap.exr"))
+    assert np.isfinite(env_map).all() and env_map.min() >= 0
+    mesh = native.read_mesh(str(out / "proxy_colored.ply"))
+    assert np.isfinite(mesh.vertices).all() and np.isfinite(mesh.colors).all()
+
+
+@pytest.fixture(scope="module")
+def scenes(native, tmp_path_factory):
+    rng = np.random.default_rng(SEED)
+    root = tmp_path_factory.mktemp("random_scenes")
+    return [make_scene(native, root, rng, k) for k in range(SCENES)]
+
+
+@pytest.mark.parametrize("index", range(SCENES))
+def test_decompose_is_finite_clamped_reported_and_deterministic(cli, native, scenes, tmp_path, index):
+    scene, give_color = scenes[index]
+    label_shadows = index % 2 == 0  # stage 5 (max-flow labelling) on half of them
+    extra = ["--rays", "32"] + (["--label-shadows"] if label_shadows else [])
+    runs = []
+    for k in range(2):
+        out = tmp_path / f"out{k}"
+        r = cli("-q", "decompose", scene, "-o", out, *extra)
+        if not give_color and r.returncode == 1:
+            # The documented fallback when shadow boundaries are too few to estimate L_sun.
+            assert "cannot estimate the sun colour" in r.stderr, r.stderr
+            assert not (out / "lighting.json").exists()
+            runs.append(None)
+            continue
+        assert r.returncode == 0, (scene, r.stderr)
+        report = json.loads((out / "lighting.json").read_text())
+        check_outputs(native, out, report, label_shadows)
+        runs.append(output_bytes(out))
+    assert (runs[0] is None) == (runs[1] is None), "one run failed, the other did not"
+    if runs[0] is not None:
+        files, report = runs[0]
+        assert sorted(files) == sorted(runs[1][0])
+        for name in files:
+            assert files[name] == runs[1][0][name], f"{name} differs between two runs"
+        assert report == runs[1][1]
+    print(f"scene {index}: colour {'given' if give_color else 'estimated'}, "
+          f"{'failed as documented' if runs[0] is None else 'decomposed'}")

@@ -21,7 +21,8 @@ import numpy as np
 import pytest
 
 SEED = 20261213
-SCENES = 6
+SCENES = 8
+OUTCOMES = {}  # scene index -> "decomposed" | "failed as documented", for the last test
 LAYERS = ("reflectance", "sun_shading", "sky_shading", "indirect_shading")
 
 
@@ -123,7 +124,7 @@ def make_scene(native, root, rng, index):
     vertices, triangles = random_proxy(rng)
     mesh = native.Mesh(vertices, triangles)
     tracer = native.RayTracer(mesh)
-    sun = random_sun(rng, ["grazing", "mid", "zenith", "low", "grazing", "mid"][index % 6])
+    sun = random_sun(rng, ["mid", "grazing", "zenith", "grazing", "low", "zenith", "mid", "low"][index % 8])
     random_images = index % 3 == 2
     give_color = random_images or index % 2 == 1
     folder = root / f"scene{index}"
@@ -186,9 +187,12 @@ def check_outputs(native, out, report, label_shadows):
         assert math.isfinite(number), where
     assert min(report["sun"]["color"]) > 0
     env = report["environment_map"]
-    # Gauss-Seidel hole fill: tolerance 1e-5, cap 4000 sweeps (lighting/envmap.h); a capped run
-    # still reports its last residual, which stays small on these scenes.
-    assert 0 <= env["diffusion_iterations"] <= 4000 and 0 <= env["diffusion_residual"] < 1e-3, env
+    # Gauss-Seidel hole fill: tolerance 1e-5, cap 4000 sweeps (lighting/envmap.h). Stopped before
+    # the cap means converged; at the cap (scenes that observe little or no sky) the last residual
+    # is what the report gives, finite and non-negative.
+    assert 0 <= env["diffusion_iterations"] <= 4000 and env["diffusion_residual"] >= 0, env
+    if env["diffusion_iterations"] < 4000:
+        assert env["diffusion_residual"] < 1e-5, env
     sky = report["sky"]
     assert {"converged", "iterations", "rms_relative_residual", "message"} <= sky.keys(), sky
     if sky["iterations"] == 0:  # too few sky samples: the fit did not run, and the report says why
@@ -257,5 +261,11 @@ def test_decompose_is_finite_clamped_reported_and_deterministic(cli, native, sce
         for name in files:
             assert files[name] == runs[1][0][name], f"{name} differs between two runs"
         assert report == runs[1][1]
-    print(f"scene {index}: colour {'given' if give_color else 'estimated'}, "
-          f"{'failed as documented' if runs[0] is None else 'decomposed'}")
+    OUTCOMES[index] = (give_color, "failed as documented" if runs[0] is None else "decomposed")
+    print(f"scene {index}: colour {'given' if give_color else 'estimated'}, {OUTCOMES[index][1]}")
+
+
+def test_the_sun_colour_was_estimated_on_some_scene():
+    """The scenes above cover the estimation path too, not only its documented failure."""
+    estimated = [outcome for give_color, outcome in OUTCOMES.values() if not give_color]
+    assert len(OUTCOMES) == SCENES and "decomposed" in estimated, OUTCOMES

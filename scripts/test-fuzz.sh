@@ -4,6 +4,7 @@
 #   fuzz_mesh        the PLY/OBJ proxy loader        seeds tests/fuzz/corpus/mesh
 #   fuzz_colmap      the COLMAP text loader          seeds tests/fuzz/corpus/colmap
 #   fuzz_scene_json  scene.json and the sun          seeds tests/fuzz/corpus/scene_json
+#   fuzz_image       the photo loader (OIIO)         seeds tests/fuzz/corpus/image
 # Every run first replays its seeds and tests/fuzz/regressions/<target>/ (past crashes), then
 # mutates. Any crash, sanitizer report, leak, timeout or out-of-memory fails this script; the
 # input is kept in build-fuzz/artifacts/<target>/ (reproduce: build-fuzz/fuzz/fuzz_<target> FILE).
@@ -15,7 +16,7 @@ root=$PWD
 bash scripts/install-deps.sh
 seconds=${FUZZ_SECONDS:-60}
 seed=${FUZZ_SEED:-1}
-targets=(mesh colmap scene_json)
+targets=(mesh colmap scene_json image)
 
 start=$SECONDS
 cmake --preset fuzz >/dev/null
@@ -40,9 +41,12 @@ for target in "${targets[@]}"; do
   log=build-fuzz/fuzz_$target.log
   target_start=$SECONDS
   rc=0
+  asan=$ASAN_OPTIONS
+  # lsan.supp's OpenImageIO suppression needs full malloc stacks (slower: the image target only).
+  [ "$target" = image ] && asan=$asan:fast_unwind_on_malloc=0
   # -rss_limit_mb / -malloc_limit_mb: a loader that allocates what a corrupt header claims is a
   # finding (Blender would swap or be killed); -timeout: one input may not take 10 s.
-  build-fuzz/fuzz/fuzz_"$target" -seed="$seed" -max_total_time="$seconds" -timeout=10 \
+  ASAN_OPTIONS=$asan build-fuzz/fuzz/fuzz_"$target" -seed="$seed" -max_total_time="$seconds" -timeout=10 \
     -rss_limit_mb=2048 -malloc_limit_mb=1024 -max_len=65536 -print_final_stats=1 \
     -dict=tests/fuzz/dict/$target.dict -artifact_prefix="$artifacts/" \
     "$work" "$seeds" "$regressions" >"$log" 2>&1 || rc=$?

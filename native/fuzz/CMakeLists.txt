@@ -20,7 +20,7 @@ target_link_libraries(sunshift_fuzz_io
   PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json
   PRIVATE PkgConfig::OIIO OpenEXR::OpenEXR assimp::assimp)
 
-foreach(target mesh colmap scene_json)
+foreach(target mesh colmap scene_json image)
   add_executable(fuzz_${target} fuzz_${target}.cc)
   target_link_libraries(fuzz_${target} PRIVATE sunshift_fuzz_io)
   target_link_options(fuzz_${target} PRIVATE -fsanitize=fuzzer,${SUNSHIFT_FUZZ_SANITIZERS})

@@ -11,6 +11,7 @@
 
 #include "geometry/mesh.h"
 #include "io/colmap.h"
+#include "io/image_io.h"
 #include "io/scene.h"
 
 namespace sunshift::fuzz {
@@ -26,7 +27,13 @@ std::vector<ColmapImage> LoadColmapInput(const uint8_t* data, size_t size);
 // scene.json (io/scene): parsed and validated, the sun resolved (solar position included).
 SceneFile LoadSceneJsonInput(const uint8_t* data, size_t size);
 
-// The folder the mesh target writes its file in: /dev/shm when it exists (no disk writes), else
+// The photo loader (io/image_io), as LoadScene uses it: the bytes become a file whose extension
+// follows their magic number (EXR, PNG, JPEG, TIFF; else .exr); its header is read, then its pixels
+// with ReadImageRgb, expecting the header's size if it is at most 2^20 pixels (bounded memory)
+// and 64x48 otherwise (a size mismatch, refused before decoding, as for a camera of that size).
+LoadedImage LoadImageInput(const uint8_t* data, size_t size, const std::string& scratch_folder);
+
+// The folder the mesh and image targets writes its file in: /dev/shm when it exists (no disk writes), else
 // the system temporary folder.
 std::string ScratchFolder();
 

@@ -38,6 +38,9 @@ std::string Outcome(const std::string& target, const std::string& bytes) {
       LoadColmapInput(data, bytes.size());
     } else if (target == "scene_json") {
       LoadSceneJsonInput(data, bytes.size());
+    } else if (target == "image") {
+      testing::TempDir scratch;
+      LoadImageInput(data, bytes.size(), scratch.path().string());
     } else {
       ADD_FAILURE() << "unknown fuzz target " << target;
     }
@@ -57,7 +60,7 @@ std::vector<fs::path> Inputs(const fs::path& folder) {
   return files;
 }
 
-const char* const kTargets[] = {"mesh", "colmap", "scene_json"};
+const char* const kTargets[] = {"mesh", "colmap", "scene_json", "image"};
 
 TEST(FuzzCorpus, FixtureSeedsLoadWithTheirContent) {
   testing::TempDir scratch;
@@ -92,6 +95,8 @@ TEST(FuzzCorpus, BadSeedsEndInAnErrorNamingTheProblem) {
       {{"colmap", "image_duplicate_name"}, "duplicate image name"},
       {{"scene_json", "sun_below_horizon.json"}, "below the horizon"},
       {{"scene_json", "json_invalid.json"}, "invalid JSON"},
+      {{"image", "exr_truncated_1.exr"}, "cannot decode image"},
+      {{"image", "png_header_100000x100000_0.png"}, "image header claims 100000x100000"},
   };
   for (const auto& [key, text] : expected) {
     const std::string message = Outcome(key.first, ReadBytes(kFuzzData / "corpus" / key.first / key.second));

@@ -6,6 +6,7 @@ bad-input cases (tests/data/bad/), one file per distinct input, named after the 
   mesh/        every proxy (.ply binary and ascii, .obj) of the fixture and the bad cases
   colmap/      cameras.txt, a NUL byte, images.txt (native/fuzz/inputs.h) of each case
   scene_json/  each case's scene.json
+  image/       every photo (EXR, PNG, JPEG) of the fixture and the bad cases
 
 Deterministic; tests/python/test_fuzz_corpus.py checks the committed corpus is what this writes.
 Inputs that crashed a target live in tests/fuzz/regressions/<target>/ (kept by hand, not written here).
@@ -46,7 +47,7 @@ def proxy_path(folder):
 
 def seeds():
     """{target: [(file name, bytes)]} with duplicates (same bytes) dropped."""
-    out = {"mesh": [], "colmap": [], "scene_json": []}
+    out = {"mesh": [], "colmap": [], "scene_json": [], "image": []}
     for name, folder in scene_folders():
         proxy = proxy_path(folder)
         if proxy and proxy.lower().endswith((".ply", ".obj")):
@@ -57,6 +58,10 @@ def seeds():
             out["colmap"].append((name, read(cameras) + b"\0" + read(images)))
         if os.path.isfile(os.path.join(folder, "scene.json")):
             out["scene_json"].append((name + ".json", read(os.path.join(folder, "scene.json"))))
+        images = os.path.join(folder, "images")
+        for k, image in enumerate(sorted(os.listdir(images)) if os.path.isdir(images) else []):
+            ext = os.path.splitext(image)[1].lower()
+            out["image"].append((f"{name}_{k}{ext}", read(os.path.join(images, image))))
     # Forms the cases lack: an ascii PLY with colours and a quad, an OBJ with normals and uvs.
     out["mesh"].append(("ascii_colored_quad.ply", b"ply\nformat ascii 1.0\nelement vertex 4\n"
                         b"property float x\nproperty float y\nproperty float z\nproperty uchar red\n"

@@ -20,6 +20,6 @@ def test_committed_corpus_is_what_make_corpus_writes(tmp_path):
     script = os.path.join(SOURCE_DIR, "tests", "fuzz", "make_corpus.py")
     runpy.run_path(script)["main"](str(tmp_path))
     written = files(tmp_path)
-    assert {k.split(os.sep)[0] for k in written} == {"mesh", "colmap", "scene_json"}
+    assert {k.split(os.sep)[0] for k in written} == {"mesh", "colmap", "scene_json", "image"}
     assert len(written) >= 40
     assert written == files(os.path.join(SOURCE_DIR, "tests", "fuzz", "corpus"))

@@ -11,7 +11,10 @@ with the documented reason. Every run must give:
     shadow labels in {0, 0.5, 1};
   - every solver's residual reported in lighting.json (diffusion fill of the environment map,
     sky fit; the shadow-label min cut's energy when stage 5 runs);
-  - the same bytes from two runs (lighting.json: the same apart from its timings).
+  - the same bytes from two runs (lighting.json: the same apart from its timings);
+and `sunshift relight` of each decomposition for a random sun and a grazing one (0.2-1 deg) gives
+finite, non-negative relit views with the same bytes from both decompositions, while a sun below
+the horizon gets exit 1 and the documented reason.
 """
 import json
 import math
@@ -172,6 +175,38 @@ def finite_numbers(value, where="lighting.json"):
         yield where, value
 
 
+def relight(cli, native, out, rng_seed):
+    """Relights out for a random and a grazing sun; returns {path: bytes} of out/relit/."""
+    rng = np.random.default_rng(rng_seed)  # the same suns for both decompositions
+    for tag, kind in (("random", "mid"), ("grazing", None)):
+        if kind is None:
+            a, e = rng.uniform(0, 2 * math.pi), math.radians(rng.uniform(0.2, 1))
+            sun = [math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)]
+        else:
+            sun = random_sun(rng, kind).tolist()
+        r = cli("-q", "relight", out, "--sun-dir", *sun, "--tag", tag)
+        assert r.returncode == 0, (tag, sun, r.stderr)
+        report = json.loads((out / "relit" / tag / "relight.json").read_text())
+        for where, number in finite_numbers(report, "relight.json"):
+            assert math.isfinite(number), where
+        for path in (out / "relit" / tag).glob("*.exr"):
+            data, _ = native.read_channels(str(path))
+            assert np.isfinite(data).all() and data.min() >= 0, path
+            assert (path.with_suffix(".png")).exists()
+    r = cli("-q", "relight", out, "--sun-dir", 0.3, 0.2, -0.05, "--tag", "night")
+    assert r.returncode == 1 and "above the horizon" in r.stderr, r.stderr
+    assert not (out / "relit" / "night").exists()
+    files = {}
+    for path in sorted(p for p in (out / "relit").rglob("*") if p.is_file()):
+        data = path.read_bytes()
+        if path.name == "relight.json":
+            doc = json.loads(data)
+            doc.pop("timings")
+            data = json.dumps(doc, sort_keys=True).encode()
+        files[str(path.relative_to(out))] = data
+    return files
+
+
 def output_bytes(out):
     """{relative path: bytes} of every output but lighting.json, and lighting.json without timings."""
     files = {}
@@ -254,6 +289,7 @@ def test_decompose_is_finite_clamped_reported_and_deterministic(cli, native, sce
         report = json.loads((out / "lighting.json").read_text())
         check_outputs(native, out, report, label_shadows)
         runs.append(output_bytes(out))
+        runs[-1][0].update(relight(cli, native, out, SEED + index))
     assert (runs[0] is None) == (runs[1] is None), "one run failed, the other did not"
     if runs[0] is not None:
         files, report = runs[0]

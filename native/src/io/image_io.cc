@@ -3,7 +3,10 @@
 #include <OpenImageIO/imageio.h>
 
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <memory>
 
 #include "core/color.h"
@@ -26,9 +29,50 @@ std::string OneLine(std::string message) {
   return message;
 }
 
+// OpenEXR allocates every header attribute at the size the header declares before reading it: a
+// corrupt 2 KB file declaring a 1.6 GB attribute costs 1.6 GB (found by fuzz_image). Walk the
+// attribute list (name NUL, type NUL, int32 size, value; an empty name ends a header; multi-part
+// files have several headers and an empty one) and refuse a size the file cannot hold. A header
+// that runs off the end is left to OpenEXR, which reports it.
+void CheckExrAttributeSizes(const std::string& path) {
+  std::ifstream file(path, std::ios::binary);
+  char start[8];
+  if (!file.read(start, 8) || std::memcmp(start, "\x76\x2f\x31\x01", 4) != 0) return;
+  const bool multipart = (static_cast<unsigned char>(start[5]) & 0x10) != 0;  // version bit 12
+  const std::uintmax_t file_size = std::filesystem::file_size(path);
+  const auto read_name = [&](std::string& name) {  // false at the end of the file
+    name.clear();
+    for (char c; file.get(c);) {
+      if (c == '\0') return true;
+      if (name.size() >= 255) return false;  // not a name: leave it to OpenEXR
+      name.push_back(c);
+    }
+    return false;
+  };
+  std::string name, type;
+  for (int headers = 0; headers < 10000; ++headers) {
+    bool empty_header = true;
+    while (read_name(name) && !name.empty()) {
+      empty_header = false;
+      unsigned char size_bytes[4];
+      if (!read_name(type) || !file.read(reinterpret_cast<char*>(size_bytes), 4)) return;
+      const std::int64_t size = static_cast<std::int32_t>(size_bytes[0] | size_bytes[1] << 8 |
+                                                          size_bytes[2] << 16 |
+                                                          static_cast<std::uint32_t>(size_bytes[3]) << 24);
+      const std::int64_t at = static_cast<std::int64_t>(file.tellg());
+      if (size < 0 || at + size > static_cast<std::int64_t>(file_size))
+        throw Error(Format(path, ": cannot read image: EXR header attribute '", name, "' (", type, ") declares ",
+                           size, " bytes, more than the file holds (truncated or corrupt file)"));
+      file.seekg(size, std::ios::cur);
+    }
+    if (!file || !multipart || empty_header) return;
+  }
+}
+
 std::unique_ptr<OIIO::ImageInput> Open(const std::string& path) {
   std::error_code ec;
   if (!std::filesystem::is_regular_file(path, ec)) throw Error(Format(path, ": image file not found"));
+  CheckExrAttributeSizes(path);
   auto input = OIIO::ImageInput::open(path);
   if (!input) throw Error(Format(path, ": cannot read image: ", OneLine(OIIO::geterror())));
   const OIIO::ImageSpec& spec = input->spec();

@@ -1,6 +1,7 @@
 """Data safety (DESIGN.md "Engineering rules"): inputs are never written; outputs appear under their
 final names only when complete (written to a hidden temporary and renamed), so a run killed at any
-moment leaves no half-written file behind a final name; a later run into the same folder works."""
+moment leaves no half-written file behind a final name; a later run into the same folder works and
+removes the temporaries killed runs left (RemoveStaleTemporaries: dead pids only)."""
 import hashlib
 import json
 import os

@@ -64,9 +64,15 @@ void CheckPlyHeader(const std::string& path) {
     const auto bad = [&](const std::string& what) {
       return Error(Format(path, ": PLY header line ", number, ": ", what, " (corrupt file?)"));
     };
+    // Assimp hangs on a header line with content after end_header behind a \v (fuzz_mesh):
+    // only spaces, tabs and a CR may separate or end header tokens, and end_header stands alone.
+    for (const char c : line)
+      if (static_cast<unsigned char>(c) < 0x20 && c != '\t' && c != '\r')
+        throw bad(Format("control character ", static_cast<int>(static_cast<unsigned char>(c))));
     if (t.empty()) continue;
     const std::string& word = t[0];
     if (word == "end_header") {
+      if (t.size() != 1) throw bad("text after 'end_header'");
       header_ends = true;
       break;
     }

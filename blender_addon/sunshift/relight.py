@@ -85,11 +85,10 @@ def relight_active_view(scene, direction=None):
         raise ValueError("no decomposition loaded: run Decompose or Load Layers first")
     direction = tuple(direction) if direction is not None else lamp_direction()
     r = relighter(out_dir, view)
-    relit = r.relight(direction)  # raises ValueError below the horizon
+    relit, visibility = r.relight_with_visibility(direction)  # one shadow query; ValueError below the horizon
     weights = r.weights(direction)
     float_image(relit_image_name(view), relit)
     if compositor.has_tree(scene):
-        visibility = r.visibility(direction)
         sun_shading = r.sun_cosine(direction)[..., None] * np.asarray(r.sun_color, dtype=np.float32)
         compositor.use_new_sun(scene, float_image(f"Sunshift {view} new visibility", visibility),
                                float_image(f"Sunshift {view} new sun shading", sun_shading), weights)

@@ -118,6 +118,9 @@ def test_module_relighter_matches_cli(cli, native, decomposed):
     np.testing.assert_array_equal(ours, theirs)
     v = relighter.visibility(sun)
     assert v.shape == ours.shape[:2] and ((v >= 0) & (v <= 1)).all()  # blurred at the edges
+    both_rgb, both_v = relighter.relight_with_visibility(sun)
+    np.testing.assert_array_equal(both_rgb, ours)
+    np.testing.assert_array_equal(both_v, v)
     w = relighter.weights(relighter.sun_direction)
     assert w["sun"] == pytest.approx((1, 1, 1)) and w["sky"] == pytest.approx((1, 1, 1))
     with pytest.raises(ValueError, match="sun_radiance"):

@@ -63,6 +63,29 @@ void CheckExrAttributeSizes(const std::string& path) {
       if (size < 0 || at + size > static_cast<std::int64_t>(file_size))
         throw Error(Format(path, ": cannot read image: EXR header attribute '", name, "' (", type, ") declares ",
                            size, " bytes, more than the file holds (truncated or corrupt file)"));
+      if (type == "chlist") {
+        // OpenEXR parses a channel list by its content (names, each + 16 bytes, up to an empty
+        // name), not by the declared size: a list that ends elsewhere than the size says leaves
+        // its stream inside, or past, the next attribute (fuzz: a 1.6 GB allocation).
+        std::string list(static_cast<size_t>(size), '\0');
+        if (!file.read(list.data(), size)) return;
+        std::int64_t pos = 0;
+        bool terminated = false;
+        while (pos < size) {
+          const size_t nul = list.find('\0', static_cast<size_t>(pos));
+          if (nul == std::string::npos) break;
+          if (static_cast<std::int64_t>(nul) == pos) {  // the empty name: end of the list
+            pos += 1;
+            terminated = true;
+            break;
+          }
+          pos = static_cast<std::int64_t>(nul) + 1 + 16;
+        }
+        if (!terminated || pos != size)
+          throw Error(Format(path, ": cannot read image: EXR channel list '", name, "' does not match its declared ",
+                             size, " bytes (corrupt file)"));
+        continue;
+      }
       file.seekg(size, std::ios::cur);
     }
     if (!file || !multipart || empty_header) return;

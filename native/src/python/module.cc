@@ -459,6 +459,17 @@ PYBIND11_MODULE(_native, m) {
              }
              return ToNumpy(out);
            }, py::arg("sun_direction"), py::arg("sun_radiance") = "atmosphere", "relit linear RGB (H, W, 3) float32")
+      .def("relight_with_visibility", [sun_radiance_from](const ViewRelighter& r, const Eigen::Vector3d& sun,
+                                                          const std::string& radiance) {
+             const SunRadiance model = sun_radiance_from(radiance);
+             RelightResult result;
+             {
+               py::gil_scoped_release release;
+               result = r.Relight(sun, model);
+             }
+             return py::make_tuple(ToNumpy(result.radiance), ToNumpy(result.visibility, true));
+           }, py::arg("sun_direction"), py::arg("sun_radiance") = "atmosphere",
+           "(relit RGB (H, W, 3), v' (H, W)) from one shadow query: what a live relight needs")
       .def("visibility", [](const ViewRelighter& r, const Eigen::Vector3d& sun) {
              Image v;
              {

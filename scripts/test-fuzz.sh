@@ -10,13 +10,18 @@
 # mutates. Any crash, sanitizer report, leak, timeout or out-of-memory fails this script; the
 # input is kept in build-fuzz/artifacts/<target>/ (reproduce: build-fuzz/fuzz/fuzz_<target> FILE).
 # Fix it in native/src/io/, then add the input to tests/fuzz/regressions/<target>/.
-#   FUZZ_SECONDS  seconds per target (default 60)     FUZZ_SEED  libFuzzer seed (default 1)
+# Each target runs a fixed number of inputs (about a minute each on an idle 2-core machine), with
+# FUZZ_SECONDS as a cap: a time-bounded run explores further on a faster machine, so the same commit
+# could pass here and fail in CI; with -runs and -seed the inputs are the same on every machine.
+#   FUZZ_RUNS     inputs per target (default: mesh 20000, colmap and scene_json 1000000, image 3000)
+#   FUZZ_SECONDS  cap in seconds per target (default 120)     FUZZ_SEED  libFuzzer seed (default 1)
 #   FUZZ_TARGETS  the targets to run (default "mesh colmap scene_json")
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
 bash scripts/install-deps.sh
-seconds=${FUZZ_SECONDS:-60}
+seconds=${FUZZ_SECONDS:-120}
+declare -A default_runs=([mesh]=20000 [colmap]=1000000 [scene_json]=1000000 [image]=3000)
 seed=${FUZZ_SEED:-1}
 read -r -a targets <<<"${FUZZ_TARGETS:-mesh colmap scene_json}"
 
@@ -48,7 +53,8 @@ for target in "${targets[@]}"; do
   [ "$target" = image ] && asan=$asan:fast_unwind_on_malloc=0
   # -rss_limit_mb / -malloc_limit_mb: a loader that allocates what a corrupt header claims is a
   # finding (Blender would swap or be killed); -timeout: one input may not take 10 s.
-  ASAN_OPTIONS=$asan build-fuzz/fuzz/fuzz_"$target" -seed="$seed" -max_total_time="$seconds" -timeout=10 \
+  target_runs=${FUZZ_RUNS:-${default_runs[$target]:-10000}}
+  ASAN_OPTIONS=$asan build-fuzz/fuzz/fuzz_"$target" -seed="$seed" -runs="$target_runs" -max_total_time="$seconds" -timeout=10 \
     -rss_limit_mb=2048 -malloc_limit_mb=1024 -max_len=65536 -print_final_stats=1 \
     -dict=tests/fuzz/dict/$target.dict -artifact_prefix="$artifacts/" \
     "$work" "$seeds" "$regressions" >"$log" 2>&1 || rc=$?
@@ -65,7 +71,7 @@ done
 
 printf 'test-fuzz: %s\n' "${summary[@]}" >&2
 echo "test-fuzz: build $((built - start)) s, fuzzing $((SECONDS - built)) s (seed $seed," \
-     "$seconds s a target), total $((SECONDS - start)) s" >&2
+     "fixed inputs per target, cap $seconds s), total $((SECONDS - start)) s" >&2
 if [ ${#failed[@]} -ne 0 ]; then
   echo "test-fuzz: crashes in: ${failed[*]} (inputs under build-fuzz/artifacts/)" >&2
   exit 1

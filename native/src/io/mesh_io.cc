@@ -54,6 +54,7 @@ void CheckPlyHeader(const std::string& path) {
     std::string name;
     unsigned long long count = 0;
     unsigned long long min_bytes = 0;  // per element: binary scalar sizes, or 2 chars per ascii value
+    std::vector<bool> is_list;         // per property, in order
   };
   std::vector<Element> elements;
   bool header_ends = false;
@@ -84,7 +85,8 @@ void CheckPlyHeader(const std::string& path) {
       has_format = true;
     } else if (word == "element") {
       if (t.size() != 3) throw bad("expected 'element NAME COUNT'");
-      Element element{t[1]};
+      Element element;
+      element.name = t[1];
       if (t[2].find_first_not_of("0123456789") != std::string::npos || t[2].size() > 19)
         throw Error(Format(path, ": PLY header declares '", t[2], "' ", t[1], " elements, not a count"));
       element.count = std::stoull(t[2]);
@@ -98,6 +100,7 @@ void CheckPlyHeader(const std::string& path) {
                   "types (char, uchar, short, ushort, int, uint, float, double, int8 ... float64)");
       // A list may be empty: its minimum is its length field alone.
       elements.back().min_bytes += binary ? PlyScalarBytes(list ? t[2] : t[1]) : 2;
+      elements.back().is_list.push_back(list);
     } else {
       throw bad(Format("unknown keyword '", word, "'"));
     }
@@ -116,6 +119,33 @@ void CheckPlyHeader(const std::string& path) {
                          static_cast<unsigned long long>(data_bytes),
                          " bytes after the header can hold (truncated or corrupt file)"));
   }
+  if (binary) return;
+  // ASCII body: Assimp allocates a list by its length field before reading it (fuzz_mesh: a face
+  // "42949672950 2 3" asked for 32 GB). One element per line; every list length must be an integer
+  // no larger than the values left on its line.
+  unsigned long long line_number = 0;
+  for (const Element& e : elements)
+    for (unsigned long long i = 0; i < e.count && std::getline(file, line); ++i) {
+      ++line_number;
+      std::istringstream in(line);
+      std::vector<std::string> t;
+      for (std::string token; in >> token;) t.push_back(token);
+      size_t at = 0;
+      for (const bool list : e.is_list) {
+        if (at >= t.size()) break;  // short line: Assimp reports it
+        if (!list) {
+          ++at;
+          continue;
+        }
+        const std::string& length = t[at++];
+        const bool integer = !length.empty() && length.size() <= 19 &&
+                             length.find_first_not_of("0123456789") == std::string::npos;
+        if (!integer || std::stoull(length) > t.size() - at)
+          throw Error(Format(path, ": PLY ", e.name, " ", i, " (body line ", line_number, "): list length '", length,
+                             "' but ", t.size() - at, " values follow (corrupt file?)"));
+        at += static_cast<size_t>(std::stoull(length));
+      }
+    }
 }
 
 }  // namespace

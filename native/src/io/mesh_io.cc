@@ -5,6 +5,7 @@
 #include <assimp/scene.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <cstdint>
 #include <filesystem>
@@ -45,6 +46,14 @@ bool IsPlyIntegerType(const std::string& type) {
 // on malformed property lines (all found by fuzz_mesh). So: every header line must be well formed
 // (format, comment, obj_info, element NAME COUNT, property TYPE NAME, property list TYPE TYPE NAME,
 // end_header), and the element counts must fit in the bytes after the header.
+// A PLY element or property name: a letter or '_' first, then letters, digits, '_' or '-'.
+bool IsPlyName(const std::string& name) {
+  if (name.empty() || !(std::isalpha(static_cast<unsigned char>(name[0])) || name[0] == '_')) return false;
+  for (const char c : name)
+    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-')) return false;
+  return true;
+}
+
 void CheckPlyHeader(const std::string& path) {
   std::ifstream file(path, std::ios::binary);
   std::string line;
@@ -85,6 +94,8 @@ void CheckPlyHeader(const std::string& path) {
       has_format = true;
     } else if (word == "element") {
       if (t.size() != 3) throw bad("expected 'element NAME COUNT'");
+      // Assimp reads a count out of a name that starts with digits ("4294967295vertex": 100 GB).
+      if (!IsPlyName(t[1])) throw bad(Format("element name '", t[1], "' is not a name"));
       Element element;
       element.name = t[1];
       if (t[2].find_first_not_of("0123456789") != std::string::npos || t[2].size() > 19)
@@ -94,8 +105,8 @@ void CheckPlyHeader(const std::string& path) {
     } else if (word == "property") {
       if (elements.empty()) throw bad("a property before any element");
       const bool list = t.size() == 5 && t[1] == "list";
-      if (list ? !(IsPlyIntegerType(t[2]) && PlyScalarBytes(t[3]) > 0)
-               : !(t.size() == 3 && PlyScalarBytes(t[1]) > 0))
+      if (list ? !(IsPlyIntegerType(t[2]) && PlyScalarBytes(t[3]) > 0 && IsPlyName(t[4]))
+               : !(t.size() == 3 && PlyScalarBytes(t[1]) > 0 && IsPlyName(t[2])))
         throw bad("expected 'property TYPE NAME' or 'property list INTEGER_TYPE TYPE NAME' with PLY "
                   "types (char, uchar, short, ushort, int, uint, float, double, int8 ... float64)");
       // A list may be empty: its minimum is its length field alone.

@@ -63,7 +63,20 @@ def parse_args(argv):
     p.add_argument("--only-relit-gt-layers", action="store_true",
                    help="add gt/relit/<tag>/<name>/ to the existing scene --out, rebuilt from the settings it "
                         "records; writes nothing else")
+    p.add_argument("--only-proxy", action="store_true",
+                   help="rebuild the geometry (no render) and write only --out/proxy.ply at --degradation; "
+                        "--out must not be a scene folder")
+    p.add_argument("--from-scene", metavar="SCENE",
+                   help="with --only-proxy: the seed and sun azimuth of the generated scene SCENE (its gt/)")
     args = p.parse_args(argv)
+    if args.only_proxy and args.only_relit_gt_layers:
+        p.error("--only-proxy and --only-relit-gt-layers exclude each other")
+    if args.from_scene and not args.only_proxy:
+        p.error("--from-scene goes with --only-proxy")
+    if args.from_scene:
+        given = sorted({a.split("=")[0] for a in argv if a.split("=")[0] in ("--seed", "--sun-azimuth")})
+        if given:
+            p.error(f"--from-scene reads {', '.join(given)} from {args.from_scene}; do not pass them")
     if args.only_relit_gt_layers:
         given = sorted({a.split("=")[0] for a in argv if a.split("=")[0] in SCENE_DEFINING})
         if given:
@@ -262,6 +275,47 @@ def add_relit_gt_layers(args):
     log(f"done in {time.time() - t_start:.0f}s")
 
 
+def geometry_from_scene(args):
+    """--from-scene: the two settings the geometry depends on (seed, sun azimuth), read as
+    settings_from_scene reads them (gt/validation.json `settings`, gt/lighting.json's direction)."""
+    gt = os.path.join(args.from_scene, "gt")
+    try:
+        with open(os.path.join(gt, "validation.json")) as f:
+            args.seed = int(json.load(f)["settings"]["seed"])
+        with open(os.path.join(gt, "lighting.json")) as f:
+            x, y, _ = (float(c) for c in json.load(f)["sun_direction"])
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise SystemExit(f"make_scene: {args.from_scene} holds no generated scene with gt/validation.json and "
+                         f"gt/lighting.json ({type(e).__name__}: {e})")
+    args.sun_azimuth = round(math.degrees(math.atan2(x, y)) % 360.0, 9)
+    return args
+
+
+def write_proxy(args, objects, path):
+    """proxy.ply at args.degradation; the one code path of a full run and of --only-proxy."""
+    verts, tris = degrade.build_proxy(objects, args.degradation, args.seed)
+    writers.write_ply(path, verts, tris,
+                      f"sunshift proxy: degradation level {args.degradation}, seed {args.seed}, world frame, Z up, metres")
+    return verts, tris
+
+
+def only_proxy(args):
+    """--only-proxy: the geometry alone (the proxy depends on the seed's layout, the sun azimuth that
+    orients it and the level; not on cameras, sky or renders), then --out/proxy.ply."""
+    t_start = time.time()
+    if args.from_scene:
+        geometry_from_scene(args)
+    if os.path.exists(os.path.join(args.out, "scene.json")):
+        raise SystemExit(f"make_scene: {args.out} is a scene folder; --only-proxy writes into an empty or "
+                         "scratch folder and never replaces a scene's proxy")
+    os.makedirs(args.out, exist_ok=True)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    objects = scene_builder.build_scene(random.Random(args.seed), args.sun_azimuth)
+    verts, tris = write_proxy(args, objects, os.path.join(args.out, "proxy.ply"))
+    log(f"proxy level {args.degradation} (seed {args.seed}, sun azimuth {args.sun_azimuth}): {len(verts)} vertices, "
+        f"{len(tris)} triangles, {time.time() - t_start:.0f}s")
+
+
 def write_relit_validation(args, names, tags):
     report = validation.validate_relit(args.out, names, tags)
     report["settings"] = {"relit_gt_samples": args.relit_gt_samples, "seed": args.seed}
@@ -272,6 +326,8 @@ def main(argv):
     args = parse_args(argv)
     if args.only_relit_gt_layers:
         return add_relit_gt_layers(args)
+    if args.only_proxy:
+        return only_proxy(args)
     t_start = time.time()
     prepare_out(args.out)
     scene, objects, lamp, world, sun_dir, views = build(args)
@@ -293,9 +349,7 @@ def main(argv):
         shutil.rmtree(tmp, ignore_errors=True)
 
     t0 = time.time()
-    verts, tris = degrade.build_proxy(objects, args.degradation, args.seed)
-    writers.write_ply(os.path.join(args.out, "proxy.ply"), verts, tris,
-                      f"sunshift proxy: degradation level {args.degradation}, seed {args.seed}, world frame, Z up, metres")
+    verts, tris = write_proxy(args, objects, os.path.join(args.out, "proxy.ply"))
     t_proxy = time.time() - t0
     log(f"proxy level {args.degradation}: {len(verts)} vertices, {len(tris)} triangles")
 

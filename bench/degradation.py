@@ -14,7 +14,8 @@ through the module for the per-vertex S_sky / S_ind against the GT layers sample
 (bench/lighting.py's `gt_at_vertices` / `compare`, estimated environment map).
 
 Prints per variant: shadow F1, reflectance and shading LMSE, relit linear PSNR per GT sun (sunshift,
-proxy-only and identity baselines, GT-layer bound), sun colour error and angle, turbidity (and GT),
+proxy-only and identity baselines, GT-layer bound) and the relit shadow F1 against the GT new
+visibility (where the scene has gt/relit/<tag>/<view>/), sun colour error and angle, turbidity (and GT),
 per-vertex S_sky / S_ind bias, decompose wall time. Fewer views score fewer views: a view subset is
 also scored on the same views from the all-views run at its level ("same views, all-view run"),
 which separates "fewer views to decompose from" from "other views to score". Valid pixels (eval's:
@@ -192,6 +193,10 @@ def rows_of(result, tags):
         node = s.get("relit", {}).get(tag, {}).get("psnr_linear", {})
         for mname, m in METHODS + [("GT-layer bound", "gt_layers")]:
             rows.append((f"relit PSNR {tag}, {mname}", node.get(m)))
+    for tag in tags:  # the moved shadows against the GT new visibility; identity = unmoved GT shadows
+        node = s.get("relit", {}).get(tag, {}).get("shadow_f1", {})
+        for mname, m in METHODS:
+            rows.append((f"relit shadow F1 {tag}, {mname}", node.get(m)))
     sc = result.get("sun_color") or {}
     rows.append(("sun colour error %", 100 * sc["relative_error"]["sunshift"] if sc else None))
     rows.append(("sun colour angle °", sc["angle_deg"]["sunshift"] if sc else None))
@@ -217,6 +222,10 @@ def restricted(result_all, names, tags):
     for tag in tags:
         for mname, m in METHODS + [("GT-layer bound", "gt_layers")]:
             rows.append((f"relit PSNR {tag}, {mname}", mean_over(pv, names, ("relit", tag, "psnr_linear", m))))
+    for tag in tags:
+        if all("shadow_f1" in v.get("relit", {}).get(tag, {}) for v in pv):
+            for mname, m in METHODS:
+                rows.append((f"relit shadow F1 {tag}, {mname}", mean_over(pv, names, ("relit", tag, "shadow_f1", m))))
     rows.append(("valid pixels per view", mean_over(pv, names, ("valid_pixels",))))
     return dict(rows)
 

@@ -11,11 +11,11 @@ from conftest import FIXTURE_SCENE, SOURCE_DIR
 BENCH = os.path.join(SOURCE_DIR, "bench", "degradation.py")
 
 
-def test_subset_variant_is_a_faithful_scene(cli, tmp_path):
+def test_subset_variant_is_a_faithful_scene(cli, decomposed_fixture, tmp_path):
     report = tmp_path / "bench.json"
     env = dict(os.environ)
     env.setdefault("SUNSHIFT_CLI", os.path.join(SOURCE_DIR, "build", "bin", "sunshift"))
-    r = subprocess.run([sys.executable, BENCH, FIXTURE_SCENE, "--levels", "", "--subsets", "half", "--rays", "64",
+    r = subprocess.run([sys.executable, BENCH, FIXTURE_SCENE, "--levels", "", "--subsets", "half", "--rays", "256",
                         "--json", str(report), "--keep", str(tmp_path / "work")],
                        capture_output=True, text=True, env=env, timeout=300)
     assert r.returncode == 0, r.stderr
@@ -28,10 +28,8 @@ def test_subset_variant_is_a_faithful_scene(cli, tmp_path):
     assert variants["Lown all"]["views"] == ["front", "side", "back"]
 
     # The all-views variant (symlinked images/gt, copied sparse/proxy) scores exactly as the fixture
-    # itself, decomposed at the same ray count.
-    out = tmp_path / "direct"
-    assert cli("-q", "decompose", FIXTURE_SCENE, "-o", out, "--rays", "64").returncode == 0
-    assert cli("-q", "eval", FIXTURE_SCENE, out, "--json", tmp_path / "direct.json").returncode == 0
+    # itself, decomposed at the same (default) ray count.
+    assert cli("-q", "eval", FIXTURE_SCENE, decomposed_fixture, "--json", tmp_path / "direct.json").returncode == 0
     direct = json.loads((tmp_path / "direct.json").read_text())["summary"]
     assert variants["Lown all"]["summary"] == direct
     # Fewer views decompose differently; the subset's per-view scores are its own.

@@ -246,7 +246,7 @@ def print_table(columns, tags):
     labels = [label for label, _ in columns[0][1]]
     print("| figure | " + " | ".join(name for name, _ in columns) + " |")
     print("|---|" + "---|" * len(columns))
-    for i, label in enumerate(labels):
+    for label in labels:
         values = [dict(rows).get(label) for _, rows in columns]
         if all(v is None for v in values):
             continue
@@ -329,7 +329,7 @@ def main():
             k = f"L{subset_level if subset_level is not None else 'own'} {s}"
             cols.append((f"{k} ({len(results[k]['views'])} views)", rows_of(results[k], tags)))
             same = restricted(results[base], set(results[k]["views"]), tags)
-            cols.append((f"same views, all-view run", list(same.items())))
+            cols.append(("same views, all-view run", list(same.items())))
         print(f"Views at proxy level {subset_level if subset_level is not None else '(the scene own)'}:\n")
         print_table(cols, tags)
     if args.json:

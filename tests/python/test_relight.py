@@ -76,6 +76,26 @@ def test_photographed_sun_returns_the_photo(cli, native, decomposed):
         assert report["weights"][key] == pytest.approx([1, 1, 1], abs=1e-9)
 
 
+def test_fused_casters_return_the_photo_at_the_photographed_sun(cli, native, decomposed):
+    """One caster for all views (--fused-casters) keeps the delta visibility's invariant: at the
+    photographed sun v' = v, so the relit image is the photo wherever R was not clamped."""
+    sun = lighting(decomposed)["sun"]["direction"]
+    r = cli("-q", "relight", decomposed, "--sun-dir", *sun, "--tag", "same_fused", "--sun-radiance", "fixed",
+            "--fused-casters", "--no-preview")
+    assert r.returncode == 0, r.stderr
+    report = json.loads((decomposed / "relit" / "same_fused" / "relight.json").read_text())
+    assert [v["visibility"].startswith("fused caster") for v in report["views"]] == [True] * len(VIEWS)
+    scene = native.load_scene(str(FIXTURE_SCENE))
+    for view in scene.views:
+        relit, _ = native.read_channels(str(decomposed / "relit" / "same_fused" / f"{view.name}.exr"))
+        reflectance = rgb(layers(native, decomposed / "layers" / f"{view.name}.exr"), "reflectance")
+        covered = native.Relighter(str(decomposed), view.name).covered
+        exact = ((reflectance > 0) & (reflectance < 1)).all(-1) & covered
+        assert exact.sum() > 0.2 * exact.size, view.name
+        err = np.abs(relit - view.image).max(-1) / np.maximum(view.image.max(-1), 1e-3)
+        assert err[exact].max() < 1e-4, view.name
+
+
 def test_decompose_writes_a_caster_per_shadowed_view(native, decomposed):
     report = lighting(decomposed)["casters"]["views"]
     assert [v["name"] for v in report] == list(VIEWS)
@@ -201,3 +221,24 @@ def test_eval_on_the_sample_reports_the_gt_layer_bound(cli, tmp_path):
         assert isinstance(psnr["gt_layers"], float) and psnr["gt_layers"] > psnr["proxy_only"] + 3, (tag, psnr)
         assert 0 < figures["shadow_f1"]["sunshift"] <= 1 and 0 < figures["shadow_f1"]["identity"] <= 1
     assert all(v == "fixed (the GT lamp keeps its colour)" for v in report["relit_sun_radiance"].values())
+    # Agreement of the relit shadows between overlapping views, for the method, the proxy-only
+    # baseline and the GT new visibility (the measure's floor on this proxy).
+    assert report["relit_casters"] == "per view"
+    agreement = report["relit_view_disagreement"]
+    assert sorted(agreement) == sorted(relit)
+    for tag, a in agreement.items():
+        assert a["vertex_view_pairs"] > 1000, tag
+        for key in ("sunshift", "proxy_only", "gt_new_visibility"):
+            assert 0 <= a[key] < 0.5, (tag, key, a)
+    # One caster for all views: only the method's figures may change, and the fusion removed part
+    # of the union of the per-view casters.
+    r = cli("-q", "eval", sample, out, "--fused-casters", "--json", tmp_path / "fused.json")
+    assert r.returncode == 0, r.stderr
+    fused = json.loads((tmp_path / "fused.json").read_text())
+    assert fused["relit_casters"] == "fused: one caster for all views"
+    assert 0 < fused["caster_fusion"]["triangles_removed"] < fused["caster_fusion"]["triangles_in"]
+    for tag in relit:
+        for metric in ("psnr_linear", "psnr_srgb"):
+            for key in ("identity", "proxy_only", "gt_layers"):
+                assert fused["summary"]["relit"][tag][metric][key] == relit[tag][metric][key], (tag, metric, key)
+        assert fused["relit_view_disagreement"][tag]["gt_new_visibility"] == agreement[tag]["gt_new_visibility"]

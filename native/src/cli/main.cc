@@ -77,11 +77,14 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"atmosphere", "fixed"}))->capture_default_str();
   bool no_preview = false;
   relight->add_flag("--no-preview", no_preview, "do not write the sRGB .png previews");
+  bool fused_casters = false;
+  relight->add_flag("--fused-casters", fused_casters, "one shadow caster for all views (fused; off: per view)");
 
   CLI::App* eval = app.add_subcommand("eval", "score a decomposition against ground truth");
   eval->add_option("SCENE", scene_dir, "scene folder with gt/")->required();
   eval->add_option("OUT", out_dir, "folder written by decompose")->required();
   eval->add_option("--json", report_path, "write the report here");
+  eval->add_flag("--fused-casters", fused_casters, "relight the method with one caster for all views");
 
   CLI11_PARSE(app, argc, argv);
 
@@ -119,6 +122,7 @@ int main(int argc, char** argv) {
       options.tag = tag;
       options.sun_radiance = sun_radiance == "fixed" ? sunshift::SunRadiance::kFixed : sunshift::SunRadiance::kAtmosphere;
       options.previews = !no_preview;
+      options.fused_casters = fused_casters;
       const nlohmann::json report = sunshift::RelightViews(options, StderrProgress(quiet));
       const std::string written = report["tag"].get<std::string>();
       std::cout << "relit " << report["views"].size() << " views for sun elevation "
@@ -128,7 +132,10 @@ int main(int argc, char** argv) {
     }
     if (*eval) {
       const sunshift::Scene scene = sunshift::LoadScene(scene_dir, {}, StderrProgress(quiet));
-      const nlohmann::json report = sunshift::Evaluate(scene, {out_dir}, StderrProgress(quiet));
+      sunshift::EvaluateOptions options;
+      options.out_dir = out_dir;
+      options.fused_casters = fused_casters;
+      const nlohmann::json report = sunshift::Evaluate(scene, options, StderrProgress(quiet));
       if (!report_path.empty()) sunshift::WriteTextAtomically(report_path, report.dump(2) + "\n");
       std::cout << sunshift::FormatEvaluationTable(report);
       return 0;

@@ -43,6 +43,7 @@ json CasterCountsJson(const CasterCounts& c) {
           {"clusters_standing", c.clusters_standing},
           {"pixels_moved_to_light", c.pixels_moved_to_light},
           {"lit_rays", c.lit_rays},
+          {"blocks_split_caster_jump", c.blocks_split_caster_jump},
           {"triangles_built", c.triangles_built},
           {"triangles_removed_lit", c.triangles_removed_lit}};
 }

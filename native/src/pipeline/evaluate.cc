@@ -1,5 +1,7 @@
 #include "pipeline/evaluate.h"
 
+#include <array>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
@@ -159,6 +161,55 @@ std::optional<Eigen::Vector3d> ReadColor(const fs::path& path, const std::vector
   return Eigen::Vector3d((*node)[0].get<double>(), (*node)[1].get<double>(), (*node)[2].get<double>());
 }
 
+// Per proxy vertex, the pixel (y·w + x) where the view sees it: the vertex projects onto a valid
+// pixel whose camera ray hits the proxy within 2 % of the vertex's depth (not hidden); -1 elsewhere.
+std::vector<int32_t> SeenVertices(const Mesh& proxy, const Camera& camera, const ViewMaps& maps, const Mask& valid) {
+  std::vector<int32_t> seen(proxy.vertex_count(), -1);
+  const Eigen::Matrix3d rotation = camera.camera_from_world_rotation();
+  const Eigen::Vector3d translation = camera.camera_from_world_translation();
+  for (size_t v = 0; v < seen.size(); ++v) {
+    const Eigen::Vector3d x = proxy.vertices.row(static_cast<Eigen::Index>(v)).transpose().cast<double>();
+    const double depth = (rotation * x + translation).z();
+    const std::optional<Eigen::Vector2d> pixel = camera.ImageFromWorld(x);
+    if (!pixel || !(depth > 0.0)) continue;
+    const int px = static_cast<int>(std::floor(pixel->x())), py = static_cast<int>(std::floor(pixel->y()));
+    if (px < 0 || py < 0 || px >= camera.width() || py >= camera.height() || !valid.at(px, py)) continue;
+    if (std::abs(maps.depth_m.at(px, py) - depth) <= 0.02 * depth) seen[v] = py * camera.width() + px;
+  }
+  return seen;
+}
+
+// Agreement of the relit shadows of overlapping views (issue 6 item 2): over every pair of views
+// that both see a proxy vertex, facing the new sun (n · ω' >= 0.25 in both: attached shadow would
+// agree trivially), the fraction of pairs where one view has it in shadow (v' < 0.5) and the other
+// not. One shadow moved consistently in every view gives 0.
+struct ViewAgreement {
+  size_t pairs = 0, disagree = 0;
+  double Fraction() const { return pairs ? static_cast<double>(disagree) / static_cast<double>(pairs) : 0.0; }
+};
+
+ViewAgreement RelitViewAgreement(const std::vector<std::vector<int32_t>>& seen, const std::vector<const Image*>& relit,
+                                 const std::vector<const Image*>& normals, const Eigen::Vector3d& sun) {
+  ViewAgreement out;
+  const Eigen::Vector3f omega = sun.normalized().cast<float>();
+  const size_t n_vertices = seen.empty() ? 0 : seen[0].size();
+  for (size_t vertex = 0; vertex < n_vertices; ++vertex)
+    for (size_t i = 0; i < seen.size(); ++i) {
+      const int32_t pi = seen[i][vertex];
+      if (pi < 0 || !relit[i]) continue;
+      if (Eigen::Map<const Eigen::Vector3f>(normals[i]->data() + 3 * pi).dot(omega) < 0.25f) continue;
+      for (size_t j = i + 1; j < seen.size(); ++j) {
+        const int32_t pj = seen[j][vertex];
+        if (pj < 0 || !relit[j]) continue;
+        if (Eigen::Map<const Eigen::Vector3f>(normals[j]->data() + 3 * pj).dot(omega) < 0.25f) continue;
+        ++out.pairs;
+        out.disagree += (relit[i]->values()[static_cast<size_t>(pi)] < 0.5f) !=
+                        (relit[j]->values()[static_cast<size_t>(pj)] < 0.5f);
+      }
+    }
+  return out;
+}
+
 }  // namespace
 
 json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress& progress) {
@@ -191,6 +242,16 @@ json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress
                             ? SunRadiance::kFixed : SunRadiance::kAtmosphere;
   }
   const json pending_proxy = fs::exists(out_dir / "baselines" / "proxy_only") ? json(kMissing) : json(kPendingProxyOnly);
+  std::shared_ptr<const Mesh> fused_caster;
+  FusionCounts fusion_counts;
+  if (options.fused_casters && model)
+    fused_caster = BuildFusedCaster(scene, tracer_ptr, *model, (out_dir / "layers").string(), &fusion_counts);
+  // For the agreement between views: per view, the vertices it sees, its normals and relit v' per tag.
+  enum Relit { kMethod, kProxyOnly, kGtNew, kRelitKinds };
+  std::vector<std::vector<int32_t>> seen_vertices(scene.views.size());
+  std::vector<Image> view_normals(scene.views.size());
+  std::map<std::string, std::vector<std::array<std::optional<Image>, kRelitKinds>>> relit_v;
+  for (const auto& [tag, dir] : tags) relit_v[tag].resize(scene.views.size());
 
   std::vector<json> views;
   for (size_t i = 0; i < scene.views.size(); ++i) {
@@ -208,6 +269,8 @@ json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress
       valid.values()[p] = maps.triangle_id.values()[p] >= 0 && !gt.sky.values()[p] && view.image.valid.values()[p];
       valid_count += valid.values()[p];
     }
+    seen_vertices[i] = SeenVertices(scene.proxy, view.camera, maps, valid);
+    view_normals[i] = maps.normal_world;
     const Image gt_shading = TotalShading(gt.visibility, gt.sun_shading, gt.sky_shading, gt.indirect_shading);
     const Mask gt_shadow = ShadowMask(gt.visibility);
     const Image flat(w, h, 3, 1.0f);
@@ -244,7 +307,8 @@ json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress
     std::optional<ViewRelighter> method_relighter, proxy_relighter;
     if (model && method)
       method_relighter = MakeViewRelighter(view, scene.proxy, tracer_ptr, *model,
-                                           (out_dir / "layers" / (view.name + ".exr")).string());
+                                           (out_dir / "layers" / (view.name + ".exr")).string(), ShadowSource::kCaster,
+                                           fused_caster);
     if (model && proxy)
       proxy_relighter = MakeViewRelighter(view, scene.proxy, tracer_ptr, *model,
                                           (out_dir / "baselines" / "proxy_only" / (view.name + ".exr")).string(),
@@ -278,7 +342,10 @@ json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress
         }
         bound = std::move(out);
         gt_new_shadow = ShadowMask(v_new);
+        relit_v[tag][i][kGtNew] = v_new;
       }
+      if (relit) relit_v[tag][i][kMethod] = relit->visibility;
+      if (proxy_relit) relit_v[tag][i][kProxyOnly] = proxy_relit->visibility;
       for (const bool srgb : {false, true})
         v["relit"][tag][srgb ? "psnr_srgb" : "psnr_linear"] =
             Figure(relit ? json(Psnr(relit->radiance, truth, valid, srgb)) : json(kMissing),
@@ -323,6 +390,33 @@ json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress
     }
     if (estimated_color) sun["estimate"] = {estimated_color->x(), estimated_color->y(), estimated_color->z()};
   }
+  report["relit_casters"] = options.fused_casters ? "fused: one caster for all views" : "per view";
+  if (fused_caster)
+    report["caster_fusion"] = {{"triangles_in", fusion_counts.triangles_in},
+                               {"triangles_removed", fusion_counts.triangles_removed},
+                               {"lit_rays", fusion_counts.lit_rays}};
+  // Disagreement of the relit shadows between overlapping views (RelitViewAgreement); the GT new
+  // visibility's own figure is the floor the measure reaches with perfect shadows (sampling noise,
+  // penumbrae, the proxy's depth errors in the vertex-to-pixel match).
+  json agreement = json::object();
+  std::vector<const Image*> normals;
+  for (const Image& n : view_normals) normals.push_back(&n);
+  for (const auto& [tag, per_view] : relit_v) {
+    const char* names[kRelitKinds] = {"sunshift", "proxy_only", "gt_new_visibility"};
+    for (int kind = 0; kind < kRelitKinds; ++kind) {
+      std::vector<const Image*> images;
+      bool any = false;
+      for (const auto& slots : per_view) {
+        images.push_back(slots[kind] ? &*slots[kind] : nullptr);
+        any = any || slots[kind].has_value();
+      }
+      if (!any) continue;
+      const ViewAgreement a = RelitViewAgreement(seen_vertices, images, normals, tag_sun[tag]);
+      agreement[tag][names[kind]] = a.Fraction();
+      agreement[tag]["vertex_view_pairs"] = a.pairs;
+    }
+  }
+  report["relit_view_disagreement"] = agreement;
   report["summary"] = Summarise(views);
   report["views"] = views;
   return report;
@@ -359,6 +453,16 @@ std::string FormatEvaluationTable(const json& report) {
     }
   };
   walk(report.at("summary"), "");
+  if (report.contains("relit_view_disagreement"))
+    for (const auto& [tag, a] : report["relit_view_disagreement"].items()) {
+      // Columns: the method, -, proxy-only, and the GT new visibility's own (the measure's floor).
+      json figure = {{"sunshift", a.value("sunshift", json("-"))},
+                     {"proxy_only", a.value("proxy_only", json("-"))},
+                     {"gt_layers", a.value("gt_new_visibility", json("-"))}};
+      out << std::left << std::setw(34) << ("relit " + tag + " view_disagreement");
+      for (const std::string& m : methods) out << std::setw(12) << cell(figure, m);
+      out << "\n";
+    }
   if (report.contains("sun_color"))
     for (const char* key : {"relative_error", "angle_deg"}) {
       out << std::left << std::setw(34) << (std::string("sun colour ") + key);

@@ -124,7 +124,8 @@ std::optional<IntrinsicLayers> ReadLayersFile(const std::string& path, int w, in
   return layers;
 }
 
-RelightSession::RelightSession(const std::string& out_dir, const std::string& scene_dir, const Progress& progress)
+RelightSession::RelightSession(const std::string& out_dir, const std::string& scene_dir, const Progress& progress,
+                               bool fused_casters)
     : out_dir_(out_dir) {
   std::error_code ec;
   if (!fs::is_directory(out_dir, ec)) throw Error(Format(out_dir, ": output folder not found"));
@@ -133,30 +134,51 @@ RelightSession::RelightSession(const std::string& out_dir, const std::string& sc
   const std::string root = scene_dir.empty() ? ResolveScene(recorded, fs::path(out_dir)) : scene_dir;
   scene_ = LoadScene(root, {}, progress);
   proxy_ = std::make_shared<const RayTracer>(scene_.proxy);
+  if (fused_casters) fused_caster_ = BuildFusedCaster(scene_, proxy_, model_, (fs::path(out_dir) / "layers").string());
 }
 
+namespace {
+
+// The pixels' points and normals, as decompose computed them (interpolated vertex normals).
+std::shared_ptr<PixelLighting> ViewGeometry(const View& view, const Mesh& proxy_mesh, const RayTracer& proxy,
+                                            const Eigen::Vector3d& sun_direction) {
+  const ViewMaps maps = RenderViewMaps(proxy, view.camera);
+  VertexIrradiance no_irradiance;
+  no_irradiance.sky_shading = Points3f::Zero(proxy_mesh.vertices.rows(), 3);
+  no_irradiance.indirect_shading = no_irradiance.sky_shading;
+  return std::make_shared<PixelLighting>(
+      SplatVertexLighting(proxy, view.camera, maps, VertexNormals(proxy_mesh), no_irradiance, sun_direction));
+}
+
+// Stage 8's caster, rebuilt from the layers exactly as decompose built out/casters/<view>.ply,
+// less the sheet triangles the proxy replaces (CasterWhereProxyDisagrees).
+ViewCaster RelightCaster(const View& view, const PixelLighting& geometry, const IntrinsicLayers& layers,
+                         const RayTracer& proxy, const LightingModel& model) {
+  const ViewCaster caster = BuildCasterFromLayers(view, geometry, layers, proxy, model.sun_direction, model.up);
+  return CasterWhereProxyDisagrees(
+      caster, ProxyLitCrossings(geometry, caster.shadow_mask, proxy, model.sun_direction, NewSunOptions().ray_offset),
+      NewSunOptions().max_lit_hits);
+}
+
+}  // namespace
+
 ViewRelighter MakeViewRelighter(const View& view, const Mesh& proxy_mesh, std::shared_ptr<const RayTracer> proxy,
-                                const LightingModel& model, const std::string& layers_path, ShadowSource shadows) {
+                                const LightingModel& model, const std::string& layers_path, ShadowSource shadows,
+                                std::shared_ptr<const Mesh> shared_caster) {
   const int w = view.camera.width(), h = view.camera.height();
   if (view.image.rgb.width() != w || view.image.rgb.height() != h)
     throw InternalError("MakeViewRelighter needs the view's photo loaded");
   std::optional<IntrinsicLayers> layers = ReadLayersFile(layers_path, w, h);
   if (!layers) throw Error(Format(layers_path, ": not found (run `sunshift decompose` first)"));
-
-  // The pixels' points and normals, as decompose computed them (interpolated vertex normals).
-  const ViewMaps maps = RenderViewMaps(*proxy, view.camera);
-  VertexIrradiance no_irradiance;
-  no_irradiance.sky_shading = Points3f::Zero(proxy_mesh.vertices.rows(), 3);
-  no_irradiance.indirect_shading = no_irradiance.sky_shading;
-  auto geometry = std::make_shared<PixelLighting>(SplatVertexLighting(
-      *proxy, view.camera, maps, VertexNormals(proxy_mesh), no_irradiance, model.sun_direction));
+  const std::shared_ptr<PixelLighting> geometry = ViewGeometry(view, proxy_mesh, *proxy, model.sun_direction);
 
   VisibilityFunction visibility;
-  std::string source;
   if (shadows == ShadowSource::kCaster) {
-    // Stage 8's caster, rebuilt from these layers exactly as decompose built out/casters/<view>.ply.
-    const ViewCaster caster = BuildCasterFromLayers(view, *geometry, *layers, *proxy, model.sun_direction, model.up);
-    auto shadow = std::make_shared<NewSunVisibility>(view.camera, *geometry, *proxy, caster.mesh, caster.shadow_mask,
+    // The shadow geometry: the sheet where the proxy disagrees with the photographed shadow (or the
+    // fused sheet of all views), plus the proxy triangles the view's lit rays do not contradict.
+    const ViewCaster caster = RelightCaster(view, *geometry, *layers, *proxy, model);
+    auto shadow = std::make_shared<NewSunVisibility>(view.camera, *geometry, *proxy,
+                                                     shared_caster ? *shared_caster : caster.mesh, caster.shadow_mask,
                                                      model.sun_direction, model.up);
     // Delta visibility: v' = clamp(v + V(ω') − V(ω)), v the layers' visibility, V the caster's (and
     // the proxy's) shadow. Where the shadow geometry does not change, the layers' own penumbra and
@@ -177,12 +199,34 @@ ViewRelighter MakeViewRelighter(const View& view, const Mesh& proxy_mesh, std::s
   return ViewRelighter(std::move(inputs), model, std::move(visibility));
 }
 
+std::shared_ptr<const Mesh> BuildFusedCaster(const Scene& scene, std::shared_ptr<const RayTracer> proxy,
+                                             const LightingModel& model, const std::string& layers_dir,
+                                             FusionCounts* counts) {
+  std::vector<std::shared_ptr<PixelLighting>> geometry;
+  std::vector<ViewCaster> casters;
+  for (const View& view : scene.views) {
+    const std::string path = (fs::path(layers_dir) / (view.name + ".exr")).string();
+    const std::optional<IntrinsicLayers> layers = ReadLayersFile(path, view.camera.width(), view.camera.height());
+    if (!layers) throw Error(Format(path, ": not found (run `sunshift decompose` first)"));
+    geometry.push_back(ViewGeometry(view, scene.proxy, *proxy, model.sun_direction));
+    casters.push_back(RelightCaster(view, *geometry.back(), *layers, *proxy, model));
+  }
+  std::vector<const ViewCaster*> pointers;
+  std::vector<FusionView> views;
+  for (size_t k = 0; k < casters.size(); ++k) {
+    pointers.push_back(&casters[k]);
+    views.push_back({*geometry[k], casters[k].shadow_mask});
+  }
+  return std::make_shared<const Mesh>(FuseCasters(pointers, views, *proxy, model.sun_direction, model.up, {}, counts));
+}
+
 ViewRelighter RelightSession::MakeViewRelighter(const std::string& view_name) const {
   const auto it = std::find_if(scene_.views.begin(), scene_.views.end(),
                                [&](const View& v) { return v.name == view_name; });
   if (it == scene_.views.end()) throw Error(Format(scene_.root, ": no view named '", view_name, "'"));
   return sunshift::MakeViewRelighter(*it, scene_.proxy, proxy_, model_,
-                                     (fs::path(out_dir_) / "layers" / (it->name + ".exr")).string());
+                                     (fs::path(out_dir_) / "layers" / (it->name + ".exr")).string(),
+                                     ShadowSource::kCaster, fused_caster_);
 }
 
 Eigen::Vector3d RelightSession::SunFromTime(const std::string& time) const {
@@ -212,7 +256,7 @@ std::string DefaultRelitTag(const LightingModel& model, const Eigen::Vector3d& s
 
 json RelightViews(const RelightOptions& options, const Progress& progress) {
   const auto start = std::chrono::steady_clock::now();
-  const RelightSession session(options.out_dir, options.scene_dir, progress);
+  const RelightSession session(options.out_dir, options.scene_dir, progress, options.fused_casters);
   Eigen::Vector3d sun;
   if (options.sun_direction) {
     sun = *options.sun_direction;
@@ -251,7 +295,10 @@ json RelightViews(const RelightOptions& options, const Progress& progress) {
     views.push_back({{"name", relighter.name()},
                      {"shadow_fraction", result.shadow_fraction},
                      {"sky_pixels_recoloured", result.sky_pixels},
-                     {"visibility", "stage 8 caster + proxy where the view has no data"}});
+                     {"visibility", options.fused_casters
+                                        ? "fused caster of all views + the proxy triangles the view does not contradict"
+                                        : "stage 8 caster where the proxy disagrees + the proxy triangles the view does "
+                                          "not contradict"}});
   }
   progress.Report("relight", 1.0);
   json report;

@@ -13,6 +13,7 @@
 #include "geometry/raytracer.h"
 #include "intrinsic/layers.h"
 #include "io/scene.h"
+#include "relight/caster.h"
 #include "relight/relighter.h"
 
 namespace sunshift {
@@ -26,24 +27,34 @@ std::optional<IntrinsicLayers> ReadLayersFile(const std::string& path, int width
 
 // Where v' comes from.
 enum class ShadowSource {
-  // The method: stage 8's caster from the layers plus the proxy where the view has no data, applied
-  // as a change to the layers' visibility, v' = clamp(v + V(ω') − V(ω)).
+  // The method: stage 8's caster from the layers where the proxy's own shadow disagrees with the
+  // photographed one (CasterWhereProxyDisagrees), plus the proxy triangles the view's lit rays do
+  // not contradict, applied as a change to the layers' visibility, v' = clamp(v + V(ω') − V(ω)).
   kCaster,
   kProxy,   // shadow rays against the proxy alone (the proxy-only baseline)
 };
 
 // A view's relighter from a layers file (out/layers/<name>.exr or a baseline's) and the proxy.
-// Throws Error if the layers file is missing or does not fit the view.
+// `shared_caster` (kCaster only): one caster for all views (BuildFusedCaster) instead of the
+// view's own. Throws Error if the layers file is missing or does not fit the view.
 ViewRelighter MakeViewRelighter(const View& view, const Mesh& proxy_mesh, std::shared_ptr<const RayTracer> proxy,
                                 const LightingModel& model, const std::string& layers_path,
-                                ShadowSource shadows = ShadowSource::kCaster);
+                                ShadowSource shadows = ShadowSource::kCaster,
+                                std::shared_ptr<const Mesh> shared_caster = nullptr);
+
+// One caster for all views (issue 6 item 2): every view's relight caster rebuilt from
+// layers_dir/<view>.exr and fused by FuseCasters (the views' lit rays carve the union).
+std::shared_ptr<const Mesh> BuildFusedCaster(const Scene& scene, std::shared_ptr<const RayTracer> proxy,
+                                             const LightingModel& model, const std::string& layers_dir,
+                                             FusionCounts* counts = nullptr);
 
 // An out folder opened for relighting: the scene (with its photos), the proxy's BVH, the model.
 class RelightSession {
  public:
   // scene_dir: the scene folder; empty = the one out/lighting.json names.
+  // fused_casters: relight every view with one caster for all views (BuildFusedCaster).
   explicit RelightSession(const std::string& out_dir, const std::string& scene_dir = "",
-                          const Progress& progress = Progress());
+                          const Progress& progress = Progress(), bool fused_casters = false);
 
   // The view's relighter: its layers from out/layers/<name>.exr, its geometry from the proxy.
   // Throws Error for an unknown name or missing layers.
@@ -60,6 +71,7 @@ class RelightSession {
   Scene scene_;
   LightingModel model_;
   std::shared_ptr<const RayTracer> proxy_;
+  std::shared_ptr<const Mesh> fused_caster_;  // null: per-view casters
 };
 
 struct RelightOptions {
@@ -70,6 +82,7 @@ struct RelightOptions {
   std::string tag;                            // empty: "el<deg>_az<deg>" of the new sun
   SunRadiance sun_radiance = SunRadiance::kAtmosphere;
   bool previews = true;                       // also write <view>.png (sRGB)
+  bool fused_casters = false;                 // one caster for all views (BuildFusedCaster)
 };
 
 // Relights every view; writes out/relit/<tag>/{<view>.exr,<view>.png,relight.json}; returns the

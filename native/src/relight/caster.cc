@@ -173,9 +173,11 @@ ViewCaster BuildViewCaster(const CasterInput& in, const CasterOptions& options) 
       rays.directions.row(static_cast<Eigen::Index>(i)) = omega.transpose();
     }
     const HitBatch hits = in.proxy.Intersect(rays);
+    out.proxy_triangle.assign(n_pixels, -1);
     for (size_t i = 0; i < shadow_pixels.size(); ++i)
       if (std::isfinite(hits.t[i])) {
         distance[shadow_pixels[i]] = hits.t[i];
+        out.proxy_triangle[shadow_pixels[i]] = hits.triangle[i];
         ++counts.proxy_hits;
       }
   }
@@ -227,6 +229,7 @@ ViewCaster BuildViewCaster(const CasterInput& in, const CasterOptions& options) 
     if (fate[c] == Fate::kLight)
       for (const size_t p : members[c]) {
         shadow.values()[p] = 0;
+        out.proxy_triangle[p] = -1;
         out.moved_to_light.values()[p] = 1;
         ++counts.pixels_moved_to_light;
       }
@@ -381,6 +384,21 @@ ViewCaster BuildViewCaster(const CasterInput& in, const CasterOptions& options) 
         }
       }
       if (!complete || !any_shadow || dmax - dmin > options.max_depth_jump * dmax) continue;
+      // Nor pixels whose casters are different occluders (a pole's shadow on a wall's): the
+      // triangle joining them is a curtain along the sun rays, invisible at ω, that any other sun
+      // sees broadside and turns into a wide false shadow.
+      float cmin = std::numeric_limits<float>::infinity(), cmax = 0.0f, footprint = 0.0f;
+      for (const size_t p : block)
+        if (shadow.values()[p]) {
+          cmin = std::min(cmin, distance[p]);
+          cmax = std::max(cmax, distance[p]);
+          footprint = std::max(footprint, depth[p] / focal);
+        }
+      if (cmax - cmin > std::max(static_cast<float>(options.max_caster_distance_jump) * cmax,
+                                 static_cast<float>(options.caster_distance_jump_floor_px) * footprint)) {
+        ++counts.blocks_split_caster_jump;
+        continue;
+      }
       triangles.emplace_back(vertex[block[0]], vertex[block[1]], vertex[block[3]]);
       triangles.emplace_back(vertex[block[0]], vertex[block[3]], vertex[block[2]]);
       triangle_pixel.push_back(static_cast<int32_t>(block[0]));
@@ -421,6 +439,82 @@ ViewCaster BuildViewCaster(const CasterInput& in, const CasterOptions& options) 
   out.mesh = CompactMesh(sheet.vertices, sheet.triangles, keep);
   for (size_t t = 0; t < triangles.size(); ++t)
     if (keep[t]) out.triangle_pixel.push_back(triangle_pixel[t]);
+  return out;
+}
+
+std::vector<int> ProxyLitCrossings(const PixelLighting& lighting, const Mask& shadow_mask, const RayTracer& proxy,
+                                   const Eigen::Vector3d& sun_direction, double ray_offset) {
+  const int w = lighting.covered.width(), h = lighting.covered.height();
+  CheckSize("shadow mask", shadow_mask.width(), shadow_mask.height(), shadow_mask.channels(), w, h, 1);
+  CheckSize("position map", lighting.position_world.width(), lighting.position_world.height(),
+            lighting.position_world.channels(), w, h, 3);
+  CheckSize("normal map", lighting.normal_world.width(), lighting.normal_world.height(),
+            lighting.normal_world.channels(), w, h, 3);
+  const Vec3f omega = sun_direction.normalized().cast<float>();
+  const float offset = static_cast<float>(ray_offset * BboxDiagonal(proxy.mesh()));
+  std::vector<Vec3f> origins;
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      if (!lighting.covered.at(x, y) || shadow_mask.at(x, y)) continue;
+      const Vec3f p = Pixel3(lighting.position_world, x, y), n = Pixel3(lighting.normal_world, x, y);
+      if (!p.allFinite() || !n.allFinite() || !(n.dot(omega) > 0.0f)) continue;
+      origins.push_back(p + offset * n);
+    }
+  RayBatch rays;
+  rays.origins.resize(static_cast<Eigen::Index>(origins.size()), 3);
+  rays.directions.resize(rays.origins.rows(), 3);
+  for (size_t i = 0; i < origins.size(); ++i) {
+    rays.origins.row(static_cast<Eigen::Index>(i)) = origins[i].transpose();
+    rays.directions.row(static_cast<Eigen::Index>(i)) = omega.transpose();
+  }
+  rays.t_near = offset;
+  return CountCrossings(proxy, rays);
+}
+
+ViewCaster CasterWhereProxyDisagrees(const ViewCaster& caster, const std::vector<int>& proxy_lit_crossings,
+                                     int max_lit_hits, SheetSelectionCounts* counts) {
+  const int w = caster.shadow_mask.width(), h = caster.shadow_mask.height();
+  const size_t n_pixels = static_cast<size_t>(w) * h;
+  SUNSHIFT_CHECK(caster.triangle_pixel.size() == caster.mesh.triangle_count());
+  SUNSHIFT_CHECK(caster.proxy_triangle.size() == n_pixels);
+  // Per pixel: shadow whose sun ray lands on an uncontradicted proxy triangle.
+  std::vector<uint8_t> agrees(n_pixels, 0);
+  for (size_t p = 0; p < n_pixels; ++p) {
+    const int32_t t = caster.proxy_triangle[p];
+    agrees[p] = caster.shadow_mask.values()[p] && t >= 0 && static_cast<size_t>(t) < proxy_lit_crossings.size() &&
+                proxy_lit_crossings[static_cast<size_t>(t)] <= max_lit_hits;
+  }
+  const size_t n_tri = caster.mesh.triangle_count();
+  std::vector<uint8_t> keep(n_tri, 1);
+  SheetSelectionCounts local;
+  local.triangles_in = n_tri;
+  for (size_t t = 0; t < n_tri; ++t) {
+    const int32_t top_left = caster.triangle_pixel[t];
+    const int x = top_left % w, y = top_left / w;
+    bool any_shadow = false, all_agree = true;
+    for (int k = 0; k < 4; ++k) {
+      const int px = x + (k & 1), py = y + (k >> 1);
+      if (px >= w || py >= h) continue;
+      const size_t p = static_cast<size_t>(py) * w + px;
+      if (!caster.shadow_mask.values()[p]) continue;  // a ring vertex: lit
+      any_shadow = true;
+      all_agree = all_agree && agrees[p];
+    }
+    if (any_shadow && all_agree) {
+      keep[t] = 0;
+      ++local.triangles_on_proxy;
+    }
+  }
+  ViewCaster out;
+  out.shadow_mask = caster.shadow_mask;
+  out.moved_to_light = caster.moved_to_light;
+  out.caster_distance = caster.caster_distance;
+  out.proxy_triangle = caster.proxy_triangle;
+  out.counts = caster.counts;
+  out.mesh = CompactMesh(caster.mesh.vertices, caster.mesh.triangles, keep);
+  for (size_t t = 0; t < n_tri; ++t)
+    if (keep[t]) out.triangle_pixel.push_back(caster.triangle_pixel[t]);
+  if (counts) *counts = local;
   return out;
 }
 
@@ -837,23 +931,8 @@ NewSunVisibility::NewSunVisibility(const Camera& camera, const PixelLighting& li
 
   // Lit pixels' original-sun rays against the proxy: the triangles they hit contradict the view.
   std::vector<int> lit_hits(n_tri, 0);
-  if (options.proxy_shadow == ProxyShadow::kUncontradicted) {
-    const Eigen::RowVector3f omega = sun.cast<float>().transpose();
-    std::vector<Eigen::Index> lit;
-    for (Eigen::Index i = 0; i < static_cast<Eigen::Index>(n_pixels); ++i)
-      if (covered_.values()[static_cast<size_t>(i)] && !shadow_mask.values()[static_cast<size_t>(i)] &&
-          normals_.row(i).dot(omega) > 0.0f)
-        lit.push_back(i);
-    RayBatch lit_rays;
-    lit_rays.origins.resize(static_cast<Eigen::Index>(lit.size()), 3);
-    lit_rays.directions.resize(lit_rays.origins.rows(), 3);
-    for (size_t j = 0; j < lit.size(); ++j) {
-      lit_rays.origins.row(static_cast<Eigen::Index>(j)) = origins_.row(lit[j]);
-      lit_rays.directions.row(static_cast<Eigen::Index>(j)) = omega;
-    }
-    lit_rays.t_near = offset;
-    lit_hits = CountCrossings(proxy, lit_rays);
-  }
+  if (options.proxy_shadow == ProxyShadow::kUncontradicted)
+    lit_hits = ProxyLitCrossings(lighting, shadow_mask, proxy, sun, options.ray_offset);
   std::vector<Eigen::Vector3i> unobserved;
   for (size_t t = 0; t < n_tri; ++t) {
     bool shadows = false;

@@ -51,6 +51,12 @@ struct CasterOptions {
   // Receiver depth discontinuity: no caster triangle joins pixels whose camera depths differ by more
   // than this fraction (a shadow on a wall next to the ground far behind it).
   double max_depth_jump = 0.05;
+  // Caster discontinuity: nor pixels whose caster distances differ by more than this fraction of
+  // the larger (and more than caster_distance_jump_floor_px receiver pixels, so that the short
+  // distances at a caster's foot do not split it). Not in the thesis; measured on the courtyard
+  // (issue 6): relit PSNR az+10/az+40/el+15/el−15 +0.43/+0.83/−0.05/+0.16 dB at 0.1.
+  double max_caster_distance_jump = 0.1;
+  double caster_distance_jump_floor_px = 4.0;
   double ray_offset = 1e-4;         // ray origins move off the surface by this × proxy bbox diagonal
 };
 
@@ -67,6 +73,7 @@ struct CasterCounts {
   size_t clusters_standing = 0;             // kStanding only
   size_t pixels_moved_to_light = 0;
   size_t lit_rays = 0;              // lit pixels' sun rays traced against the caster
+  size_t blocks_split_caster_jump = 0;  // 2x2 blocks left out at a caster-distance discontinuity
   size_t triangles_built = 0;
   size_t triangles_removed_lit = 0; // crossed by more than max_lit_hits lit rays
 };
@@ -87,11 +94,33 @@ struct ViewCaster {
   Mask moved_to_light;    // pixels of removed clusters: the layers should treat them as lit
   Image caster_distance;  // metres along ω_sun from the ray origin to the caster; 0 off the mask
   std::vector<int32_t> triangle_pixel;  // per mesh triangle: its 2x2 block's top-left pixel, y·w + x
+  std::vector<int32_t> proxy_triangle;  // per pixel (y·w + x): the proxy triangle its sun ray hit, for
+                                        // pixels of the final shadow mask; -1 elsewhere or without a hit
   CasterCounts counts;
 };
 
 // Throws Error for mismatched image sizes, a non-finite or zero sun, or a sun at or below the horizon.
 ViewCaster BuildViewCaster(const CasterInput& input, const CasterOptions& options = {});
+
+// Per proxy triangle, how many sun rays of the view's lit pixels (covered, outside `shadow_mask`,
+// facing ω) cross it, every crossing along a ray counted: more than ε and the photograph
+// contradicts the shadow that triangle casts (the thesis' lit-ray test of §4.1.2, on the proxy).
+std::vector<int> ProxyLitCrossings(const PixelLighting& lighting, const Mask& shadow_mask, const RayTracer& proxy,
+                                   const Eigen::Vector3d& sun_direction, double ray_offset = 1e-4);
+
+// The shadow source per caster triangle (issue 6). Where the proxy's own shadow at the photographed
+// sun agrees with the photographed shadow — every shadow pixel of the triangle's 2x2 block has its
+// sun ray on a proxy triangle the view's lit rays do not contradict (≤ max_lit_hits crossings) —
+// the proxy is a full 3-D caster there, and its shadow moves correctly for any sun, where the
+// sheet (one depth per pixel) extrapolates; the sheet triangle goes and the proxy casts that
+// shadow. Where they disagree (the proxy missed the caster, or the photo refutes it), the sheet
+// stays. Returns the caster reduced to those triangles (mesh, triangle_pixel; masks unchanged).
+struct SheetSelectionCounts {
+  size_t triangles_in = 0;
+  size_t triangles_on_proxy = 0;  // replaced by the proxy
+};
+ViewCaster CasterWhereProxyDisagrees(const ViewCaster& caster, const std::vector<int>& proxy_lit_crossings,
+                                     int max_lit_hits = 3, SheetSelectionCounts* counts = nullptr);
 
 // Which proxy triangles shadow the new sun beside the caster.
 enum class ProxyShadow {

@@ -347,7 +347,7 @@ TEST(Caster, AllShadowViewStaysInShadow) {
   EXPECT_EQ(caster.counts.shadow_pixels, caster.counts.covered_pixels);
   EXPECT_EQ(caster.counts.lit_rays, 0u);
   ASSERT_TRUE(caster.mesh.vertices.allFinite());
-  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun);
+  NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun);
   const Image v = relight.Compute(kSun);
   ASSERT_TRUE(AllFiniteIn01(v));
   size_t dark = 0, covered = 0;
@@ -356,7 +356,12 @@ TEST(Caster, AllShadowViewStaysInShadow) {
       ++covered;
       dark += v.values()[p] < 0.5f;
     }
-  EXPECT_GE(dark, covered * 99 / 100);
+  // The whole image is one unsupported cluster: the standing prior's distances for it have steps
+  // that the caster-distance rule cuts (98.1 % dark measured, 99 % without the rule).
+  EXPECT_GE(dark, covered * 97 / 100);
+  // Relative to the photo (as relight runs), the photographed sun returns it: all in shadow.
+  relight.SetPhotographedVisibility(visibility, kSun);
+  EXPECT_EQ(relight.Compute(kSun).values(), visibility.values());
 }
 
 // A shadow-free view builds an empty caster. The box is in the proxy: where its original shadow
@@ -436,6 +441,145 @@ TEST(Caster, BadInputsThrowErrors) {
   EXPECT_THROW(relight.Compute(Eigen::Vector3d(NAN, 0.0, 1.0)), Error);
   const Image v = relight.Compute(Eigen::Vector3d(0.0, 0.0, 2.0));  // not unit: normalised
   EXPECT_TRUE(AllFiniteIn01(v));
+}
+
+// Issue 6, the shadow source per caster triangle: with the box in the proxy, the proxy's own
+// shadow at the photographed sun is the photographed one, so the proxy (a full 3-D box) casts it
+// for the new sun and the sheet goes; with the box missing from the proxy the sheet stays whole.
+TEST(Caster, ProxyThatHasTheBoxCastsItsShadowInsteadOfTheSheet) {
+  const Box box;
+  const Scene scene(ObliqueCamera(), box.AddTo(Plane(20.0f)), kSun);
+  const Image visibility = scene.BoxVisibility(box, kSun);
+  const ViewCaster caster =
+      BuildViewCaster({scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, kSun});
+  SheetSelectionCounts counts;
+  const ViewCaster selected = CasterWhereProxyDisagrees(
+      caster, ProxyLitCrossings(scene.lighting, caster.shadow_mask, scene.tracer, kSun), 3, &counts);
+  EXPECT_EQ(counts.triangles_in, caster.mesh.triangle_count());
+  EXPECT_GE(counts.triangles_on_proxy, caster.mesh.triangle_count() * 9 / 10);
+  EXPECT_EQ(selected.mesh.triangle_count(), counts.triangles_in - counts.triangles_on_proxy);
+  EXPECT_EQ(selected.triangle_pixel.size(), selected.mesh.triangle_count());
+  EXPECT_EQ(selected.shadow_mask.values(), caster.shadow_mask.values());
+  const NewSunVisibility sheet(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun);
+  const NewSunVisibility proxy(scene.camera, scene.lighting, scene.tracer, selected.mesh, selected.shadow_mask, kSun);
+  EXPECT_GE(scene.BoxIoU(proxy.Compute(kSun), box, kSun), 0.98);
+  for (const double daz : {10.0, 40.0}) {
+    const Eigen::Vector3d moved = SunFrom(225.0 + daz, 40.0);
+    const double with_sheet = scene.BoxIoU(sheet.Compute(moved), box, moved);
+    const double from_proxy = scene.BoxIoU(proxy.Compute(moved), box, moved);
+    std::printf("[ measured ] box in proxy, azimuth %+.0f: sheet + proxy IoU %.4f, proxy where it agrees %.4f\n", daz,
+                with_sheet, from_proxy);
+    EXPECT_GE(from_proxy, 0.94) << daz;
+    EXPECT_GE(from_proxy, with_sheet - 0.005) << daz;
+    if (daz > 20.0) {
+      EXPECT_GT(from_proxy, with_sheet + 0.01);  // the sheet extrapolates a large move
+    }
+  }
+}
+
+TEST(Caster, ProxyMissingTheBoxKeepsTheWholeSheet) {
+  const Box box;
+  const Scene scene(ObliqueCamera(), Plane(20.0f), kSun);
+  const Image visibility = scene.BoxVisibility(box, kSun);
+  const ViewCaster caster =
+      BuildViewCaster({scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, kSun});
+  SheetSelectionCounts counts;
+  const ViewCaster selected = CasterWhereProxyDisagrees(
+      caster, ProxyLitCrossings(scene.lighting, caster.shadow_mask, scene.tracer, kSun), 3, &counts);
+  EXPECT_GT(counts.triangles_in, 3000u);
+  EXPECT_EQ(counts.triangles_on_proxy, 0u);
+  EXPECT_TRUE(selected.mesh.vertices == caster.mesh.vertices);
+  EXPECT_TRUE(selected.mesh.triangles == caster.mesh.triangles);
+  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, selected.mesh, selected.shadow_mask, kSun);
+  const Eigen::Vector3d moved = SunFrom(235.0, 40.0);
+  EXPECT_GE(scene.BoxIoU(relight.Compute(moved), box, moved), 0.9);
+}
+
+// A proxy box fatter than the true one casts a shadow the photograph refutes: the lit pixels inside
+// its shadow cross its sun-facing triangles, so they do not count as agreeing and the sheet stays.
+TEST(Caster, ProxyShadowThePhotoRefutesKeepsTheSheet) {
+  const Box box;
+  Box fat;
+  fat.lo = {-0.8, -0.8, 0.0};
+  fat.hi = {0.8, 0.8, 1.3};
+  const Scene scene(ObliqueCamera(), fat.AddTo(Plane(20.0f)), kSun);
+  const Image visibility = scene.BoxVisibility(box, kSun);
+  const ViewCaster caster =
+      BuildViewCaster({scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, kSun});
+  EXPECT_GT(caster.counts.proxy_hits, caster.counts.shadow_pixels * 9 / 10);  // every shadow ray hits the fat box
+  SheetSelectionCounts counts;
+  const ViewCaster selected = CasterWhereProxyDisagrees(
+      caster, ProxyLitCrossings(scene.lighting, caster.shadow_mask, scene.tracer, kSun), 3, &counts);
+  EXPECT_LT(counts.triangles_on_proxy, counts.triangles_in / 10);
+  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, selected.mesh, selected.shadow_mask, kSun);
+  EXPECT_GE(scene.BoxIoU(relight.Compute(kSun), box, kSun), 0.97);
+}
+
+// Two floating squares at 0.5 m and 2 m whose ground shadows touch: adjacent shadow pixels have
+// caster distances 0.78 m and 3.1 m. A triangle joining them is a curtain along the sun rays that
+// a moved sun sees broadside; the caster-distance rule leaves it out.
+TEST(Caster, CasterDistanceJumpLeavesNoCurtainBetweenOccluders) {
+  const auto square = [](const Mesh& base, double x0, double y0, double size, double height) {
+    Mesh mesh = base;
+    const Eigen::Index v0 = mesh.vertices.rows(), t0 = mesh.triangles.rows();
+    mesh.vertices.conservativeResize(v0 + 4, 3);
+    const float x1 = static_cast<float>(x0 + size), y1 = static_cast<float>(y0 + size), z = static_cast<float>(height);
+    mesh.vertices.row(v0 + 0) << static_cast<float>(x0), static_cast<float>(y0), z;
+    mesh.vertices.row(v0 + 1) << x1, static_cast<float>(y0), z;
+    mesh.vertices.row(v0 + 2) << x1, y1, z;
+    mesh.vertices.row(v0 + 3) << static_cast<float>(x0), y1, z;
+    mesh.triangles.conservativeResize(t0 + 2, 3);
+    mesh.triangles.row(t0) << v0, v0 + 1, v0 + 2;
+    mesh.triangles.row(t0 + 1) << v0, v0 + 2, v0 + 3;
+    return mesh;
+  };
+  // kSun moves a shadow by 0.8427 h in +x and +y: the 2 m square's shadow starts where the 0.5 m
+  // square's ends (y = 1.42), overlapping it by 2 cm so that the two are one cluster.
+  struct Square { double x0, y0, size, height; };
+  const std::vector<Square> squares = {{0.0, 0.0, 1.0, 0.5}, {-1.265, -0.285, 1.0, 2.0}};
+  Mesh proxy = Plane(20.0f);
+  for (const Square& q : squares) proxy = square(proxy, q.x0, q.y0, q.size, q.height);
+  const Scene scene(ObliqueCamera(), proxy, kSun);
+  const auto shadowed = [&](const Eigen::Vector3d& p, const Eigen::Vector3d& sun) {
+    for (const Square& q : squares) {
+      const Eigen::Vector3d hit = p + (q.height / sun.z()) * sun;
+      if (hit.x() > q.x0 && hit.x() < q.x0 + q.size && hit.y() > q.y0 && hit.y() < q.y0 + q.size) return true;
+    }
+    return false;
+  };
+  const auto iou = [&](const Image& v, const Eigen::Vector3d& sun) {
+    size_t both = 0, either = 0;
+    for (int y = 0; y < scene.camera.height(); ++y)
+      for (int x = 0; x < scene.camera.width(); ++x) {
+        if (!scene.OnGround(x, y)) continue;
+        const bool truth = shadowed(scene.Point(x, y), sun), ours = v.at(x, y) < 0.5f;
+        both += truth && ours;
+        either += truth || ours;
+      }
+    return either ? static_cast<double>(both) / either : 1.0;
+  };
+  const Image visibility = scene.VisibilityWhere([&](int x, int y) { return scene.OnGround(x, y) && shadowed(scene.Point(x, y), kSun); });
+  const CasterInput input{scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, kSun};
+  CasterOptions off;
+  off.max_caster_distance_jump = 1e9;
+  const ViewCaster split = BuildViewCaster(input), joined = BuildViewCaster(input, off);
+  EXPECT_EQ(split.counts.clusters, 1u);
+  EXPECT_GT(split.counts.blocks_split_caster_jump, 10u);
+  EXPECT_EQ(joined.counts.blocks_split_caster_jump, 0u);
+  EXPECT_LT(split.mesh.triangle_count(), joined.mesh.triangle_count());
+  // The sheet alone (no proxy shadow): both recast the photographed shadow; moved, the curtain shows.
+  NewSunOptions sheet_only;
+  sheet_only.proxy_shadow = ProxyShadow::kNone;
+  const NewSunVisibility a(scene.camera, scene.lighting, scene.tracer, split.mesh, split.shadow_mask, kSun, Eigen::Vector3d::UnitZ(), sheet_only);
+  const NewSunVisibility b(scene.camera, scene.lighting, scene.tracer, joined.mesh, joined.shadow_mask, kSun, Eigen::Vector3d::UnitZ(), sheet_only);
+  EXPECT_GE(iou(a.Compute(kSun), kSun), 0.97);
+  EXPECT_GE(iou(b.Compute(kSun), kSun), 0.97);
+  const Eigen::Vector3d moved = SunFrom(255.0, 40.0);
+  const double with_rule = iou(a.Compute(moved), moved), without = iou(b.Compute(moved), moved);
+  std::printf("[ measured ] azimuth +30: IoU %.4f with the caster-distance rule, %.4f without\n", with_rule, without);
+  // Not 1: the camera does not see the ground under the low square, so the sheet lacks that part.
+  EXPECT_GE(with_rule, 0.8);
+  EXPECT_GT(with_rule, without + 0.05);
 }
 
 TEST(Caster, SameInputSameBytes) {

@@ -76,18 +76,19 @@ def test_photographed_sun_returns_the_photo(cli, native, decomposed):
         assert report["weights"][key] == pytest.approx([1, 1, 1], abs=1e-9)
 
 
-def test_fused_casters_return_the_photo_at_the_photographed_sun(cli, native, decomposed):
-    """One caster for all views (--fused-casters) keeps the delta visibility's invariant: at the
-    photographed sun v' = v, so the relit image is the photo wherever R was not clamped."""
+def test_per_view_casters_return_the_photo_at_the_photographed_sun(cli, native, decomposed):
+    """Each view's own caster (--per-view-casters; the default is one fused caster) keeps the delta
+    visibility's invariant: at the photographed sun v' = v, so the relit image is the photo
+    wherever R was not clamped."""
     sun = lighting(decomposed)["sun"]["direction"]
-    r = cli("-q", "relight", decomposed, "--sun-dir", *sun, "--tag", "same_fused", "--sun-radiance", "fixed",
-            "--fused-casters", "--no-preview")
+    r = cli("-q", "relight", decomposed, "--sun-dir", *sun, "--tag", "same_per_view", "--sun-radiance", "fixed",
+            "--per-view-casters", "--no-preview")
     assert r.returncode == 0, r.stderr
-    report = json.loads((decomposed / "relit" / "same_fused" / "relight.json").read_text())
-    assert [v["visibility"].startswith("fused caster") for v in report["views"]] == [True] * len(VIEWS)
+    report = json.loads((decomposed / "relit" / "same_per_view" / "relight.json").read_text())
+    assert [v["visibility"].startswith("stage 8 caster") for v in report["views"]] == [True] * len(VIEWS)
     scene = native.load_scene(str(FIXTURE_SCENE))
     for view in scene.views:
-        relit, _ = native.read_channels(str(decomposed / "relit" / "same_fused" / f"{view.name}.exr"))
+        relit, _ = native.read_channels(str(decomposed / "relit" / "same_per_view" / f"{view.name}.exr"))
         reflectance = rgb(layers(native, decomposed / "layers" / f"{view.name}.exr"), "reflectance")
         covered = native.Relighter(str(decomposed), view.name).covered
         exact = ((reflectance > 0) & (reflectance < 1)).all(-1) & covered
@@ -223,22 +224,22 @@ def test_eval_on_the_sample_reports_the_gt_layer_bound(cli, tmp_path):
     assert all(v == "fixed (the GT lamp keeps its colour)" for v in report["relit_sun_radiance"].values())
     # Agreement of the relit shadows between overlapping views, for the method, the proxy-only
     # baseline and the GT new visibility (the measure's floor on this proxy).
-    assert report["relit_casters"] == "per view"
+    assert report["relit_casters"] == "fused: one caster for all views"
     agreement = report["relit_view_disagreement"]
     assert sorted(agreement) == sorted(relit)
     for tag, a in agreement.items():
         assert a["vertex_view_pairs"] > 1000, tag
         for key in ("sunshift", "proxy_only", "gt_new_visibility"):
             assert 0 <= a[key] < 0.5, (tag, key, a)
-    # One caster for all views: only the method's figures may change, and the fusion removed part
-    # of the union of the per-view casters.
-    r = cli("-q", "eval", sample, out, "--fused-casters", "--json", tmp_path / "fused.json")
+    # The fusion removed part of the union of the per-view casters. With each view's own caster
+    # only the method's figures change: the baselines and the GT-layer bound stay bit-identical.
+    assert 0 < report["caster_fusion"]["triangles_removed"] < report["caster_fusion"]["triangles_in"]
+    r = cli("-q", "eval", sample, out, "--per-view-casters", "--json", tmp_path / "per_view.json")
     assert r.returncode == 0, r.stderr
-    fused = json.loads((tmp_path / "fused.json").read_text())
-    assert fused["relit_casters"] == "fused: one caster for all views"
-    assert 0 < fused["caster_fusion"]["triangles_removed"] < fused["caster_fusion"]["triangles_in"]
+    per_view = json.loads((tmp_path / "per_view.json").read_text())
+    assert per_view["relit_casters"] == "per view" and "caster_fusion" not in per_view
     for tag in relit:
         for metric in ("psnr_linear", "psnr_srgb"):
             for key in ("identity", "proxy_only", "gt_layers"):
-                assert fused["summary"]["relit"][tag][metric][key] == relit[tag][metric][key], (tag, metric, key)
-        assert fused["relit_view_disagreement"][tag]["gt_new_visibility"] == agreement[tag]["gt_new_visibility"]
+                assert per_view["summary"]["relit"][tag][metric][key] == relit[tag][metric][key], (tag, metric, key)
+        assert per_view["relit_view_disagreement"][tag]["gt_new_visibility"] == agreement[tag]["gt_new_visibility"]

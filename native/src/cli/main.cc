@@ -77,14 +77,16 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"atmosphere", "fixed"}))->capture_default_str();
   bool no_preview = false;
   relight->add_flag("--no-preview", no_preview, "do not write the sRGB .png previews");
-  bool fused_casters = false;
-  relight->add_flag("--fused-casters", fused_casters, "one shadow caster for all views (fused; off: per view)");
+  bool per_view_casters = false;
+  relight->add_flag("--per-view-casters", per_view_casters,
+                    "each view's own shadow caster (default: one caster fused from all views)");
 
   CLI::App* eval = app.add_subcommand("eval", "score a decomposition against ground truth");
   eval->add_option("SCENE", scene_dir, "scene folder with gt/")->required();
   eval->add_option("OUT", out_dir, "folder written by decompose")->required();
   eval->add_option("--json", report_path, "write the report here");
-  eval->add_flag("--fused-casters", fused_casters, "relight the method with one caster for all views");
+  eval->add_flag("--per-view-casters", per_view_casters,
+                 "relight the method with each view's own caster (default: one fused caster)");
 
   CLI11_PARSE(app, argc, argv);
 
@@ -122,7 +124,7 @@ int main(int argc, char** argv) {
       options.tag = tag;
       options.sun_radiance = sun_radiance == "fixed" ? sunshift::SunRadiance::kFixed : sunshift::SunRadiance::kAtmosphere;
       options.previews = !no_preview;
-      options.fused_casters = fused_casters;
+      options.fused_casters = !per_view_casters;
       const nlohmann::json report = sunshift::RelightViews(options, StderrProgress(quiet));
       const std::string written = report["tag"].get<std::string>();
       std::cout << "relit " << report["views"].size() << " views for sun elevation "
@@ -134,7 +136,7 @@ int main(int argc, char** argv) {
       const sunshift::Scene scene = sunshift::LoadScene(scene_dir, {}, StderrProgress(quiet));
       sunshift::EvaluateOptions options;
       options.out_dir = out_dir;
-      options.fused_casters = fused_casters;
+      options.fused_casters = !per_view_casters;
       const nlohmann::json report = sunshift::Evaluate(scene, options, StderrProgress(quiet));
       if (!report_path.empty()) sunshift::WriteTextAtomically(report_path, report.dump(2) + "\n");
       std::cout << sunshift::FormatEvaluationTable(report);

@@ -17,7 +17,7 @@ namespace sunshift {
 // relight step; "gt_layers" is reported as "pending" until the GT relit layers exist.
 struct EvaluateOptions {
   std::string out_dir;
-  bool fused_casters = false;  // relight the method with one caster for all views (BuildFusedCaster)
+  bool fused_casters = true;  // relight the method with one caster for all views (false: per view)
 };
 
 // The report (format "sunshift-eval/1"); throws Error if the scene has no ground truth or a GT

@@ -52,9 +52,10 @@ std::shared_ptr<const Mesh> BuildFusedCaster(const Scene& scene, std::shared_ptr
 class RelightSession {
  public:
   // scene_dir: the scene folder; empty = the one out/lighting.json names.
-  // fused_casters: relight every view with one caster for all views (BuildFusedCaster).
+  // fused_casters: relight every view with one caster for all views (BuildFusedCaster: the
+  // session then reads every view's layers); false: each view's own caster.
   explicit RelightSession(const std::string& out_dir, const std::string& scene_dir = "",
-                          const Progress& progress = Progress(), bool fused_casters = false);
+                          const Progress& progress = Progress(), bool fused_casters = true);
 
   // The view's relighter: its layers from out/layers/<name>.exr, its geometry from the proxy.
   // Throws Error for an unknown name or missing layers.
@@ -82,7 +83,7 @@ struct RelightOptions {
   std::string tag;                            // empty: "el<deg>_az<deg>" of the new sun
   SunRadiance sun_radiance = SunRadiance::kAtmosphere;
   bool previews = true;                       // also write <view>.png (sRGB)
-  bool fused_casters = false;                 // one caster for all views (BuildFusedCaster)
+  bool fused_casters = true;                  // one caster for all views (BuildFusedCaster)
 };
 
 // Relights every view; writes out/relit/<tag>/{<view>.exr,<view>.png,relight.json}; returns the

@@ -54,7 +54,8 @@ struct CasterOptions {
   // Caster discontinuity: nor pixels whose caster distances differ by more than this fraction of
   // the larger (and more than caster_distance_jump_floor_px receiver pixels, so that the short
   // distances at a caster's foot do not split it). Not in the thesis; measured on the courtyard
-  // (issue 6): relit PSNR az+10/az+40/el+15/el−15 +0.43/+0.83/−0.05/+0.16 dB at 0.1.
+  // (issue 6, per-view casters, same run): relit PSNR az+10/az+40/el+15/el−15 +0.37/+0.70/+0.03/
+  // +0.15 dB over the sheet without it.
   double max_caster_distance_jump = 0.1;
   double caster_distance_jump_floor_px = 4.0;
   double ray_offset = 1e-4;         // ray origins move off the surface by this × proxy bbox diagonal
@@ -115,6 +116,9 @@ std::vector<int> ProxyLitCrossings(const PixelLighting& lighting, const Mask& sh
 // sheet (one depth per pixel) extrapolates; the sheet triangle goes and the proxy casts that
 // shadow. Where they disagree (the proxy missed the caster, or the photo refutes it), the sheet
 // stays. Returns the caster reduced to those triangles (mesh, triangle_pixel; masks unchanged).
+// Courtyard, with the caster-distance rule, same run: relit PSNR az+10/az+40/el+15/el−15
+// +0.01/+0.13/+0.01/−0.01 dB over the whole sheet (the shadow sheets the proxy replaces are few
+// there: most of its shadows come from casters the proxy lacks or gets wrong).
 struct SheetSelectionCounts {
   size_t triangles_in = 0;
   size_t triangles_on_proxy = 0;  // replaced by the proxy

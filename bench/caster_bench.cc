@@ -136,6 +136,10 @@ int main(int argc, char** argv) try {
     const double setup_ms = TimeMs(
         [&] { relight = std::make_unique<NewSunVisibility>(camera, lighting, proxy, caster.mesh, caster.shadow_mask, sun, scene.up); },
         repeat);
+    // The reference: a ray from every domain pixel (trace_stride 1), what coarse-to-fine must match.
+    NewSunOptions every_pixel;
+    every_pixel.trace_stride = 1;
+    const NewSunVisibility reference(camera, lighting, proxy, caster.mesh, caster.shadow_mask, sun, scene.up, every_pixel);
     size_t covered = 0;
     for (const uint8_t m : lighting.covered.values()) covered += m;
     std::printf("speed: %s re-imaged at 1000x1000, %zu covered pixels, proxy %zu triangles, caster %zu triangles, "
@@ -169,10 +173,28 @@ int main(int argc, char** argv) try {
       Image v, cosine;
       const double baseline =
           TimeMs([&] { ProxySunVisibility(proxy, lighting, new_sun, 1e-4, &v, &cosine); }, repeat, &baseline_cpu);
+      Image v_ref;
+      NewSunStats ref_stats;
+      double reference_cpu = 0.0;
+      const double reference_ms =
+          TimeMs([&] { reference.Compute(new_sun, &v_ref, &ref_stats); }, repeat, &reference_cpu);
+      double max_diff = 0.0, sum_diff = 0.0;
+      size_t flips = 0;
+      for (size_t p = 0; p < v_ref.pixel_count(); ++p) {
+        const double d = std::abs(static_cast<double>(v_new.values()[p]) - v_ref.values()[p]);
+        max_diff = std::max(max_diff, d);
+        sum_diff += d;
+        flips += (v_new.values()[p] < 0.5f) != (v_ref.values()[p] < 0.5f);
+      }
       std::printf("  v' %-6s: %.1f ms wall, %.1f ms CPU; wall/CPU: rays %.1f/%.1f for %zu rays, morphology %.1f/%.1f, "
-                  "blur %.1f/%.1f | baseline ProxySunVisibility %.1f ms wall, %.1f ms CPU\n",
+                  "blur %.1f/%.1f | every pixel traced: %.1f ms wall, %.1f ms CPU, rays %.1f/%.1f for %zu rays; "
+                  "v' differs by max %.3g, mean %.3g, shadow flips %zu px (%.4f %%) | baseline ProxySunVisibility "
+                  "%.1f ms wall, %.1f ms CPU\n",
                   tag.c_str(), total, cpu, best.rays_ms, best.rays_cpu_ms, best.rays, best.morphology_ms,
-                  best.morphology_cpu_ms, best.blur_ms, best.blur_cpu_ms, baseline, baseline_cpu);
+                  best.morphology_cpu_ms, best.blur_ms, best.blur_cpu_ms, reference_ms, reference_cpu,
+                  ref_stats.rays_ms, ref_stats.rays_cpu_ms, ref_stats.rays, max_diff,
+                  sum_diff / std::max<size_t>(v_ref.pixel_count(), 1), flips,
+                  100.0 * flips / std::max<size_t>(v_ref.pixel_count(), 1), baseline, baseline_cpu);
     }
   }
 

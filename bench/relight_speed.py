@@ -87,17 +87,24 @@ def main():
     ap.add_argument("--scale", type=float, default=3.6, help="image scale (3.6: 320x240 -> 1152x864, 1.0 MP)")
     ap.add_argument("--suns", type=int, default=12, help="new suns timed per view")
     ap.add_argument("--json", help="write the results here")
+    ap.add_argument("--work", help="keep the scaled scene and its decomposition here and reuse them on the next "
+                                   "run (default: a temporary folder, removed)")
     args = ap.parse_args()
 
-    tmp = tempfile.mkdtemp(prefix="sunshift_relight_speed_")
+    tmp = args.work or tempfile.mkdtemp(prefix="sunshift_relight_speed_")
     try:
         scene_dir, out = os.path.join(tmp, "scene"), os.path.join(tmp, "out")
-        size = scaled_scene(args.scene, scene_dir, args.scale)
-        t = time.perf_counter()
-        r = subprocess.run([CLI, "-q", "decompose", scene_dir, "-o", out], capture_output=True, text=True)
-        if r.returncode:
-            sys.exit(f"relight_speed: decompose failed: {r.stderr.strip()}")
-        decompose_s = time.perf_counter() - t
+        decompose_s = 0.0
+        if args.work and os.path.exists(os.path.join(out, "lighting.json")):
+            size = tuple(_native.read_image(os.path.join(scene_dir, "images", VIEWS[0] + ".exr"))[0].shape[1::-1])
+        else:
+            shutil.rmtree(scene_dir, ignore_errors=True)
+            size = scaled_scene(args.scene, scene_dir, args.scale)
+            t = time.perf_counter()
+            r = subprocess.run([CLI, "-q", "decompose", scene_dir, "-o", out], capture_output=True, text=True)
+            if r.returncode:
+                sys.exit(f"relight_speed: decompose failed: {r.stderr.strip()}")
+            decompose_s = time.perf_counter() - t
         megapixels = size[0] * size[1] / 1e6
         rows = []
         for name in VIEWS:
@@ -144,7 +151,8 @@ def main():
             with open(args.json, "w") as f:
                 json.dump(result, f, indent=2)
     finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        if not args.work:
+            shutil.rmtree(tmp, ignore_errors=True)
 
 
 if __name__ == "__main__":

@@ -70,9 +70,9 @@ struct RayTracer::Embree {
   }
 };
 
-RayTracer::RayTracer(const Mesh& mesh)
+RayTracer::RayTracer(const Mesh& mesh, const std::string& what)
     : mesh_(mesh), triangle_normals_(TriangleNormals(mesh)), embree_(std::make_unique<Embree>()) {
-  ValidateMesh(mesh_, "proxy");
+  ValidateMesh(mesh_, what);
   embree_->device = rtcNewDevice(nullptr);
   if (!embree_->device) throw Error("cannot create an Embree device (unsupported CPU?)");
   rtcSetDeviceErrorFunction(embree_->device, OnDeviceError, &embree_->errors);
@@ -89,7 +89,7 @@ RayTracer::RayTracer(const Mesh& mesh)
   if (!vertices || !indices) {
     rtcReleaseGeometry(geometry);
     embree_->ThrowIfError();
-    throw Error("Embree could not allocate the proxy buffers");
+    throw Error(Format("Embree could not allocate the ", what, " buffers"));
   }
   std::copy(mesh_.vertices.data(), mesh_.vertices.data() + mesh_.vertices.size(), vertices);
   for (Eigen::Index i = 0; i < mesh_.triangles.size(); ++i)
@@ -135,6 +135,36 @@ HitBatch RayTracer::Intersect(const RayBatch& rays) const {
   embree_->ThrowIfError();
   return hits;
 }
+
+uint32_t RayTracer::OccludedPacket(const RayPacket16& packet, const Eigen::Vector3f& direction, float t_near,
+                                   float t_far) const {
+  RTCRay16 rays;
+  for (int k = 0; k < RayPacket16::kSize; ++k) {
+    rays.org_x[k] = packet.org_x[k];
+    rays.org_y[k] = packet.org_y[k];
+    rays.org_z[k] = packet.org_z[k];
+    rays.dir_x[k] = direction.x();
+    rays.dir_y[k] = direction.y();
+    rays.dir_z[k] = direction.z();
+    rays.tnear[k] = t_near;
+    rays.tfar[k] = t_far;
+    rays.time[k] = 0.0f;
+    rays.mask[k] = 0xFFFFFFFFu;
+    rays.id[k] = static_cast<unsigned>(k);
+    rays.flags[k] = 0;
+  }
+  RTCIntersectContext context;
+  rtcInitIntersectContext(&context);
+  context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+  rtcOccluded16(packet.valid, embree_->scene, &context, &rays);
+  uint32_t blocked = 0;
+  // Embree marks an occluded ray by setting tfar to -inf.
+  for (int k = 0; k < RayPacket16::kSize; ++k)
+    if (packet.valid[k] && rays.tfar[k] < 0.0f) blocked |= 1u << k;
+  return blocked;
+}
+
+void RayTracer::ThrowIfDeviceError() const { embree_->ThrowIfError(); }
 
 std::vector<uint8_t> RayTracer::Occluded(const RayBatch& rays) const {
   CheckBatch(rays);

@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <limits>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "geometry/mesh.h"
@@ -20,6 +21,17 @@ struct RayBatch {
   float t_far = std::numeric_limits<float>::infinity();
 };
 
+// Up to 16 rays that share one direction, from neighbouring pixels (a 4x4 tile): Embree traces
+// such a coherent packet at about 4x the single-ray rate (TOOLCHAIN.md). For callers that choose
+// their rays pixel by pixel (the relight visibility) rather than as one batch.
+struct RayPacket16 {
+  static constexpr int kSize = 16;
+  alignas(64) float org_x[kSize];
+  alignas(64) float org_y[kSize];
+  alignas(64) float org_z[kSize];
+  alignas(64) int valid[kSize];  // -1: trace ray k, 0: ignore it
+};
+
 struct HitBatch {
   std::vector<float> t;           // hit distance, +inf on a miss
   std::vector<int32_t> triangle;  // triangle index, -1 on a miss
@@ -28,8 +40,9 @@ struct HitBatch {
 
 class RayTracer {
  public:
-  // Builds the BVH (Embree's HIGH quality: tracing dominates build time in every stage).
-  explicit RayTracer(const Mesh& mesh);
+  // Builds the BVH (Embree's HIGH quality: tracing dominates build time in every stage). Throws
+  // Error naming `what` for an empty or invalid mesh.
+  explicit RayTracer(const Mesh& mesh, const std::string& what = "proxy");
   ~RayTracer();
   RayTracer(const RayTracer&) = delete;
   RayTracer& operator=(const RayTracer&) = delete;
@@ -37,6 +50,12 @@ class RayTracer {
   HitBatch Intersect(const RayBatch& rays) const;
   // 1 where something blocks the ray within (t_near, t_far), else 0.
   std::vector<uint8_t> Occluded(const RayBatch& rays) const;
+  // Bit k set where ray k of the packet is valid and blocked within (t_near, t_far) along the unit
+  // `direction`. Thread-safe; it does not check the device for errors per packet: call
+  // ThrowIfDeviceError() after a batch of packets.
+  uint32_t OccludedPacket(const RayPacket16& packet, const Eigen::Vector3f& direction, float t_near = 0.0f,
+                          float t_far = std::numeric_limits<float>::infinity()) const;
+  void ThrowIfDeviceError() const;
 
   const Mesh& mesh() const { return mesh_; }
   // Unit geometric normal per triangle, as TriangleNormals(mesh).

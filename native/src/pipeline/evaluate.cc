@@ -329,17 +329,10 @@ json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress
         const Image s_new = ReadRgb((gt_new / "sun_shading.exr").string(), w, h);
         const RelightWeights weights =
             model ? RelightWeightModel(*model).Derive(tag_sun[tag], tag_radiance[tag]) : RelightWeights();
-        Image out = view.image.rgb;
-        for (size_t p = 0; p < out.pixel_count(); ++p) {
-          if (!valid.values()[p]) continue;
-          for (int c = 0; c < 3; ++c) {
-            const size_t k = p * 3 + c;
-            out.values()[k] = static_cast<float>(
-                gt.reflectance.values()[k] * (weights.indirect[c] * gt.indirect_shading.values()[k] +
-                                              weights.sky[c] * gt.sky_shading.values()[k] +
-                                              weights.sun[c] * v_new.values()[p] * s_new.values()[k]));
-          }
-        }
+        Image out;
+        Recombine({view.image.rgb, valid, gt.reflectance, gt.sky_shading, gt.indirect_shading, v_new,
+                   NewSunShading::Given(s_new), weights},
+                  &out);
         bound = std::move(out);
         gt_new_shadow = ShadowMask(v_new);
         relit_v[tag][i][kGtNew] = v_new;

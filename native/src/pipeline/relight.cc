@@ -186,12 +186,11 @@ ViewRelighter MakeViewRelighter(const View& view, const Mesh& proxy_mesh, std::s
     // moves, v' follows it; at ω' = ω, v' = v and the photo comes back exactly.
     shadow->SetPhotographedVisibility(layers->visibility, model.sun_direction);
     std::shared_ptr<const NewSunVisibility> fixed = shadow;
-    visibility = [fixed](const Eigen::Vector3d& sun) { return fixed->Compute(sun); };
+    visibility = [fixed](const Eigen::Vector3d& sun, Image* v, NewSunStats* stats) { fixed->Compute(sun, v, stats); };
   } else {
-    visibility = [proxy, geometry](const Eigen::Vector3d& sun) {
-      Image v, cosine;
-      ProxySunVisibility(*proxy, *geometry, sun, PixelLightingOptions().ray_offset, &v, &cosine);
-      return v;
+    visibility = [proxy, geometry](const Eigen::Vector3d& sun, Image* v, NewSunStats*) {
+      Image cosine;
+      ProxySunVisibility(*proxy, *geometry, sun, PixelLightingOptions().ray_offset, v, &cosine);
     };
   }
   RelightViewInputs inputs{view.name, view.camera, view.image.rgb, std::move(*layers), geometry->covered,

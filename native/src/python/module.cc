@@ -59,6 +59,17 @@ py::array_t<T> ToNumpy(const ImageT<T>& image, bool squeeze = false) {
   return out;
 }
 
+// The same without a copy: numpy takes over the image's buffer (a 1-MP relight returns 16 MB
+// per call; the copy cost a quarter of the recombination, measured).
+template <typename T>
+py::array_t<T> ToNumpy(ImageT<T>&& image, bool squeeze = false) {
+  std::vector<py::ssize_t> shape = {image.height(), image.width()};
+  if (!(squeeze && image.channels() == 1)) shape.push_back(image.channels());
+  auto* owned = new ImageT<T>(std::move(image));
+  py::capsule free(owned, [](void* p) { delete static_cast<ImageT<T>*>(p); });
+  return py::array_t<T>(shape, owned->data(), free);
+}
+
 Image FromNumpy(const py::array_t<float, py::array::c_style | py::array::forcecast>& array) {
   if (array.ndim() != 2 && array.ndim() != 3)
     throw Error(Format("expected an array of shape (H, W) or (H, W, C), got ", array.ndim(), " dimensions"));
@@ -455,9 +466,9 @@ PYBIND11_MODULE(_native, m) {
              Image out;
              {
                py::gil_scoped_release release;
-               out = r.Relight(sun, model).radiance;
+               out = std::move(r.Relight(sun, model).radiance);
              }
-             return ToNumpy(out);
+             return ToNumpy(std::move(out));
            }, py::arg("sun_direction"), py::arg("sun_radiance") = "atmosphere", "relit linear RGB (H, W, 3) float32")
       .def("relight_with_visibility", [sun_radiance_from](const ViewRelighter& r, const Eigen::Vector3d& sun,
                                                           const std::string& radiance) {
@@ -467,16 +478,43 @@ PYBIND11_MODULE(_native, m) {
                py::gil_scoped_release release;
                result = r.Relight(sun, model);
              }
-             return py::make_tuple(ToNumpy(result.radiance), ToNumpy(result.visibility, true));
+             return py::make_tuple(ToNumpy(std::move(result.radiance)), ToNumpy(std::move(result.visibility), true));
            }, py::arg("sun_direction"), py::arg("sun_radiance") = "atmosphere",
            "(relit RGB (H, W, 3), v' (H, W)) from one shadow query: what a live relight needs")
+      .def("relight_timings", [sun_radiance_from](const ViewRelighter& r, const Eigen::Vector3d& sun,
+                                                  const std::string& radiance) {
+             const SunRadiance model = sun_radiance_from(radiance);
+             RelightResult result;
+             {
+               py::gil_scoped_release release;
+               result = r.Relight(sun, model);
+             }
+             const RelightTimings& t = result.timings;
+             const NewSunStats& v = t.visibility;
+             py::dict d;
+             auto phase = [&](const char* name, double ms, double cpu_ms) {
+               d[name] = py::make_tuple(ms, cpu_ms);
+             };
+             phase("rays", v.rays_ms, v.rays_cpu_ms);
+             phase("morphology", v.morphology_ms, v.morphology_cpu_ms);
+             phase("blur", v.blur_ms, v.blur_cpu_ms);
+             phase("visibility", t.visibility_ms, t.visibility_cpu_ms);
+             phase("recombine", t.recombine_ms, t.recombine_cpu_ms);
+             phase("sky", t.sky_ms, t.sky_cpu_ms);
+             phase("total", t.total_ms, t.total_cpu_ms);
+             d["domain_pixels"] = v.domain_pixels;
+             d["rays_traced"] = v.rays;
+             return d;
+           }, py::arg("sun_direction"), py::arg("sun_radiance") = "atmosphere",
+           "one relight's phases as {name: (wall ms, process CPU ms)} (rays, morphology, blur, visibility, "
+           "recombine, sky, total) and the ray counts: for bench/relight_speed.py")
       .def("visibility", [](const ViewRelighter& r, const Eigen::Vector3d& sun) {
              Image v;
              {
                py::gil_scoped_release release;
                v = r.Visibility(sun);
              }
-             return ToNumpy(v, true);
+             return ToNumpy(std::move(v), true);
            }, py::arg("sun_direction"), "v' (H, W) in [0, 1]")
       // For the Blender compositor group, which recombines the layers itself: the per-pixel cosine
       // max(0, n·ω') of S_sun' = L_sun · cosine, with the normals Relight uses; 0 where not covered.

@@ -1,10 +1,10 @@
 #include "relight/caster.h"
 
-#include <embree3/rtcore.h>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <ctime>
 #include <cmath>
@@ -627,18 +627,6 @@ Mesh FuseCasters(const std::vector<const ViewCaster*>& casters, const std::vecto
 
 namespace {
 
-struct DeviceErrors {
-  std::mutex mutex;
-  std::string first;
-};
-
-void OnDeviceError(void* user, RTCError code, const char* message) {
-  auto* errors = static_cast<DeviceErrors*>(user);
-  std::lock_guard<std::mutex> lock(errors->mutex);
-  if (errors->first.empty())
-    errors->first = Format("Embree error ", static_cast<int>(code), ": ", message ? message : "");
-}
-
 // Separable min (erode) or max (dilate) over a (2r+1)² square. Pixels outside `domain` (and
 // outside the image) are "don't care": they read as 1 for an erosion and 0 for a dilation, so
 // they neither erode nor grow a shadow; they come out 0. Whole-row loops over each window offset
@@ -651,6 +639,7 @@ inline uint8_t MinMax(uint8_t a, uint8_t b) {
 
 template <bool kDilate>
 void MinMaxRow(uint8_t* __restrict dst, const uint8_t* __restrict src, int w, int r) {
+  if (w <= 0) return;
   std::copy(src, src + w, dst);
   for (int k = 1; k <= r; ++k) {
     for (int x = 0; x + k < w; ++x) dst[x] = MinMax<kDilate>(dst[x], src[x + k]);
@@ -661,6 +650,7 @@ void MinMaxRow(uint8_t* __restrict dst, const uint8_t* __restrict src, int w, in
 template <bool kDilate>
 void MinMaxColumn(uint8_t* __restrict dst, const uint8_t* __restrict rows, const uint8_t* __restrict domain, int w,
                   int h, int y, int r) {
+  if (w <= 0) return;
   std::copy(rows + static_cast<size_t>(y) * w, rows + static_cast<size_t>(y + 1) * w, dst);
   for (int k = std::max(0, y - r); k <= std::min(h - 1, y + r); ++k) {
     if (k == y) continue;
@@ -672,20 +662,24 @@ void MinMaxColumn(uint8_t* __restrict dst, const uint8_t* __restrict rows, const
 
 template <bool kDilate>
 void MinMaxFilter(const std::vector<uint8_t>& in, const std::vector<uint8_t>& domain, int w, int h, int r,
-                  std::vector<uint8_t>* out, std::vector<uint8_t>& substituted, std::vector<uint8_t>& rows) {
+                  std::vector<uint8_t>* out, std::vector<uint8_t>& rows) {
   const size_t n = in.size();
-  substituted.resize(n);
   rows.resize(n);
-  for (size_t p = 0; p < n; ++p)
-    substituted[p] = kDilate ? static_cast<uint8_t>(in[p] & domain[p]) : static_cast<uint8_t>(in[p] | (domain[p] ^ 1));
   out->resize(n);
-  const uint8_t* sub = substituted.data();
+  const uint8_t* src = in.data();
   uint8_t* row_data = rows.data();
   uint8_t* out_data = out->data();
   const uint8_t* dom = domain.data();
-  tbb::parallel_for(tbb::blocked_range<int>(0, h, 32), [sub, row_data, w, r](const tbb::blocked_range<int>& range) {
-    for (int y = range.begin(); y < range.end(); ++y)
-      MinMaxRow<kDilate>(row_data + static_cast<size_t>(y) * w, sub + static_cast<size_t>(y) * w, w, r);
+  tbb::parallel_for(tbb::blocked_range<int>(0, h, 32), [src, dom, row_data, w, r](const tbb::blocked_range<int>& range) {
+    std::vector<uint8_t> substituted(static_cast<size_t>(w));
+    uint8_t* __restrict sub = substituted.data();
+    for (int y = range.begin(); y < range.end(); ++y) {
+      const uint8_t* __restrict a = src + static_cast<size_t>(y) * w;
+      const uint8_t* __restrict m = dom + static_cast<size_t>(y) * w;
+      for (int x = 0; x < w; ++x)
+        sub[x] = kDilate ? static_cast<uint8_t>(a[x] & m[x]) : static_cast<uint8_t>(a[x] | (m[x] ^ 1));
+      MinMaxRow<kDilate>(row_data + static_cast<size_t>(y) * w, sub, w, r);
+    }
   });
   tbb::parallel_for(tbb::blocked_range<int>(0, h, 32),
                     [out_data, row_data, dom, w, h, r](const tbb::blocked_range<int>& range) {
@@ -695,73 +689,72 @@ void MinMaxFilter(const std::vector<uint8_t>& in, const std::vector<uint8_t>& do
                     });
 }
 
-void BlurRow(float* __restrict out_num, float* __restrict out_den, const float* __restrict num,
-             const float* __restrict den, const float* __restrict kernel, int w, int radius) {
-  std::fill(out_num, out_num + w, 0.0f);
-  std::fill(out_den, out_den + w, 0.0f);
-  for (int k = -radius; k <= radius; ++k) {
-    const float weight = kernel[k + radius];
-    const int x0 = std::max(0, -k), x1 = std::min(w, w - k);
-    for (int x = x0; x < x1; ++x) {
-      out_num[x] += weight * num[x + k];
-      out_den[x] += weight * den[x + k];
-    }
-  }
-}
-
-// Normalised Gaussian blur of `value` over `domain`: blur(v·m) / blur(m), separable.
-struct BlurScratch {
-  std::vector<float> num, den, num_rows, den_rows;
-};
-
-void MaskedBlur(std::vector<float>* value, const std::vector<uint8_t>& domain, int w, int h, double sigma,
-                BlurScratch& scratch) {
-  const int radius = static_cast<int>(std::ceil(2.0 * sigma));
+// v' from the filtered cast mask, in one pass over the rows: the normalised Gaussian blur
+// blur(v·m) / blur(m) of v = 1 − cast over the domain m (radius ceil(2σ); σ <= 0: no blur), then 0
+// on attached pixels and, with `photo`, clamp(photo + v − reference) (the change to the photo's v).
+// Each task keeps its rows' horizontal blurs in a ring of 2r + 1 rows, in cache, instead of whole
+// 1-MP float images (the separate passes this replaced were memory-bound: 4 images written and read
+// back). The sums run in the same order as there, so the values are the same to the bit.
+void BlurredVisibility(const uint8_t* cast, const uint8_t* domain, const uint8_t* attached, int w, int h,
+                       double sigma, const float* photo, const float* reference, float* out) {
+  const int radius = sigma > 0.0 ? static_cast<int>(std::ceil(2.0 * sigma)) : 0;
   std::vector<float> kernel(static_cast<size_t>(2 * radius + 1));
   for (int k = -radius; k <= radius; ++k)
-    kernel[static_cast<size_t>(k + radius)] = static_cast<float>(std::exp(-0.5 * k * k / (sigma * sigma)));
-  const size_t n = value->size();
-  std::vector<float>&num = scratch.num, &den = scratch.den, &num_rows = scratch.num_rows, &den_rows = scratch.den_rows;
-  num.resize(n);
-  den.resize(n);
-  num_rows.resize(n);
-  den_rows.resize(n);
-  for (size_t p = 0; p < n; ++p) {
-    den[p] = domain[p] ? 1.0f : 0.0f;
-    num[p] = den[p] * (*value)[p];
-  }
+    kernel[static_cast<size_t>(k + radius)] =
+        radius ? static_cast<float>(std::exp(-0.5 * k * k / (sigma * sigma))) : 1.0f;
   const float* kern = kernel.data();
-  float *nr = num_rows.data(), *dr = den_rows.data();
-  const float *nu = num.data(), *de = den.data();
-  tbb::parallel_for(tbb::blocked_range<int>(0, h, 32), [=](const tbb::blocked_range<int>& range) {
+  const int ring = 2 * radius + 1;
+  tbb::parallel_for(tbb::blocked_range<int>(0, h, 16), [=](const tbb::blocked_range<int>& range) {
+    std::vector<float> buffer(static_cast<size_t>(w) * (2 * ring + 4));
+    float* ring_num = buffer.data();
+    float* ring_den = ring_num + static_cast<size_t>(ring) * w;
+    float* __restrict row_num = ring_den + static_cast<size_t>(ring) * w;  // one source row as floats
+    float* __restrict row_den = row_num + w;
+    float* __restrict sum_num = row_den + w;
+    float* __restrict sum_den = sum_num + w;
+    auto horizontal = [&](int y) {  // row y's horizontal blur into its ring slot
+      const uint8_t* __restrict c = cast + static_cast<size_t>(y) * w;
+      const uint8_t* __restrict m = domain + static_cast<size_t>(y) * w;
+      for (int x = 0; x < w; ++x) {
+        row_den[x] = m[x] ? 1.0f : 0.0f;
+        row_num[x] = m[x] && !c[x] ? 1.0f : 0.0f;  // v·m, v = 1 − cast
+      }
+      float* __restrict hn = ring_num + static_cast<size_t>(y % ring) * w;
+      float* __restrict hd = ring_den + static_cast<size_t>(y % ring) * w;
+      std::fill(hn, hn + w, 0.0f);
+      std::fill(hd, hd + w, 0.0f);
+      for (int k = -radius; k <= radius; ++k) {
+        const float weight = kern[k + radius];
+        const int x0 = std::max(0, -k), x1 = std::min(w, w - k);
+        for (int x = x0; x < x1; ++x) {
+          hn[x] += weight * row_num[x + k];
+          hd[x] += weight * row_den[x + k];
+        }
+      }
+    };
+    for (int y = std::max(0, range.begin() - radius); y < std::min(h, range.begin() + radius); ++y) horizontal(y);
     for (int y = range.begin(); y < range.end(); ++y) {
-      const size_t base = static_cast<size_t>(y) * w;
-      BlurRow(nr + base, dr + base, nu + base, de + base, kern, w, radius);
-    }
-  });
-  // Vertical pass: the same row kernel applied down the columns, one output row at a time.
-  float* out = value->data();
-  const uint8_t* dom = domain.data();
-  tbb::parallel_for(tbb::blocked_range<int>(0, h, 32), [=](const tbb::blocked_range<int>& range) {
-    std::vector<float> row_num(static_cast<size_t>(w)), row_den(static_cast<size_t>(w));
-    float* __restrict rn = row_num.data();
-    float* __restrict rd = row_den.data();
-    for (int y = range.begin(); y < range.end(); ++y) {
-      std::fill(rn, rn + w, 0.0f);
-      std::fill(rd, rd + w, 0.0f);
+      if (y + radius < h) horizontal(y + radius);
+      std::fill(sum_num, sum_num + w, 0.0f);
+      std::fill(sum_den, sum_den + w, 0.0f);
       for (int k = std::max(0, y - radius); k <= std::min(h - 1, y + radius); ++k) {
         const float weight = kern[k - y + radius];
-        const float* __restrict sn = nr + static_cast<size_t>(k) * w;
-        const float* __restrict sd = dr + static_cast<size_t>(k) * w;
+        const float* __restrict sn = ring_num + static_cast<size_t>(k % ring) * w;
+        const float* __restrict sd = ring_den + static_cast<size_t>(k % ring) * w;
         for (int x = 0; x < w; ++x) {
-          rn[x] += weight * sn[x];
-          rd[x] += weight * sd[x];
+          sum_num[x] += weight * sn[x];
+          sum_den[x] += weight * sd[x];
         }
       }
       const size_t base = static_cast<size_t>(y) * w;
-      for (int x = 0; x < w; ++x)
+      for (int x = 0; x < w; ++x) {
+        const size_t p = base + x;
         // den >= the pixel's own weight inside the domain, so never 0 there; guarded all the same.
-        if (dom[base + x] && rd[x] > 1e-12f) out[base + x] = std::clamp(rn[x] / rd[x], 0.0f, 1.0f);
+        float v = cast[p] ? 0.0f : 1.0f;  // cast is 0 off the domain
+        if (radius && domain[p] && sum_den[x] > 1e-12f) v = std::clamp(sum_num[x] / sum_den[x], 0.0f, 1.0f);
+        if (photo) v = std::clamp(photo[p] + (v - reference[p]), 0.0f, 1.0f);
+        out[p] = attached[p] ? 0.0f : v;
+      }
     }
   });
 }
@@ -776,49 +769,12 @@ double CpuMillisecondsSince(std::clock_t start) {
 
 }  // namespace
 
-struct NewSunVisibility::Embree {
-  RTCDevice device = nullptr;
-  RTCScene scene = nullptr;
-  bool empty = true;  // no caster and no proxy triangle without data: nothing can shadow
-  DeviceErrors errors;
-
-  ~Embree() {
-    if (scene) rtcReleaseScene(scene);
-    if (device) rtcReleaseDevice(device);
-  }
-  void ThrowIfError() {
-    std::lock_guard<std::mutex> lock(errors.mutex);
-    if (!errors.first.empty()) throw Error(errors.first);
-  }
-  void Attach(const Points3f& vertices, const std::vector<Eigen::Vector3i>& triangles) {
-    if (triangles.empty()) return;
-    RTCGeometry geometry = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_TRIANGLE);
-    auto* v = static_cast<float*>(rtcSetNewGeometryBuffer(geometry, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
-                                                          3 * sizeof(float), static_cast<size_t>(vertices.rows())));
-    auto* t = static_cast<uint32_t*>(rtcSetNewGeometryBuffer(geometry, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
-                                                             3 * sizeof(uint32_t), triangles.size()));
-    if (!v || !t) {
-      rtcReleaseGeometry(geometry);
-      ThrowIfError();
-      throw Error("Embree could not allocate the caster buffers");
-    }
-    std::copy(vertices.data(), vertices.data() + vertices.size(), v);
-    for (size_t i = 0; i < triangles.size(); ++i)
-      for (int k = 0; k < 3; ++k) t[3 * i + k] = static_cast<uint32_t>(triangles[i][k]);
-    rtcCommitGeometry(geometry);
-    rtcAttachGeometry(scene, geometry);
-    rtcReleaseGeometry(geometry);
-    empty = false;
-  }
-};
-
 NewSunVisibility::NewSunVisibility(const Camera& camera, const PixelLighting& lighting, const RayTracer& proxy,
                                    const Mesh& caster, const Mask& shadow_mask, const Eigen::Vector3d& original_sun,
                                    const Eigen::Vector3d& up, const NewSunOptions& options)
     : width_(camera.width()),
       height_(camera.height()),
       options_(options),
-      embree_(std::make_unique<Embree>()),
       workspace_(std::make_unique<Workspace>()) {
   const int w = width_, h = height_;
   CheckSize("covered mask", lighting.covered.width(), lighting.covered.height(), lighting.covered.channels(), w, h, 1);
@@ -946,19 +902,19 @@ NewSunVisibility::NewSunVisibility(const Camera& camera, const PixelLighting& li
   }
   unobserved_triangles_ = unobserved.size();
 
-  embree_->device = rtcNewDevice(nullptr);
-  if (!embree_->device) throw Error("cannot create an Embree device (unsupported CPU?)");
-  rtcSetDeviceErrorFunction(embree_->device, OnDeviceError, &embree_->errors);
-  embree_->scene = rtcNewScene(embree_->device);
-  rtcSetSceneBuildQuality(embree_->scene, RTC_BUILD_QUALITY_HIGH);
-  rtcSetSceneFlags(embree_->scene, RTC_SCENE_FLAG_ROBUST);
-  std::vector<Eigen::Vector3i> caster_triangles(caster.triangle_count());
-  for (size_t t = 0; t < caster.triangle_count(); ++t)
-    caster_triangles[t] = caster.triangles.row(static_cast<Eigen::Index>(t)).transpose();
-  embree_->Attach(caster.vertices, caster_triangles);
-  embree_->Attach(mesh.vertices, unobserved);
-  rtcCommitScene(embree_->scene);
-  embree_->ThrowIfError();
+  // One scene: the caster, then the shadowing proxy triangles (their vertices after the caster's).
+  if (caster.triangle_count() + unobserved.size() > 0) {
+    Mesh scene;
+    const Eigen::Index nc = caster.vertices.rows();
+    scene.vertices.resize(nc + mesh.vertices.rows(), 3);
+    scene.vertices << caster.vertices, mesh.vertices;
+    scene.triangles.resize(static_cast<Eigen::Index>(caster.triangle_count() + unobserved.size()), 3);
+    scene.triangles.topRows(caster.triangles.rows()) = caster.triangles;
+    for (size_t t = 0; t < unobserved.size(); ++t)
+      scene.triangles.row(caster.triangles.rows() + static_cast<Eigen::Index>(t)) =
+          (unobserved[t].array() + static_cast<int32_t>(nc)).matrix().transpose();
+    shadow_scene_ = std::make_unique<RayTracer>(scene, "relight shadow scene (caster + proxy)");
+  }
 }
 
 // Buffers Compute() reuses from call to call: fresh 1-MP buffers cost their page faults every
@@ -966,9 +922,9 @@ NewSunVisibility::NewSunVisibility(const Camera& camera, const PixelLighting& li
 // every sun change. The mutex makes concurrent Compute() calls safe (they serialise).
 struct NewSunVisibility::Workspace {
   std::mutex mutex;
-  std::vector<uint8_t> domain, attached, cast, tmp, substituted, rows;
-  std::vector<float> visibility;
-  BlurScratch blur;
+  std::vector<uint8_t> domain, attached, cast, tmp, rows;
+  std::vector<uint8_t> coarse, uniform;  // TraceCast's blocks
+  std::vector<int> block_x, block_y;     // each column's / row's block
 };
 
 NewSunVisibility::~NewSunVisibility() = default;
@@ -985,6 +941,129 @@ void NewSunVisibility::SetPhotographedVisibility(const Image& visibility, const 
   photographed_filtered_ = filtered;
   photographed_ = visibility;
   for (float& x : photographed_.values()) x = std::clamp(x, 0.0f, 1.0f);
+}
+
+// Cast shadow on the domain pixels, coarse to fine: one ray per block of stride × stride pixels
+// (its top-left pixel); the block takes that answer when the 3 × 3 blocks around it all gave it,
+// else every domain pixel of the block is traced. Only shadow detail smaller than a block that
+// falls between the samples of a uniform neighbourhood can be missed — and the opening after it
+// removes shadows thinner than 2r + 1 = 3 pixels anyway (bench/relight_speed.py measures the
+// difference to tracing every pixel). Rays go as 16-ray packets over 4 × 4 tiles (of samples in
+// the coarse pass, of pixels in the fine one). Each pixel's answer depends on its own rays only:
+// the result does not depend on the thread count.
+void NewSunVisibility::TraceCast(const Vec3f& omega, NewSunStats* stats) const {
+  Workspace& ws = *workspace_;
+  const int w = width_, h = height_;
+  const int s = std::max(options_.trace_stride, 1);
+  const int bw = (w + s - 1) / s, bh = (h + s - 1) / s;
+  const uint8_t* domain = ws.domain.data();
+  uint8_t* cast = ws.cast.data();
+  const float* origin = origins_.data();
+  const RayTracer& scene = *shadow_scene_;
+  // Traces the pixels pixel(k) (-1: none) of one packet; returns the blocked bits.
+  auto trace = [&](auto&& pixel, size_t* rays) {
+    RayPacket16 packet;
+    int any = 0;
+    for (int k = 0; k < RayPacket16::kSize; ++k) {
+      const long p = pixel(k);
+      packet.valid[k] = p >= 0 ? -1 : 0;
+      const float* o = origin + 3 * (p >= 0 ? p : 0);
+      packet.org_x[k] = o[0];
+      packet.org_y[k] = o[1];
+      packet.org_z[k] = o[2];
+      any += p >= 0;
+    }
+    *rays += static_cast<size_t>(any);
+    return any ? scene.OccludedPacket(packet, omega) : 0u;
+  };
+  std::atomic<size_t> rays{0};
+
+  // Coarse pass: coarse[b] = 0 lit, 1 cast, 2 no sample (the block's top-left pixel is off the domain).
+  std::vector<uint8_t>& coarse = ws.coarse;
+  coarse.assign(static_cast<size_t>(bw) * bh, 2);
+  const int tiles_x = (bw + 3) / 4, tiles_y = (bh + 3) / 4;
+  tbb::parallel_for(tbb::blocked_range<int>(0, tiles_x * tiles_y, 16), [&](const tbb::blocked_range<int>& range) {
+    size_t local_rays = 0;
+    for (int tile = range.begin(); tile < range.end(); ++tile) {
+      const int bx0 = (tile % tiles_x) * 4, by0 = (tile / tiles_x) * 4;
+      auto block = [&](int k) -> long {
+        const int bx = bx0 + (k & 3), by = by0 + (k >> 2);
+        if (bx >= bw || by >= bh) return -1;
+        const long p = static_cast<long>(by) * s * w + static_cast<long>(bx) * s;
+        return domain[p] ? p : -1;
+      };
+      const uint32_t blocked = trace(block, &local_rays);
+      for (int k = 0; k < RayPacket16::kSize; ++k)
+        if (block(k) >= 0) coarse[static_cast<size_t>(by0 + (k >> 2)) * bw + bx0 + (k & 3)] = (blocked >> k) & 1u;
+    }
+    rays += local_rays;
+  });
+  scene.ThrowIfDeviceError();
+  if (s == 1) {
+    for (size_t b = 0; b < coarse.size(); ++b) cast[b] = coarse[b] == 1;
+    stats->rays = rays.load();
+    return;
+  }
+
+  // A block is uniform when it and its 8 neighbours (those inside the image) all have its sample.
+  std::vector<uint8_t>& uniform = ws.uniform;
+  uniform.resize(coarse.size());
+  tbb::parallel_for(tbb::blocked_range<int>(0, bh, 16), [&](const tbb::blocked_range<int>& range) {
+    for (int by = range.begin(); by < range.end(); ++by)
+      for (int bx = 0; bx < bw; ++bx) {
+        const uint8_t own = coarse[static_cast<size_t>(by) * bw + bx];
+        bool same = own != 2;
+        for (int y = std::max(by - 1, 0); same && y <= std::min(by + 1, bh - 1); ++y)
+          for (int x = std::max(bx - 1, 0); same && x <= std::min(bx + 1, bw - 1); ++x)
+            same = coarse[static_cast<size_t>(y) * bw + x] == own;
+        uniform[static_cast<size_t>(by) * bw + bx] = same;
+      }
+  });
+
+  // Fine pass, one row of 4 × 4 pixel tiles per task: uniform blocks fill in; the other domain
+  // pixels (but the block's sample, which keeps its coarse answer) are listed in tile order and
+  // traced 16 at a time, so that packets are full and their rays neighbours.
+  std::vector<int>& block_x = ws.block_x;
+  std::vector<int>& block_y = ws.block_y;
+  block_x.resize(static_cast<size_t>(w));
+  block_y.resize(static_cast<size_t>(h));
+  for (int x = 0; x < w; ++x) block_x[static_cast<size_t>(x)] = x / s;
+  for (int y = 0; y < h; ++y) block_y[static_cast<size_t>(y)] = y / s;
+  const int tile_rows = (h + 3) / 4;
+  tbb::parallel_for(tbb::blocked_range<int>(0, tile_rows, 2), [&](const tbb::blocked_range<int>& range) {
+    std::vector<long> pending;
+    size_t local_rays = 0;
+    for (int ty = range.begin(); ty < range.end(); ++ty) {
+      pending.clear();
+      const int y0 = 4 * ty, y1 = std::min(h, y0 + 4);
+      for (int x0 = 0; x0 < w; x0 += 4) {
+        const int x1 = std::min(w, x0 + 4);
+        for (int y = y0; y < y1; ++y) {
+          const int by = block_y[static_cast<size_t>(y)];
+          const bool sample_row = by * s == y;
+          for (int x = x0; x < x1; ++x) {
+            const long p = static_cast<long>(y) * w + x;
+            if (!domain[p]) continue;
+            const int bx = block_x[static_cast<size_t>(x)];
+            const size_t b = static_cast<size_t>(by) * bw + bx;
+            if (uniform[b] || (sample_row && bx * s == x))
+              cast[p] = coarse[b] == 1;
+            else
+              pending.push_back(p);
+          }
+        }
+      }
+      for (size_t first = 0; first < pending.size(); first += RayPacket16::kSize) {
+        const size_t count = std::min<size_t>(RayPacket16::kSize, pending.size() - first);
+        const uint32_t blocked =
+            trace([&](int k) { return static_cast<size_t>(k) < count ? pending[first + k] : -1L; }, &local_rays);
+        for (size_t k = 0; k < count; ++k) cast[pending[first + k]] = (blocked >> k) & 1u;
+      }
+    }
+    rays += local_rays;
+  });
+  scene.ThrowIfDeviceError();
+  stats->rays = rays.load();
 }
 
 Image NewSunVisibility::Compute(const Eigen::Vector3d& sun_direction, NewSunStats* stats) const {
@@ -1007,63 +1086,28 @@ void NewSunVisibility::Compute(const Eigen::Vector3d& sun_direction, Image* out,
   std::vector<uint8_t>&domain = ws.domain, &attached = ws.attached, &cast = ws.cast;
   domain.resize(n);
   attached.resize(n);
-  cast.assign(n, 0);
-  for (size_t p = 0; p < n; ++p) {
-    const bool facing =
-        covered_.values()[p] && normals_.row(static_cast<Eigen::Index>(p)).dot(omega.transpose()) > 0.0f;
-    domain[p] = facing ? 1 : 0;
-    attached[p] = covered_.values()[p] && !facing ? 1 : 0;
-  }
-
-  // One occlusion ray per domain pixel, 16-ray packets over 4x4 tiles (coherent rays).
-  const int tiles_x = (w + 3) / 4, tiles_y = (h + 3) / 4;
-  if (!embree_->empty) {
-    tbb::parallel_for(tbb::blocked_range<int>(0, tiles_x * tiles_y, 32), [&](const tbb::blocked_range<int>& range) {
-      RTCRay16 packet;
-      alignas(64) int valid[16];
-      size_t index[16];
-      for (int tile = range.begin(); tile < range.end(); ++tile) {
-        const int x0 = (tile % tiles_x) * 4, y0 = (tile / tiles_x) * 4;
-        int any = 0;
-        for (int k = 0; k < 16; ++k) {
-          const int x = x0 + (k & 3), y = y0 + (k >> 2);
-          valid[k] = 0;
-          index[k] = 0;
-          packet.org_x[k] = packet.org_y[k] = packet.org_z[k] = 0.0f;
-          packet.dir_x[k] = omega.x();
-          packet.dir_y[k] = omega.y();
-          packet.dir_z[k] = omega.z();
-          packet.tnear[k] = 0.0f;
-          packet.tfar[k] = std::numeric_limits<float>::infinity();
-          packet.time[k] = 0.0f;
-          packet.mask[k] = 0xFFFFFFFFu;
-          packet.id[k] = static_cast<unsigned>(k);
-          packet.flags[k] = 0;
-          if (x >= w || y >= h) continue;
-          const size_t p = static_cast<size_t>(y) * w + x;
-          if (!domain[p]) continue;
-          const Eigen::Index i = static_cast<Eigen::Index>(p);
-          packet.org_x[k] = origins_(i, 0);
-          packet.org_y[k] = origins_(i, 1);
-          packet.org_z[k] = origins_(i, 2);
-          valid[k] = -1;
-          index[k] = p;
-          ++any;
-        }
-        if (!any) continue;
-        RTCIntersectContext context;
-        rtcInitIntersectContext(&context);
-        context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
-        rtcOccluded16(valid, embree_->scene, &context, &packet);
-        // Embree marks an occluded ray by setting tfar to -inf.
-        for (int k = 0; k < 16; ++k)
-          if (valid[k] && packet.tfar[k] < 0.0f) cast[index[k]] = 1;
+  cast.resize(n);
+  {
+    // Local restrict pointers and values: a uint8_t store may alias anything (vectorisation).
+    const uint8_t* __restrict covered = covered_.values().data();
+    const float* __restrict normal = normals_.data();
+    uint8_t* __restrict in_domain = domain.data();
+    uint8_t* __restrict in_attached = attached.data();
+    uint8_t* __restrict in_cast = cast.data();
+    const float ox = omega.x(), oy = omega.y(), oz = omega.z();
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 65536), [=](const tbb::blocked_range<size_t>& range) {
+      for (size_t p = range.begin(); p < range.end(); ++p) {
+        const float cosine = normal[3 * p] * ox + normal[3 * p + 1] * oy + normal[3 * p + 2] * oz;
+        const uint8_t facing = covered[p] & static_cast<uint8_t>(cosine > 0.0f);
+        in_domain[p] = facing;
+        in_attached[p] = covered[p] & (facing ^ 1);
+        in_cast[p] = 0;
       }
     });
-    embree_->ThrowIfError();
   }
+  if (shadow_scene_) TraceCast(omega, &local);
   for (size_t p = 0; p < n; ++p) {
-    local.rays += domain[p];
+    local.domain_pixels += domain[p];
     local.attached_pixels += attached[p];
     local.cast_pixels += cast[p];
   }
@@ -1076,10 +1120,10 @@ void NewSunVisibility::Compute(const Eigen::Vector3d& sun_direction, Image* out,
   const int r = std::max(options_.morphology_radius, 0);
   if (r > 0) {
     std::vector<uint8_t>& tmp = ws.tmp;
-    MinMaxFilter</*dilate=*/true>(cast, domain, w, h, r, &tmp, ws.substituted, ws.rows);
-    MinMaxFilter</*dilate=*/false>(tmp, domain, w, h, r, &cast, ws.substituted, ws.rows);
-    MinMaxFilter</*dilate=*/false>(cast, domain, w, h, r, &tmp, ws.substituted, ws.rows);
-    MinMaxFilter</*dilate=*/true>(tmp, domain, w, h, r, &cast, ws.substituted, ws.rows);
+    MinMaxFilter</*dilate=*/true>(cast, domain, w, h, r, &tmp, ws.rows);
+    MinMaxFilter</*dilate=*/false>(tmp, domain, w, h, r, &cast, ws.rows);
+    MinMaxFilter</*dilate=*/false>(cast, domain, w, h, r, &tmp, ws.rows);
+    MinMaxFilter</*dilate=*/true>(tmp, domain, w, h, r, &cast, ws.rows);
   }
   for (size_t p = 0; p < n; ++p) local.shadow_pixels += cast[p];
   local.morphology_ms = MillisecondsSince(start);
@@ -1087,23 +1131,10 @@ void NewSunVisibility::Compute(const Eigen::Vector3d& sun_direction, Image* out,
 
   start = std::chrono::steady_clock::now();
   cpu_start = std::clock();
-  std::vector<float>& visibility = ws.visibility;
-  visibility.resize(n);
-  for (size_t p = 0; p < n; ++p) visibility[p] = cast[p] ? 0.0f : 1.0f;  // cast is 0 off the domain
-  if (options_.blur_sigma_px > 0.0) MaskedBlur(&visibility, domain, w, h, options_.blur_sigma_px, ws.blur);
   if (out->width() != w || out->height() != h || out->channels() != 1) out->Resize(w, h, 1);
-  float* v = out->data();
-  if (photographed_.empty()) {
-    for (size_t p = 0; p < n; ++p) v[p] = attached[p] ? 0.0f : visibility[p];
-  } else {
-    // Relative to the photo: v + F(ω') − F(ω) (SetPhotographedVisibility).
-    const float* photo = photographed_.data();
-    const float* reference = photographed_filtered_.data();
-    for (size_t p = 0; p < n; ++p) {
-      const float f = covered_.values()[p] ? visibility[p] : 1.0f;
-      v[p] = attached[p] ? 0.0f : std::clamp(photo[p] + (f - reference[p]), 0.0f, 1.0f);
-    }
-  }
+  BlurredVisibility(cast.data(), domain.data(), attached.data(), w, h, options_.blur_sigma_px,
+                    photographed_.empty() ? nullptr : photographed_.data(),
+                    photographed_.empty() ? nullptr : photographed_filtered_.data(), out->data());
   local.blur_ms = MillisecondsSince(start);
   local.blur_cpu_ms = CpuMillisecondsSince(cpu_start);
   if (stats) *stats = local;

@@ -172,6 +172,9 @@ struct NewSunOptions {
   int morphology_radius = 1;   // closing then opening with a (2r+1)² square, thesis §4.1.3
   double blur_sigma_px = 1.0;  // the "small Gaussian blur" (radius ceil(2σ)); 0 disables it
   double ray_offset = 1e-4;    // as CasterOptions::ray_offset
+  // Rays are traced coarse to fine: one per trace_stride² block, every pixel only in blocks whose
+  // 3 × 3 neighbourhood disagrees (NewSunVisibility::TraceCast). 1 traces every pixel.
+  int trace_stride = 2;
   // A proxy triangle "has caster data" in a view when the original-sun shadow of one of its vertices
   // or of its centroid (traced along −ω through the surfaces that face away from the sun, i.e. out of
   // the triangle's own solid, to the first one facing it) lands on a proxy point the view sees
@@ -184,7 +187,8 @@ struct NewSunOptions {
 };
 
 struct NewSunStats {
-  size_t rays = 0;               // covered pixels facing ω'
+  size_t domain_pixels = 0;      // covered pixels facing ω'
+  size_t rays = 0;               // of them traced (NewSunOptions::trace_stride)
   size_t attached_pixels = 0;    // n · ω' <= 0
   size_t cast_pixels = 0;        // blocked rays, before morphology
   size_t shadow_pixels = 0;      // after closing and opening
@@ -228,8 +232,8 @@ class NewSunVisibility {
   size_t proxy_triangles_without_data() const { return unobserved_triangles_; }
 
  private:
-  struct Embree;
   struct Workspace;
+  void TraceCast(const Eigen::Vector3f& omega, NewSunStats* stats) const;
   int width_ = 0, height_ = 0;
   NewSunOptions options_;
   Eigen::Vector3d up_;
@@ -239,7 +243,7 @@ class NewSunVisibility {
   size_t unobserved_triangles_ = 0;
   Image photographed_;           // v of the photo (empty: not relative)
   Image photographed_filtered_;  // F(ω) of the caster at the photographed sun
-  std::unique_ptr<Embree> embree_;
+  std::unique_ptr<RayTracer> shadow_scene_;  // the caster + the shadowing proxy triangles; null if none
   std::unique_ptr<Workspace> workspace_;
 };
 

@@ -596,5 +596,88 @@ TEST(Caster, SameInputSameBytes) {
   EXPECT_EQ(relight.Compute(SunFrom(230.0, 35.0)).values(), relight.Compute(SunFrom(230.0, 35.0)).values());
 }
 
+// Coarse-to-fine tracing (NewSunOptions::trace_stride 2) against a ray from every pixel: the box
+// both missing from the proxy (caster shadow) and in it (proxy shadow), suns around the photo's,
+// with under half the rays.
+TEST(NewSunVisibility, CoarseToFineTracingMatchesEveryPixel) {
+  const Box box;
+  for (const bool box_in_proxy : {false, true}) {
+    const Scene scene(ObliqueCamera(), box_in_proxy ? box.AddTo(Plane(20.0f)) : Plane(20.0f), kSun);
+    const Image visibility = scene.BoxVisibility(box, kSun);
+    const ViewCaster caster =
+        BuildViewCaster({scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, kSun});
+    NewSunOptions every_pixel, coarse;
+    every_pixel.trace_stride = 1;
+    coarse.trace_stride = 2;
+    const NewSunVisibility reference(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun,
+                                     Eigen::Vector3d::UnitZ(), every_pixel);
+    const NewSunVisibility fast(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun,
+                                Eigen::Vector3d::UnitZ(), coarse);
+    for (const Eigen::Vector3d& sun : {kSun, SunFrom(235.0, 40.0), SunFrom(200.0, 30.0), SunFrom(260.0, 55.0)}) {
+      NewSunStats reference_stats, fast_stats;
+      const Image a = reference.Compute(sun, &reference_stats), b = fast.Compute(sun, &fast_stats);
+      size_t differ = 0, flips = 0;
+      for (size_t p = 0; p < a.pixel_count(); ++p) {
+        differ += a.values()[p] != b.values()[p];
+        flips += (a.values()[p] < 0.5f) != (b.values()[p] < 0.5f);
+      }
+      // Exact with the proxy's box; with the caster sheet a few pixels at its ragged rim (measured:
+      // at most 30 values, 3 shadow flips of 172800) — the stated tolerance is 10x that.
+      EXPECT_LE(differ, a.pixel_count() / 500) << "box in proxy " << box_in_proxy;
+      EXPECT_LE(flips, a.pixel_count() / 5000) << "box in proxy " << box_in_proxy;
+      if (box_in_proxy) EXPECT_EQ(a.values(), b.values());
+      EXPECT_EQ(reference_stats.rays, reference_stats.domain_pixels);
+      EXPECT_EQ(fast_stats.domain_pixels, reference_stats.domain_pixels);
+      EXPECT_LT(fast_stats.rays, reference_stats.rays / 2);  // the point of it
+    }
+  }
+}
+
+// The fused blur against a brute-force 2-D normalised Gaussian over the domain (covered, facing ω').
+TEST(NewSunVisibility, BlurIsTheNormalisedGaussianOverTheDomain) {
+  const Box box;
+  const Scene scene(ObliqueCamera(), box.AddTo(Plane(20.0f)), kSun);
+  const Image visibility = scene.BoxVisibility(box, kSun);
+  const ViewCaster caster =
+      BuildViewCaster({scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, kSun});
+  NewSunOptions sharp, blurred;
+  sharp.blur_sigma_px = 0.0;
+  blurred.blur_sigma_px = 1.3;
+  const NewSunVisibility a(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun,
+                           Eigen::Vector3d::UnitZ(), sharp);
+  const NewSunVisibility b(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun,
+                           Eigen::Vector3d::UnitZ(), blurred);
+  const Eigen::Vector3d sun = SunFrom(240.0, 35.0);
+  const Image v = a.Compute(sun), blur = b.Compute(sun);
+  const int w = scene.camera.width(), h = scene.camera.height(), radius = 3;  // ceil(2 σ)
+  auto in_domain = [&](int x, int y) {
+    return scene.lighting.covered.at(x, y) &&
+           Eigen::Map<const Eigen::Vector3f>(scene.lighting.normal_world.pixel(x, y)).cast<double>().dot(sun) > 0.0;
+  };
+  double worst = 0.0;
+  size_t blurred_pixels = 0;
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      if (!in_domain(x, y)) {
+        EXPECT_EQ(blur.at(x, y), v.at(x, y));  // attached 0, uncovered 1
+        continue;
+      }
+      double num = 0.0, den = 0.0;
+      for (int dy = -radius; dy <= radius; ++dy)
+        for (int dx = -radius; dx <= radius; ++dx) {
+          const int u = x + dx, t = y + dy;
+          if (u < 0 || t < 0 || u >= w || t >= h || !in_domain(u, t)) continue;
+          const double k = std::exp(-0.5 * (dx * dx + dy * dy) / (1.3 * 1.3));
+          num += k * v.at(u, t);
+          den += k;
+        }
+      const double expected = num / den;
+      worst = std::max(worst, std::abs(expected - blur.at(x, y)));
+      blurred_pixels += expected > 0.01 && expected < 0.99;
+    }
+  EXPECT_LT(worst, 1e-5);
+  EXPECT_GT(blurred_pixels, 100u);  // there are shadow edges to blur
+}
+
 }  // namespace
 }  // namespace sunshift

@@ -1,6 +1,10 @@
 #include "relight/relight.h"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <sstream>
 
@@ -123,30 +127,83 @@ RelightWeights DeriveRelightWeights(const LightingModel& model, const Eigen::Vec
   return RelightWeightModel(model).Derive(new_sun, sun_radiance, description);
 }
 
-Image Recombine(const Image& input, const Mask& covered, const IntrinsicLayers& layers, const Image& new_visibility,
-                const Image& new_cosine, const Eigen::Vector3d& sun_color, const RelightWeights& weights) {
-  if (!input.SameSize(layers.reflectance) || !input.SameSize(new_visibility) || !input.SameSize(new_cosine) ||
-      !input.SameSize(covered))
-    throw InternalError("Recombine: inputs differ in size");
-  Image out = input;
-  const Eigen::Vector3f sun = (weights.sun.cwiseProduct(sun_color)).cast<float>();
-  const Eigen::Vector3f sky = weights.sky.cast<float>(), indirect = weights.indirect.cast<float>();
-  const size_t n = input.pixel_count();
-  const float* r = layers.reflectance.values().data();
-  const float* s_sky = layers.sky_shading.values().data();
-  const float* s_ind = layers.indirect_shading.values().data();
-  const float* v = new_visibility.values().data();
-  const float* cosine = new_cosine.values().data();
-  float* o = out.values().data();
-  for (size_t p = 0; p < n; ++p) {
-    if (!covered.values()[p]) continue;
-    const float direct = v[p] * cosine[p];
-    for (int c = 0; c < 3; ++c) {
-      const size_t i = p * 3 + c;
-      o[i] = r[i] * (indirect[c] * s_ind[i] + sky[c] * s_sky[i] + direct * sun[c]);
+NewSunShading NewSunShading::FromNormals(const Image& normal_world, const Eigen::Vector3d& sun_direction,
+                                         const Eigen::Vector3d& sun_color) {
+  NewSunShading s;
+  s.image = &normal_world;
+  s.kind = Kind::kNormals;
+  s.direction = sun_direction;
+  s.color = sun_color;
+  return s;
+}
+
+NewSunShading NewSunShading::FromCosine(const Image& cosine, const Eigen::Vector3d& sun_color) {
+  NewSunShading s;
+  s.image = &cosine;
+  s.kind = Kind::kCosine;
+  s.color = sun_color;
+  return s;
+}
+
+NewSunShading NewSunShading::Given(const Image& sun_shading) {
+  NewSunShading s;
+  s.image = &sun_shading;
+  s.kind = Kind::kShading;
+  return s;
+}
+
+RecombineCounts Recombine(const RecombineInputs& in, Image* out) {
+  const Image& input = in.input;
+  const int w = input.width(), h = input.height();
+  const int sun_channels = in.sun.kind == NewSunShading::Kind::kCosine ? 1 : 3;
+  auto fits = [&](const Image& image, int channels) { return input.SameSize(image) && image.channels() == channels; };
+  if (!fits(input, 3) || !input.SameSize(in.covered) || !fits(in.reflectance, 3) || !fits(in.sky_shading, 3) ||
+      !fits(in.indirect_shading, 3) || !fits(in.new_visibility, 1) || !in.sun.image || !fits(*in.sun.image, sun_channels))
+    throw InternalError("Recombine: inputs differ in size or channels");
+  if (out->width() != w || out->height() != h || out->channels() != 3) out->Resize(w, h, 3);
+  const Eigen::Vector3f sun = in.weights.sun.cwiseProduct(in.sun.color).cast<float>();
+  const Eigen::Vector3f sky = in.weights.sky.cast<float>(), indirect = in.weights.indirect.cast<float>();
+  const Eigen::Vector3f omega = in.sun.direction.cast<float>();
+  const NewSunShading::Kind kind = in.sun.kind;
+  const uint8_t* covered = in.covered.data();
+  const float* photo = input.data();
+  const float* r = in.reflectance.data();
+  const float* s_sky = in.sky_shading.data();
+  const float* s_ind = in.indirect_shading.data();
+  const float* v = in.new_visibility.data();
+  const float* s_sun = in.sun.image->data();
+  float* o = out->data();
+  std::atomic<size_t> covered_count{0}, shadowed{0};
+  tbb::parallel_for(tbb::blocked_range<int>(0, h, 8), [&](const tbb::blocked_range<int>& rows) {
+    size_t local_covered = 0, local_shadowed = 0;
+    for (size_t p = static_cast<size_t>(rows.begin()) * w, end = static_cast<size_t>(rows.end()) * w; p < end; ++p) {
+      const size_t i = 3 * p;
+      if (!covered[p]) {
+        o[i] = photo[i];
+        o[i + 1] = photo[i + 1];
+        o[i + 2] = photo[i + 2];
+        continue;
+      }
+      ++local_covered;
+      local_shadowed += v[p] < 0.5f;
+      Eigen::Vector3f direct;  // v' S_sun' / (w_sun L_sun), per channel
+      if (kind == NewSunShading::Kind::kNormals) {
+        const float cosine = s_sun[i] * omega.x() + s_sun[i + 1] * omega.y() + s_sun[i + 2] * omega.z();
+        direct.setConstant(v[p] * std::max(0.0f, cosine));
+      } else if (kind == NewSunShading::Kind::kCosine) {
+        direct.setConstant(v[p] * s_sun[p]);
+      } else {
+        direct << v[p] * s_sun[i], v[p] * s_sun[i + 1], v[p] * s_sun[i + 2];
+      }
+      for (int c = 0; c < 3; ++c) {
+        const float value = r[i + c] * (indirect[c] * s_ind[i + c] + sky[c] * s_sky[i + c] + direct[c] * sun[c]);
+        o[i + c] = std::isfinite(value) ? value : 0.0f;
+      }
     }
-  }
-  return out;
+    covered_count += local_covered;
+    shadowed += local_shadowed;
+  });
+  return {covered_count.load(), shadowed.load()};
 }
 
 }  // namespace sunshift

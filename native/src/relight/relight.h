@@ -85,10 +85,44 @@ RelightWeights DeriveRelightWeights(const LightingModel& model, const Eigen::Vec
 // Elevation of a direction above the model's horizon, radians (negative below it).
 double SunElevation(const LightingModel& model, const Eigen::Vector3d& direction);
 
-// The recombination both the method and the baselines go through. new_visibility and new_cosine
-// are v' and max(0, n·ω') per pixel (1 channel); pixels the proxy does not cover (`covered` = 0:
-// sky, unreconstructed) keep the input radiance.
-Image Recombine(const Image& input, const Mask& covered, const IntrinsicLayers& layers, const Image& new_visibility,
-                const Image& new_cosine, const Eigen::Vector3d& sun_color, const RelightWeights& weights = {});
+// S_sun' of the new sun per pixel, as Recombine takes it.
+struct NewSunShading {
+  // Stage 9: S_sun' = L_sun · max(0, n·ω') from the pixels' unit normals (3 ch) and ω'.
+  static NewSunShading FromNormals(const Image& normal_world, const Eigen::Vector3d& sun_direction,
+                                   const Eigen::Vector3d& sun_color);
+  // S_sun' = L_sun · cosine, the cosine max(0, n·ω') given per pixel (1 ch).
+  static NewSunShading FromCosine(const Image& cosine, const Eigen::Vector3d& sun_color);
+  // S_sun' itself (3 ch), e.g. the GT renders' sun shading for the new sun.
+  static NewSunShading Given(const Image& sun_shading);
+
+  const Image* image = nullptr;  // normals, cosine or S_sun'
+  enum class Kind { kNormals, kCosine, kShading } kind = Kind::kShading;
+  Eigen::Vector3d direction = Eigen::Vector3d::Zero();  // ω', kNormals only
+  Eigen::Vector3d color = Eigen::Vector3d::Ones();      // L_sun (kShading: 1)
+};
+
+// The one implementation of the relight formula (the method, the baselines, eval's GT-layer bound):
+//   out = R ⊙ (w_ind ⊙ S_ind + w_sky ⊙ S_sky + w_sun ⊙ v' · S_sun')
+// on covered pixels, the input radiance elsewhere (sky, unreconstructed). One parallel pass over
+// the rows; a non-finite result (a corrupt layer value) becomes 0, never a NaN pixel.
+struct RecombineInputs {
+  const Image& input;             // 3 ch, kept where covered = 0
+  const Mask& covered;
+  const Image& reflectance;       // R, 3 ch
+  const Image& sky_shading;       // S_sky, 3 ch
+  const Image& indirect_shading;  // S_ind, 3 ch
+  const Image& new_visibility;    // v', 1 ch
+  NewSunShading sun;              // S_sun'
+  RelightWeights weights;
+};
+
+struct RecombineCounts {
+  size_t covered = 0;   // covered pixels
+  size_t shadowed = 0;  // of them with v' < 0.5
+};
+
+// `out` is resized to the input's size (its buffer reused when it has it). Throws InternalError
+// on a size mismatch.
+RecombineCounts Recombine(const RecombineInputs& in, Image* out);
 
 }  // namespace sunshift

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 
 #include "core/error.h"
 
@@ -113,17 +114,56 @@ TEST(Recombine, ReproducesTheImageModel) {
   Mask covered(2, 1, 1, 1);
   covered.at(1, 0) = 0;  // kept from the input
   Image v(2, 1, 1, 0.5f), cosine(2, 1, 1, 0.8f);
+  // Normals at 0.8 to ω' = +z, and the same S_sun' given directly (L_sun · 0.8 per channel).
+  Image normals(2, 1, 3, 0.0f), given(2, 1, 3, 0.0f);
   RelightWeights w;
   w.sun = {1.0, 0.5, 0.25};
   w.sky = {2.0, 1.0, 1.0};
   w.indirect = {1.0, 1.0, 3.0};
   const Eigen::Vector3d sun(1.0, 2.0, 4.0);
-  const Image out = Recombine(input, covered, l, v, cosine, sun, w);
-  for (int c = 0; c < 3; ++c) {
-    const double expected = 0.5 * (w.indirect[c] * 0.1 + w.sky[c] * 0.2 + w.sun[c] * 0.5 * 0.8 * sun[c]);
-    EXPECT_NEAR(out.at(0, 0, c), expected, 1e-6);
-    EXPECT_EQ(out.at(1, 0, c), 7.0f);
+  for (int x = 0; x < 2; ++x) {
+    normals.at(x, 0, 0) = 0.6f;
+    normals.at(x, 0, 2) = 0.8f;
+    for (int c = 0; c < 3; ++c) given.at(x, 0, c) = static_cast<float>(0.8 * sun[c]);
   }
+  const NewSunShading forms[] = {NewSunShading::FromCosine(cosine, sun),
+                                 NewSunShading::FromNormals(normals, Eigen::Vector3d::UnitZ(), sun),
+                                 NewSunShading::Given(given)};
+  for (const NewSunShading& form : forms) {
+    Image out;
+    const RecombineCounts counts =
+        Recombine({input, covered, l.reflectance, l.sky_shading, l.indirect_shading, v, form, w}, &out);
+    EXPECT_EQ(counts.covered, 1u);
+    EXPECT_EQ(counts.shadowed, 0u);  // v' = 0.5 is not below 0.5
+    for (int c = 0; c < 3; ++c) {
+      const double expected = 0.5 * (w.indirect[c] * 0.1 + w.sky[c] * 0.2 + w.sun[c] * 0.5 * 0.8 * sun[c]);
+      EXPECT_NEAR(out.at(0, 0, c), expected, 1e-6);
+      EXPECT_EQ(out.at(1, 0, c), 7.0f);
+    }
+  }
+}
+
+TEST(Recombine, NonFiniteLayerValuesGiveZeroNotNaN) {
+  const int w = 33, h = 17;  // several rows: the parallel pass and its counts
+  Image input(w, h, 3, 1.0f), r(w, h, 3, 0.5f), sky(w, h, 3, 0.1f), ind(w, h, 3, 0.1f), cosine(w, h, 1, 1.0f);
+  Image v(w, h, 1, 1.0f);
+  Mask covered(w, h, 1, 1);
+  r.at(3, 4, 1) = std::numeric_limits<float>::quiet_NaN();
+  sky.at(5, 6, 2) = std::numeric_limits<float>::infinity();
+  for (int x = 0; x < w; ++x) v.at(x, 9) = 0.0f;  // one shadowed row
+  Image out;
+  const RecombineCounts counts =
+      Recombine({input, covered, r, sky, ind, v, NewSunShading::FromCosine(cosine, Eigen::Vector3d::Ones()), {}}, &out);
+  for (const float x : out.values()) EXPECT_TRUE(std::isfinite(x));
+  EXPECT_EQ(out.at(3, 4, 1), 0.0f);
+  EXPECT_EQ(out.at(5, 6, 2), 0.0f);
+  EXPECT_NEAR(out.at(3, 4, 0), 0.5 * (0.1 + 0.1 + 1.0), 1e-6);
+  EXPECT_EQ(counts.covered, static_cast<size_t>(w) * h);
+  EXPECT_EQ(counts.shadowed, static_cast<size_t>(w));
+  Image wrong(w, h + 1, 1, 1.0f);
+  EXPECT_THROW(Recombine({input, covered, r, sky, ind, wrong, NewSunShading::FromCosine(cosine, Eigen::Vector3d::Ones()), {}},
+                         &out),
+               InternalError);
 }
 
 }  // namespace

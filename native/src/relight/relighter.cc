@@ -1,11 +1,9 @@
 #include "relight/relighter.h"
 
-#include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
-
 #include <algorithm>
-#include <atomic>
+#include <chrono>
 #include <cmath>
+#include <ctime>
 
 #include "core/error.h"
 #include "lighting/sky_model.h"
@@ -33,6 +31,12 @@ struct SkyFrame {
 
 Eigen::Vector3d SkyCellDirection(const SkyFrame& frame, int i, int j) {
   return frame.Direction((i + 0.5) / kSkyTheta * 0.5 * kPi, (j + 0.5) / kSkyPhi * 2.0 * kPi);
+}
+
+// Wall and process-CPU milliseconds since the starts.
+void Lap(std::chrono::steady_clock::time_point start, std::clock_t cpu_start, double* ms, double* cpu_ms) {
+  *ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  *cpu_ms = 1000.0 * static_cast<double>(std::clock() - cpu_start) / CLOCKS_PER_SEC;
 }
 
 }  // namespace
@@ -94,9 +98,15 @@ RelightWeights ViewRelighter::Weights(const Eigen::Vector3d& sun_direction, SunR
 }
 
 Image ViewRelighter::Visibility(const Eigen::Vector3d& sun_direction) const {
-  Image v = visibility_(CheckedSun(sun_direction));
-  if (!v.SameSize(inputs_.covered) || v.channels() != 1) throw InternalError("ViewRelighter: visibility has the wrong size");
+  Image v;
+  ComputeVisibility(CheckedSun(sun_direction), &v, nullptr);
   return v;
+}
+
+void ViewRelighter::ComputeVisibility(const Eigen::Vector3d& sun, Image* visibility, NewSunStats* stats) const {
+  visibility_(sun, visibility, stats);
+  if (!visibility->SameSize(inputs_.covered) || visibility->channels() != 1)
+    throw InternalError("ViewRelighter: visibility has the wrong size");
 }
 
 void ViewRelighter::RecolourSky(const Eigen::Vector3d& sun, Image* radiance) const {
@@ -132,45 +142,31 @@ void ViewRelighter::RecolourSky(const Eigen::Vector3d& sun, Image* radiance) con
 }
 
 RelightResult ViewRelighter::Relight(const Eigen::Vector3d& sun_direction, SunRadiance sun_radiance) const {
+  const auto start = std::chrono::steady_clock::now();
+  const std::clock_t cpu_start = std::clock();
   const Eigen::Vector3d sun = CheckedSun(sun_direction);
   RelightResult result;
+  RelightTimings& t = result.timings;
+  ComputeVisibility(sun, &result.visibility, &t.visibility);
+  Lap(start, cpu_start, &t.visibility_ms, &t.visibility_cpu_ms);
+
+  const auto recombine_start = std::chrono::steady_clock::now();
+  const std::clock_t recombine_cpu = std::clock();
   result.weights = weight_model_.Derive(sun, sun_radiance, &result.weights_why);
-  result.visibility = Visibility(sun);
-  // One pass over the pixels, in parallel rows: out = R ⊙ (w_ind S_ind + w_sky S_sky + w_sun v' L_sun
-  // max(0, n·ω')) on covered pixels (Recombine's formula), the photo elsewhere.
-  const int w = width(), h = height();
-  result.radiance = inputs_.photo;
-  const Eigen::Vector3f omega = sun.cast<float>();
-  const Eigen::Vector3f sun_rgb = result.weights.sun.cwiseProduct(model_.sun_color).cast<float>();
-  const Eigen::Vector3f w_sky = result.weights.sky.cast<float>(), w_ind = result.weights.indirect.cast<float>();
-  const uint8_t* covered = inputs_.covered.values().data();
-  const float* normal = inputs_.normal_world.values().data();
-  const float* v = result.visibility.values().data();
-  const float* r = inputs_.layers.reflectance.values().data();
-  const float* s_sky = inputs_.layers.sky_shading.values().data();
-  const float* s_ind = inputs_.layers.indirect_shading.values().data();
-  float* out = result.radiance.values().data();
-  const size_t covered_count = static_cast<size_t>(std::count(inputs_.covered.values().begin(), inputs_.covered.values().end(), 1));
-  std::atomic<size_t> shadow{0};
-  tbb::parallel_for(tbb::blocked_range<int>(0, h), [&](const tbb::blocked_range<int>& rows) {
-    size_t local_shadow = 0;
-    for (int y = rows.begin(); y < rows.end(); ++y)
-      for (size_t p = static_cast<size_t>(y) * w, end = p + w; p < end; ++p) {
-        if (!covered[p]) continue;
-        const float cosine = std::max(0.0f, Eigen::Map<const Eigen::Vector3f>(normal + 3 * p).dot(omega));
-        const float direct = v[p] * cosine;
-        local_shadow += v[p] < 0.5f;
-        for (int c = 0; c < 3; ++c) {
-          const size_t i = p * 3 + c;
-          const float value = r[i] * (w_ind[c] * s_ind[i] + w_sky[c] * s_sky[i] + direct * sun_rgb[c]);
-          out[i] = std::isfinite(value) ? value : 0.0f;  // a corrupt layer value never becomes a NaN pixel
-        }
-      }
-    shadow += local_shadow;
-  });
-  result.shadow_fraction = covered_count ? static_cast<double>(shadow.load()) / covered_count : 0.0;
+  const RecombineCounts counts =
+      Recombine({inputs_.photo, inputs_.covered, inputs_.layers.reflectance, inputs_.layers.sky_shading,
+                 inputs_.layers.indirect_shading, result.visibility,
+                 NewSunShading::FromNormals(inputs_.normal_world, sun, model_.sun_color), result.weights},
+                &result.radiance);
+  result.shadow_fraction = counts.covered ? static_cast<double>(counts.shadowed) / counts.covered : 0.0;
+  Lap(recombine_start, recombine_cpu, &t.recombine_ms, &t.recombine_cpu_ms);
+
+  const auto sky_start = std::chrono::steady_clock::now();
+  const std::clock_t sky_cpu = std::clock();
   RecolourSky(sun, &result.radiance);
   result.sky_pixels = sky_before_.empty() ? 0 : sky_pixels_.size();
+  Lap(sky_start, sky_cpu, &t.sky_ms, &t.sky_cpu_ms);
+  Lap(start, cpu_start, &t.total_ms, &t.total_cpu_ms);
   return result;
 }
 

@@ -12,12 +12,14 @@
 #include "core/image.h"
 #include "geometry/camera.h"
 #include "intrinsic/layers.h"
+#include "relight/caster.h"
 #include "relight/relight.h"
 
 namespace sunshift {
 
-// v' per pixel (1 channel, [0,1], 1 where the proxy does not cover) for a unit sun direction.
-using VisibilityFunction = std::function<Image(const Eigen::Vector3d& sun)>;
+// v' per pixel (1 channel, [0,1], 1 where the proxy does not cover) for a unit sun direction, into
+// `visibility`; `stats` (may be null) receives the phases' timings and counts.
+using VisibilityFunction = std::function<void(const Eigen::Vector3d& sun, Image* visibility, NewSunStats* stats)>;
 
 struct RelightViewInputs {
   std::string name;
@@ -28,6 +30,15 @@ struct RelightViewInputs {
   Image normal_world;       // 3 ch, unit, the normals the layers' S_sun was computed with
 };
 
+// Wall and process-CPU milliseconds of one Relight() (reported by the bench, never asserted).
+struct RelightTimings {
+  NewSunStats visibility;  // v': rays, morphology, blur (and the change to the photo's v)
+  double visibility_ms = 0, visibility_cpu_ms = 0;
+  double recombine_ms = 0, recombine_cpu_ms = 0;
+  double sky_ms = 0, sky_cpu_ms = 0;      // weights and the sky recolouring
+  double total_ms = 0, total_cpu_ms = 0;
+};
+
 struct RelightResult {
   Image radiance;           // 3 ch linear
   Image visibility;         // v', 1 ch
@@ -35,6 +46,7 @@ struct RelightResult {
   std::string weights_why;
   size_t sky_pixels = 0;    // recoloured sky pixels
   double shadow_fraction = 0;  // of covered pixels with v' < 0.5
+  RelightTimings timings;
 };
 
 class ViewRelighter {
@@ -57,6 +69,7 @@ class ViewRelighter {
 
  private:
   Eigen::Vector3d CheckedSun(const Eigen::Vector3d& sun_direction) const;
+  void ComputeVisibility(const Eigen::Vector3d& sun, Image* visibility, NewSunStats* stats) const;
   void RecolourSky(const Eigen::Vector3d& sun, Image* radiance) const;
 
   RelightViewInputs inputs_;

@@ -140,6 +140,9 @@ int main(int argc, char** argv) try {
     NewSunOptions every_pixel;
     every_pixel.trace_stride = 1;
     const NewSunVisibility reference(camera, lighting, proxy, caster.mesh, caster.shadow_mask, sun, scene.up, every_pixel);
+    NewSunOptions narrow;  // the default stride with the narrowest margin, 1 block
+    narrow.trace_margin = 1;
+    const NewSunVisibility narrow_margin(camera, lighting, proxy, caster.mesh, caster.shadow_mask, sun, scene.up, narrow);
     size_t covered = 0;
     for (const uint8_t m : lighting.covered.values()) covered += m;
     std::printf("speed: %s re-imaged at 1000x1000, %zu covered pixels, proxy %zu triangles, caster %zu triangles, "
@@ -186,6 +189,16 @@ int main(int argc, char** argv) try {
         sum_diff += d;
         flips += (v_new.values()[p] < 0.5f) != (v_ref.values()[p] < 0.5f);
       }
+      Image v_narrow;
+      NewSunStats narrow_stats;
+      double narrow_cpu = 0.0;
+      const double narrow_ms = TimeMs([&] { narrow_margin.Compute(new_sun, &v_narrow, &narrow_stats); }, repeat, &narrow_cpu);
+      size_t narrow_flips = 0;
+      for (size_t p = 0; p < v_ref.pixel_count(); ++p)
+        narrow_flips += (v_narrow.values()[p] < 0.5f) != (v_ref.values()[p] < 0.5f);
+      std::printf("  v' %-6s: margin 1 block: %.1f ms wall, %.1f ms CPU, rays %.1f/%.1f for %zu rays, shadow flips %zu px\n",
+                  tag.c_str(), narrow_ms, narrow_cpu, narrow_stats.rays_ms, narrow_stats.rays_cpu_ms, narrow_stats.rays,
+                  narrow_flips);
       std::printf("  v' %-6s: %.1f ms wall, %.1f ms CPU; wall/CPU: rays %.1f/%.1f for %zu rays, morphology %.1f/%.1f, "
                   "blur %.1f/%.1f | every pixel traced: %.1f ms wall, %.1f ms CPU, rays %.1f/%.1f for %zu rays; "
                   "v' differs by max %.3g, mean %.3g, shadow flips %zu px (%.4f %%) | baseline ProxySunVisibility "

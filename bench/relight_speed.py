@@ -2,12 +2,20 @@
 """Relight speed (issue 6: one 1-megapixel view relit for a new sun in <= 50 ms on 2 cores).
 
 Builds a ~1 MP copy of two views of a scene (camera intrinsics scaled, photos upsampled), runs
-`sunshift decompose` on it, then times `Relighter.relight` for a sweep of new suns in-process, with
-its parts (v' and the weights) and two baselines measured in the same run: a numpy recombination
-R*(S_ind + S_sky + v*S_sun) of the same layers (what any implementation must at least do) and a
-plain copy of the image (memory bandwidth). Timings are medians; compare them as ratios.
+`sunshift decompose` on it, then times, for a sweep of new suns in-process: the Python call the
+Blender live relight makes (`Relighter.relight_with_visibility`, numpy out), its native phases
+(`Relighter.relight_timings`: rays, morphology, blur, recombination, sky), what Python adds, and
+the hand-over to Blender (`blender_pixels`), with two baselines measured in the same run: a numpy
+recombination R*(S_ind + S_sky + v*S_sun) of the same layers (what any implementation must at least
+do) and a plain copy of the image (memory bandwidth). Wall and process-CPU times (all threads; on
+a shared machine the CPU time says what a call costs when the cores are free) are medians;
+compare them as ratios, and read the load average printed with them.
 
     /usr/bin/python3 bench/relight_speed.py [samples/courtyard] [--scale 3.6] [--suns 12] [--json out.json]
+        [--work DIR] [--module DIR]
+
+--module DIR imports the `sunshift` package from DIR (e.g. a copy of an older build, for a
+before/after in one session; phases are skipped if that build has no relight_timings).
 """
 import argparse
 import json
@@ -23,8 +31,7 @@ import time
 import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, os.path.join(ROOT, "blender_addon"))
-from sunshift import _native  # noqa: E402
+_native = None  # imported in main(): --module chooses from where
 
 CLI = os.path.join(ROOT, "build", "bin", "sunshift")
 VIEWS = ("view_000", "view_003")
@@ -81,15 +88,37 @@ def median_ms(fn, repeat, clock=time.perf_counter):
     return statistics.median(times)
 
 
+PHASES = ("rays", "morphology", "blur", "visibility", "recombine", "sky", "total")
+
+
+def timed(fn, clock_pairs):
+    """Runs fn once; appends (wall ms, CPU ms) to clock_pairs; returns fn's result."""
+    t, c = time.perf_counter(), time.process_time()
+    result = fn()
+    clock_pairs.append(((time.perf_counter() - t) * 1e3, (time.process_time() - c) * 1e3))
+    return result
+
+
+def medians(pairs):
+    return statistics.median(p[0] for p in pairs), statistics.median(p[1] for p in pairs)
+
+
 def main():
+    global _native
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("scene", nargs="?", default=os.path.join(ROOT, "samples", "courtyard"))
     ap.add_argument("--scale", type=float, default=3.6, help="image scale (3.6: 320x240 -> 1152x864, 1.0 MP)")
     ap.add_argument("--suns", type=int, default=12, help="new suns timed per view")
+    ap.add_argument("--repeat", type=int, default=3, help="calls per sun and measurement")
     ap.add_argument("--json", help="write the results here")
     ap.add_argument("--work", help="keep the scaled scene and its decomposition here and reuse them on the next "
                                    "run (default: a temporary folder, removed)")
+    ap.add_argument("--module", default=os.path.join(ROOT, "blender_addon"),
+                    help="folder holding the sunshift package to time (default: this tree's)")
     args = ap.parse_args()
+    sys.path.insert(0, args.module)
+    from sunshift import _native as native  # noqa: E402
+    _native = native
 
     tmp = args.work or tempfile.mkdtemp(prefix="sunshift_relight_speed_")
     try:
@@ -118,35 +147,54 @@ def main():
                 el = max(el0 + math.radians(-10 + 20 * f), math.radians(5))
                 az = az0 + math.radians(-60 + 120 * f)
                 suns.append((math.cos(el) * math.sin(az), math.cos(el) * math.cos(az), math.sin(el)))
-            relighter.relight(suns[0])  # warm caches (first-touch pages, TBB threads)
-            relight = statistics.median(median_ms(lambda s=s: relighter.relight(s), 3) for s in suns)
-            relight_cpu = statistics.median(median_ms(lambda s=s: relighter.relight(s), 3, time.process_time) for s in suns)
-            visibility = statistics.median(median_ms(lambda s=s: relighter.visibility(s), 3) for s in suns)
-            weights = statistics.median(median_ms(lambda s=s: relighter.weights(s), 3) for s in suns)
+            relighter.relight_with_visibility(suns[0])  # warm caches (first-touch pages, TBB threads)
+            has_phases = hasattr(relighter, "relight_timings")
+            has_pixels = hasattr(_native, "blender_pixels")
+            calls, phases, handover = [], {k: [] for k in PHASES}, []
+            for _ in range(args.repeat):
+                for s in suns:  # interleaved, so that a burst of load hits every measurement alike
+                    relit, v = timed(lambda: relighter.relight_with_visibility(s), calls)
+                    if has_pixels:
+                        timed(lambda: (_native.blender_pixels(relit), _native.blender_pixels(v)), handover)
+                    if has_phases:
+                        t = relighter.relight_timings(s)
+                        for k in PHASES:
+                            phases[k].append(t[k])
             data, names = _native.read_channels(os.path.join(out, "layers", name + ".exr"))
             layer = {n: data[..., i] for i, n in enumerate(names)}
             rgb = lambda k: np.stack([layer[f"{k}.{c}"] for c in "RGB"], -1)
             R, S_sun, S_sky, S_ind = rgb("reflectance"), rgb("sun_shading"), rgb("sky_shading"), rgb("indirect_shading")
             V = layer["visibility.V"][..., None]
-            numpy_recombine = median_ms(lambda: R * (S_ind + S_sky + V * S_sun), 5)
-            copy = median_ms(lambda: R.copy(), 5)
-            rows.append({"view": name, "width": size[0], "height": size[1], "megapixels": megapixels,
-                         "relight_ms": relight, "relight_ms_per_mp": relight / megapixels,
-                         "relight_cpu_ms": relight_cpu, "load_average_1min": os.getloadavg()[0],
-                         "visibility_ms": visibility, "weights_ms": weights,
-                         "baseline_numpy_recombine_ms": numpy_recombine, "baseline_copy_ms": copy,
-                         "relight_over_numpy_recombine": relight / numpy_recombine if numpy_recombine > 0 else None})
+            numpy_pairs, copy_pairs = [], []
+            for _ in range(5 * args.repeat):
+                timed(lambda: R * (S_ind + S_sky + V * S_sun), numpy_pairs)
+                timed(lambda: R.copy(), copy_pairs)
+            row = {"view": name, "width": size[0], "height": size[1], "megapixels": megapixels,
+                   "load_average_1min": os.getloadavg()[0],
+                   "python_call_ms": medians(calls), "blender_pixels_ms": medians(handover) if handover else None,
+                   "baseline_numpy_recombine_ms": medians(numpy_pairs), "baseline_copy_ms": medians(copy_pairs)}
+            if has_phases:
+                row["phases_ms"] = {k: medians(phases[k]) for k in PHASES}
+                total = row["phases_ms"]["total"]
+                row["python_overhead_ms"] = (row["python_call_ms"][0] - total[0], row["python_call_ms"][1] - total[1])
+            row["call_over_numpy_recombine"] = row["python_call_ms"][0] / max(row["baseline_numpy_recombine_ms"][0], 1e-9)
+            rows.append(row)
         result = {"scene": args.scene, "scale": args.scale, "decompose_s": decompose_s, "views": rows,
-                  "target_ms_per_mp": 50, "threads": os.cpu_count()}
-        print(f"relight speed, {size[0]}x{size[1]} ({megapixels:.2f} MP), {args.suns} suns per view, "
-              f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} (decompose {decompose_s:.1f} s)")
-        print(f"{'view':10} {'relight ms':>11} {'ms/MP':>7} {'cpu ms':>7} {'v-prime ms':>10} {'weights ms':>10} "
-              f"{'numpy R*S ms':>12} {'copy ms':>8} {'relight/numpy':>13}")
+                  "module": args.module, "target_ms_per_mp": 50, "threads": os.cpu_count()}
+        print(f"relight speed, {size[0]}x{size[1]} ({megapixels:.2f} MP), {args.suns} suns x {args.repeat} per view, "
+              f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} (decompose {decompose_s:.1f} s), "
+              f"module {args.module}")
+        print("wall / CPU ms (medians)")
+        columns = (["python call"] + ([f"{k}" for k in PHASES] + ["py overhead"] if rows[0].get("phases_ms") else [])
+                   + ["to blender", "numpy R*S", "copy"])
+        print(f"{'view':9}" + "".join(f"{c:>14}" for c in columns))
         for row in rows:
-            print(f"{row['view']:10} {row['relight_ms']:11.1f} {row['relight_ms_per_mp']:7.1f} {row['relight_cpu_ms']:7.1f} "
-                  f"{row['visibility_ms']:10.1f} "
-                  f"{row['weights_ms']:10.1f} {row['baseline_numpy_recombine_ms']:12.1f} {row['baseline_copy_ms']:8.1f} "
-                  f"{row['relight_over_numpy_recombine']:13.2f}")
+            cells = [row["python_call_ms"]]
+            if row.get("phases_ms"):
+                cells += [row["phases_ms"][k] for k in PHASES] + [row["python_overhead_ms"]]
+            cells += [row["blender_pixels_ms"] or (float("nan"), float("nan")), row["baseline_numpy_recombine_ms"],
+                      row["baseline_copy_ms"]]
+            print(f"{row['view']:9}" + "".join(f"{c[0]:7.1f}/{c[1]:<6.1f}" for c in cells))
         if args.json:
             with open(args.json, "w") as f:
                 json.dump(result, f, indent=2)

@@ -7,6 +7,9 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
 #include <filesystem>
 
@@ -538,6 +541,32 @@ PYBIND11_MODULE(_native, m) {
              return weights_dict(w, why);
            }, py::arg("sun_direction"), py::arg("sun_radiance") = "atmosphere",
            "w_sun, w_sky, w_ind (per channel) and how they were derived");
+  // The live relight hands 1-MP images to Blender on every turn of the lamp: one parallel pass
+  // here instead of numpy's strided RGB -> RGBA copy and flip (20 ms for RGB, measured).
+  m.def("blender_pixels", [](const py::array_t<float, py::array::c_style | py::array::forcecast>& array) {
+          const int channels = array.ndim() == 3 ? static_cast<int>(array.shape(2)) : 1;
+          if ((array.ndim() != 2 && array.ndim() != 3) || (channels != 1 && channels != 3))
+            throw Error(Format("blender_pixels: expected an array of shape (H, W) or (H, W, 3), got ", array.ndim(),
+                               " dimensions"));
+          const size_t h = static_cast<size_t>(array.shape(0)), w = static_cast<size_t>(array.shape(1));
+          py::array_t<float> out(static_cast<py::ssize_t>(h * w * 4));
+          const float* in = array.data();
+          float* o = out.mutable_data();
+          {
+            py::gil_scoped_release release;
+            tbb::parallel_for(tbb::blocked_range<size_t>(0, h, 16), [=](const tbb::blocked_range<size_t>& rows) {
+              for (size_t y = rows.begin(); y < rows.end(); ++y) {
+                const float* src = in + y * w * channels;
+                float* dst = o + (h - 1 - y) * w * 4;  // Blender's rows go bottom-up
+                for (size_t x = 0; x < w; ++x) {
+                  for (int c = 0; c < 3; ++c) dst[4 * x + c] = src[x * channels + (channels == 3 ? c : 0)];
+                  dst[4 * x + 3] = 1.0f;
+                }
+              }
+            });
+          }
+          return out;
+        }, py::arg("array"), "(H, W) or (H, W, 3) float32 -> flat RGBA (alpha 1), rows bottom-up: Blender's Image.pixels");
   m.def("relight_view_names", [](const std::string& out_dir) {
           std::vector<std::string> names;
           const std::filesystem::path layers = std::filesystem::path(out_dir) / "layers";

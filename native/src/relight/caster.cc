@@ -944,11 +944,13 @@ void NewSunVisibility::SetPhotographedVisibility(const Image& visibility, const 
 }
 
 // Cast shadow on the domain pixels, coarse to fine: one ray per block of stride × stride pixels
-// (its top-left pixel); the block takes that answer when the 3 × 3 blocks around it all gave it,
-// else every domain pixel of the block is traced. Only shadow detail smaller than a block that
-// falls between the samples of a uniform neighbourhood can be missed — and the opening after it
-// removes shadows thinner than 2r + 1 = 3 pixels anyway (bench/relight_speed.py measures the
-// difference to tracing every pixel). Rays go as 16-ray packets over 4 × 4 tiles (of samples in
+// (its top-left pixel); the block takes that answer when the (2 margin + 1)² blocks around it all
+// gave it, else every domain pixel of the block is traced. Only shadow detail smaller than a block
+// that falls between the samples of a uniform neighbourhood can be missed: the opening after it
+// removes shadows thinner than 2r + 1 = 3 pixels anyway, but the caster sheet's speckled rim,
+// which the closing joins into blobs of a few pixels, is such detail (measured: a margin of 1 block
+// lost up to 0.13 % of a 320x240 view's pixels to it, a margin of 2 blocks 0.02 %; caster_bench
+// compares with tracing every pixel). Rays go as 16-ray packets over 4 × 4 tiles (of samples in
 // the coarse pass, of pixels in the fine one). Each pixel's answer depends on its own rays only:
 // the result does not depend on the thread count.
 void NewSunVisibility::TraceCast(const Vec3f& omega, NewSunStats* stats) const {
@@ -1005,7 +1007,9 @@ void NewSunVisibility::TraceCast(const Vec3f& omega, NewSunStats* stats) const {
     return;
   }
 
-  // A block is uniform when it and its 8 neighbours (those inside the image) all have its sample.
+  // A block is uniform when it and the blocks within trace_margin of it (inside the image) all have
+  // its sample.
+  const int kRing = std::max(options_.trace_margin, 1);
   std::vector<uint8_t>& uniform = ws.uniform;
   uniform.resize(coarse.size());
   tbb::parallel_for(tbb::blocked_range<int>(0, bh, 16), [&](const tbb::blocked_range<int>& range) {
@@ -1013,8 +1017,8 @@ void NewSunVisibility::TraceCast(const Vec3f& omega, NewSunStats* stats) const {
       for (int bx = 0; bx < bw; ++bx) {
         const uint8_t own = coarse[static_cast<size_t>(by) * bw + bx];
         bool same = own != 2;
-        for (int y = std::max(by - 1, 0); same && y <= std::min(by + 1, bh - 1); ++y)
-          for (int x = std::max(bx - 1, 0); same && x <= std::min(bx + 1, bw - 1); ++x)
+        for (int y = std::max(by - kRing, 0); same && y <= std::min(by + kRing, bh - 1); ++y)
+          for (int x = std::max(bx - kRing, 0); same && x <= std::min(bx + kRing, bw - 1); ++x)
             same = coarse[static_cast<size_t>(y) * bw + x] == own;
         uniform[static_cast<size_t>(by) * bw + bx] = same;
       }

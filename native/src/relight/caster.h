@@ -172,9 +172,12 @@ struct NewSunOptions {
   int morphology_radius = 1;   // closing then opening with a (2r+1)² square, thesis §4.1.3
   double blur_sigma_px = 1.0;  // the "small Gaussian blur" (radius ceil(2σ)); 0 disables it
   double ray_offset = 1e-4;    // as CasterOptions::ray_offset
-  // Rays are traced coarse to fine: one per trace_stride² block, every pixel only in blocks whose
-  // 3 × 3 neighbourhood disagrees (NewSunVisibility::TraceCast). 1 traces every pixel.
+  // Rays are traced coarse to fine: one per trace_stride² block, every pixel only in blocks with a
+  // block within trace_margin blocks that disagrees (NewSunVisibility::TraceCast). Stride 1 traces
+  // every pixel. 1 MP at stride 2, margin 2: under 1/3 of the rays, 0.02 % of the pixels' shadow
+  // flips (bench/caster_bench).
   int trace_stride = 2;
+  int trace_margin = 2;
   // A proxy triangle "has caster data" in a view when the original-sun shadow of one of its vertices
   // or of its centroid (traced along −ω through the surfaces that face away from the sun, i.e. out of
   // the triangle's own solid, to the first one facing it) lands on a proxy point the view sees

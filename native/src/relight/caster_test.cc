@@ -625,7 +625,9 @@ TEST(NewSunVisibility, CoarseToFineTracingMatchesEveryPixel) {
       // at most 30 values, 3 shadow flips of 172800) — the stated tolerance is 10x that.
       EXPECT_LE(differ, a.pixel_count() / 500) << "box in proxy " << box_in_proxy;
       EXPECT_LE(flips, a.pixel_count() / 5000) << "box in proxy " << box_in_proxy;
-      if (box_in_proxy) EXPECT_EQ(a.values(), b.values());
+      if (box_in_proxy) {
+        EXPECT_EQ(a.values(), b.values());
+      }
       EXPECT_EQ(reference_stats.rays, reference_stats.domain_pixels);
       EXPECT_EQ(fast_stats.domain_pixels, reference_stats.domain_pixels);
       EXPECT_LT(fast_stats.rays, reference_stats.rays / 2);  // the point of it

@@ -43,3 +43,44 @@ def test_cosine_and_covered_recombine_to_the_native_relight(native, decomposed):
         assert np.abs(relit - r.relight(r.sun_direction))[covered].max() > 1e-3  # the sun did move
     with pytest.raises(ValueError, match="finite non-zero"):
         r.sun_cosine((0.0, 0.0, 0.0))
+
+
+def test_relight_results_are_owned_arrays_and_timings_add_up(native, decomposed):
+    """relight_with_visibility hands its buffers to numpy without a copy: the arrays must own
+    valid memory after the call (and after the relighter is gone), and the reported phases must
+    be consistent with the call: the same v', phases within the total."""
+    r = native.Relighter(str(decomposed), "front")
+    new_sun = (0.2, 0.6, 0.5)
+    relit, v = r.relight_with_visibility(new_sun)
+    again, v_again = r.relight_with_visibility(new_sun)
+    assert relit.shape == (r.height, r.width, 3) and v.shape == (r.height, r.width)
+    assert relit.dtype == np.float32 and relit.flags["C_CONTIGUOUS"] and relit.flags["WRITEABLE"]
+    np.testing.assert_array_equal(relit, again)  # same input, same bytes
+    np.testing.assert_array_equal(v, v_again)
+    np.testing.assert_array_equal(v, r.visibility(new_sun))
+    del r, again, v_again
+    assert np.isfinite(relit).all() and ((v >= 0) & (v <= 1)).all()
+    r = native.Relighter(str(decomposed), "front")
+    t = r.relight_timings(new_sun)
+    for phase in ("rays", "morphology", "blur", "visibility", "recombine", "sky", "total"):
+        wall, cpu = t[phase]
+        assert wall >= 0 and cpu >= 0, phase
+    assert t["rays"][0] + t["morphology"][0] + t["blur"][0] <= t["visibility"][0] + 1e-6
+    assert t["visibility"][0] + t["recombine"][0] + t["sky"][0] <= t["total"][0] + 1e-6
+    assert 0 < t["rays_traced"] <= t["domain_pixels"] <= r.width * r.height
+
+
+def test_blender_pixels_is_rgba_bottom_up():
+    """The Blender hand-over: (H, W, 3) and (H, W) to flat RGBA with alpha 1, rows bottom-up, exactly
+    what numpy's flipud/ones/repeat chain gave."""
+    from sunshift import _native as native
+    rng = np.random.default_rng(1)
+    rgb = rng.random((5, 7, 3), dtype=np.float32)
+    grey = rng.random((5, 7), dtype=np.float32)
+    for image, colour in ((rgb, rgb), (grey, np.repeat(grey[..., None], 3, axis=2))):
+        expected = np.ones((5, 7, 4), np.float32)
+        expected[..., :3] = colour
+        np.testing.assert_array_equal(native.blender_pixels(image), np.flipud(expected).ravel())
+    np.testing.assert_array_equal(native.blender_pixels(rgb[::2].astype(np.float64))[:4], np.append(rgb[4, 0], 1.0))
+    with pytest.raises(ValueError, match="blender_pixels"):
+        native.blender_pixels(np.zeros((5, 7, 2), np.float32))

@@ -204,8 +204,10 @@ struct NewSunStats {
 };
 
 // Everything of one view that does not depend on the new sun: the ray origins and normals of the
-// covered pixels, and one Embree scene holding the caster and the proxy triangles without caster
-// data. Compute() then costs one occlusion ray per covered pixel (16-ray packets over 4×4 tiles).
+// covered pixels, and one scene (a RayTracer) holding the caster and the shadowing proxy triangles.
+// Compute() then costs an occlusion ray per 2×2 block of covered pixels facing ω', and per pixel
+// near where those disagree (16-ray packets; NewSunOptions::trace_stride), closing and opening on
+// uint8 masks and one fused blur pass.
 class NewSunVisibility {
  public:
   // shadow_mask: the caster's final shadow mask (ViewCaster::shadow_mask); covered pixels facing

@@ -67,7 +67,8 @@ PixelLayersResult ComputePixelLayers(const View& view, const PixelLighting& ligh
   for (float& v : guide.values())
     if (!std::isfinite(v)) v = 0.0f;
 
-  // Binary visibility: labels where labelled, the proxy's ṽ elsewhere; attached shadow is 0.
+  // Binary visibility: labels where labelled, the proxy's ṽ elsewhere; attached shadow is 0
+  // unless labelled light (trust_labels_when_facing_away).
   Image binary = lighting.visibility;
   Mask sunward(w, h, 1, 0);
   for (size_t p = 0; p < binary.pixel_count(); ++p) {
@@ -77,7 +78,7 @@ PixelLayersResult ComputePixelLayers(const View& view, const PixelLighting& ligh
       const float label = binary_labels.values()[p];
       layers.shadow_label.values()[p] = label;
       if (label == 0.0f) binary.values()[p] = 0.0f;
-      if (label == 1.0f) binary.values()[p] = sunward.values()[p] ? 1.0f : 0.0f;
+      if (label == 1.0f) binary.values()[p] = sunward.values()[p] || options.trust_labels_when_facing_away ? 1.0f : 0.0f;
     }
   }
 

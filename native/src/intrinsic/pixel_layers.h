@@ -26,6 +26,10 @@ struct PixelLayersOptions {
   // x2 coarse solve + guided upsampling, tolerance 1e-8: on the courtyard as accurate as the full
   // solve for 1/6 of its time, x4 a little less accurate (docs/solvers.md "Stage 6").
   MattingOptions matting = [] { MattingOptions m; m.coarse_factor = 2; return m; }();
+  // A pixel labelled light keeps v = 1 where the proxy's normal faces away from the sun: the
+  // proxy's normals are approximate (fattened posts, blob canopies), the label is the photo's
+  // evidence. S_sun stays the proxy's (0 there), so R there is unchanged.
+  bool trust_labels_when_facing_away = true;
   // Shadings: true propagates the vertex values with the photo as guide (thesis §3.4.2); false
   // keeps the barycentric splat of the vertex values (the proxy-only shadings).
   bool propagate_shadings = false;

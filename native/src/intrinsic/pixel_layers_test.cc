@@ -82,21 +82,31 @@ TEST(PixelLayers, MattesThePenumbraAndRecoversTheAlbedo) {
   for (float v : out.layers.visibility.values()) EXPECT_TRUE(v >= 0.0f && v <= 1.0f);
 }
 
-TEST(PixelLayers, LabelsOverrideTheProxyAndAttachedShadowStaysZero) {
+TEST(PixelLayers, LabelsOverrideTheProxyEvenWhereItsNormalFacesAway) {
   PenumbraCase scene;
-  // The labels put the whole image in light; a column faces away from the sun.
+  // The labels put the whole image in light; a column faces away from the sun by the proxy.
   Image labels(PenumbraCase::kW, PenumbraCase::kH, 1, 1.0f);
   for (int y = 0; y < PenumbraCase::kH; ++y) {
     scene.lighting.sun_cosine.at(5, y) = 0.0f;
     labels.at(0, y) = 0.5f;  // unlabelled: reported as such
   }
-  const PixelLayersResult out =
+  PixelLayersOptions geometry_first;
+  geometry_first.trust_labels_when_facing_away = false;
+  const PixelLayersResult trusted =
       ComputePixelLayers(scene.view, scene.lighting, labels, {}, scene.irradiance, scene.sun);
+  const PixelLayersResult forced =
+      ComputePixelLayers(scene.view, scene.lighting, labels, {}, scene.irradiance, scene.sun, geometry_first);
   for (int y = 0; y < PenumbraCase::kH; ++y) {
-    EXPECT_EQ(out.layers.visibility.at(5, y), 0.0f);
-    EXPECT_EQ(out.layers.shadow_label.at(20, y), 1.0f);
-    EXPECT_GT(out.layers.visibility.at(20, y), 0.9f);
-    EXPECT_EQ(out.layers.shadow_label.at(0, y), 0.5f);
+    // Default: the label's light wins over the approximate normal; S_sun stays 0 there, so R is
+    // the same either way (I / S_env).
+    EXPECT_EQ(trusted.layers.visibility.at(5, y), 1.0f);
+    EXPECT_EQ(forced.layers.visibility.at(5, y), 0.0f);
+    EXPECT_EQ(trusted.layers.sun_shading.at(5, y, 0), 0.0f);
+    for (int c = 0; c < 3; ++c)
+      EXPECT_FLOAT_EQ(trusted.layers.reflectance.at(5, y, c), forced.layers.reflectance.at(5, y, c));
+    EXPECT_EQ(trusted.layers.shadow_label.at(20, y), 1.0f);
+    EXPECT_GT(trusted.layers.visibility.at(20, y), 0.9f);
+    EXPECT_EQ(trusted.layers.shadow_label.at(0, y), 0.5f);
   }
 }
 

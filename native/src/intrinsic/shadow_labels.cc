@@ -70,14 +70,16 @@ ViewShadowLabels LabelViewShadows(const View& view, const PixelLighting& lightin
   }
   const SegmentReflectances reflectances = AggregateSamples(segmentation, pixels, r0, r1);
   if (options.proxy_prior) {
-    // Fraction of each segment's pixels in the proxy's shadow (cast or attached).
+    // Fraction of each segment's pixels in the proxy's shadow: cast shadow counts 1, facing away
+    // from the sun (attached) facing_away_prior.
     std::vector<float> proxy_shadow(segmentation.count, 0.0f);
     std::vector<int> pixel_count(segmentation.count, 0);
     for (size_t p = 0; p < segmentation.labels.pixel_count(); ++p) {
       const int s = segmentation.labels.data()[p];
       if (s < 0) continue;
       ++pixel_count[s];
-      proxy_shadow[s] += lighting.visibility.values()[p] < 0.5f;
+      proxy_shadow[s] += !(lighting.sun_cosine.values()[p] > 0.0f) ? static_cast<float>(options.facing_away_prior)
+                                                                   : lighting.visibility.values()[p] < 0.5f ? 1.0f : 0.0f;
     }
     for (int s = 0; s < segmentation.count; ++s) proxy_shadow[s] = pixel_count[s] ? proxy_shadow[s] / pixel_count[s] : 0.0f;
     if (fused_shadow && !fused_shadow->empty()) {
@@ -102,9 +104,22 @@ ViewShadowLabels LabelViewShadows(const View& view, const PixelLighting& lightin
   out.segments = segmentation.count;
   out.samples = static_cast<int>(pixels.size());
   out.pixel_labels = out.labelling.pixel_labels;
+  std::string refine_note;
+  if (options.refine_pixels) {
+    const int w = view.camera.width(), h = view.camera.height();
+    Image env(w, h, 3, 0.0f), sun(w, h, 3, 0.0f);
+    for (size_t p = 0; p < env.pixel_count(); ++p)
+      for (int c = 0; c < 3; ++c) {
+        env.values()[p * 3 + c] = lighting.sky_shading.values()[p * 3 + c] + lighting.indirect_shading.values()[p * 3 + c];
+        sun.values()[p * 3 + c] = static_cast<float>(sun_color[c]) * lighting.sun_cosine.values()[p];
+      }
+    out.refinement = RefinePixelLabels(view.image.rgb, segmentation, out.pixel_labels, env, sun, options.pixel_refine);
+    out.pixel_labels = out.refinement.pixel_labels;
+    refine_note = "; " + out.refinement.message;
+  }
   out.why = Format("labelled ", segmentation.count, " segments (",
                    options.segmenter == ShadowLabelOptions::Segmenter::kSlic ? "SLIC" : "mean-shift", ") from ",
-                   pixels.size(), options.pixel_sample_step > 0 ? " pixel" : " vertex", " samples: ", out.labelling.message);
+                   pixels.size(), options.pixel_sample_step > 0 ? " pixel" : " vertex", " samples: ", out.labelling.message, refine_note);
   return out;
 }
 

@@ -8,6 +8,7 @@
 
 #include "intrinsic/labelling.h"
 #include "intrinsic/layers.h"
+#include "intrinsic/pixel_refine.h"
 #include "intrinsic/segmentation.h"
 #include "io/scene.h"
 #include "lighting/gather.h"
@@ -26,6 +27,12 @@ struct ShadowLabelOptions {
   // thesis' labelling alone (LabelShadows).
   bool proxy_prior = true;
   ProxyPriorOptions prior;
+  // Weight of a pixel whose proxy normal faces away from the sun in its segment's proxy-shadow
+  // fraction (a cast-shadow pixel counts 1). Below 1 because the proxy's normals are approximate
+  // (blob canopies, fattened posts): the photo may then overrule the geometry. Courtyard, same run:
+  // 1.0 → F1 0.9295, 0.9 → 0.930, 0.8 → 0.932, 0.7 → 0.933, 0.6 → 0.921, 0.5 → 0.805 (every
+  // attached region turns lit); 0.8 keeps a margin from that cliff.
+  double facing_away_prior = 0.8;
   // Multi-view fusion (beyond the thesis): a segment's prior becomes
   // (1 − fusion_weight) · proxy fraction + fusion_weight · the other views' shadow votes of the
   // vertices that project into it (FuseLabelsAcrossViews), where it has any.
@@ -36,6 +43,9 @@ struct ShadowLabelOptions {
   // Sample R(0), R(1) at every n-th proxy pixel (shadings interpolated from the vertices);
   // 0 samples at the projected vertices only, as the thesis does with its dense MVS point clouds.
   int pixel_sample_step = 2;
+  // Re-decide every labelled pixel by a pixel-level min cut (intrinsic/pixel_refine.h).
+  bool refine_pixels = true;
+  PixelRefineOptions pixel_refine;
 };
 
 struct ViewShadowLabels {
@@ -45,6 +55,7 @@ struct ViewShadowLabels {
   int segments = 0;
   int samples = 0;
   ShadowLabelling labelling;
+  PixelRefineResult refinement;  // when options.refine_pixels
 };
 
 // confident_shadow_pixels: the stage-4 confident shadow of this view (K-means ∩ ṽ).

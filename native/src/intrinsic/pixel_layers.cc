@@ -48,6 +48,62 @@ Mask BoundaryBand(const Image& values, const Mask& mask, int radius) {
   return band;
 }
 
+namespace {
+
+Eigen::Vector3f LogChromaticity(const float* rgb) {
+  Eigen::Vector3f l;
+  for (int c = 0; c < 3; ++c) l[c] = std::log(std::max(0.0f, rgb[c]) + 1e-4f);
+  return l.array() - l.mean();
+}
+
+// Pixels labelled light whose proxy normal faces away from the sun (v = 1, S_sun = 0): the sun
+// cosine the photo implies, from nearby lit sun-facing pixels of similar chromaticity (see
+// PixelLayersOptions::estimate_facing_away_sun); R re-divided there.
+void EstimateFacingAwaySun(const Image& rgb, const Mask& covered, const Mask& sunward, const Eigen::Vector3d& sun_color,
+                           const PixelLayersOptions& options, IntrinsicLayers* layers, PixelLayersResult* out) {
+  const int w = rgb.width(), h = rgb.height(), r = options.facing_away_radius_px;
+  const Image reflectance = layers->reflectance;  // of the sun-facing pixels, before any estimate
+  std::vector<float> cosines;
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      if (!covered.at(x, y) || sunward.at(x, y) || layers->visibility.at(x, y) < 1.0f) continue;
+      ++out->facing_away_lit;
+      if (!options.estimate_facing_away_sun) continue;
+      const float* ip = rgb.pixel(x, y);
+      if (!(std::isfinite(ip[0]) && std::isfinite(ip[1]) && std::isfinite(ip[2]))) continue;
+      const Eigen::Vector3f chroma = LogChromaticity(ip);
+      cosines.clear();
+      for (int qy = std::max(0, y - r); qy <= std::min(h - 1, y + r); ++qy)
+        for (int qx = std::max(0, x - r); qx <= std::min(w - 1, x + r); ++qx) {
+          if (!covered.at(qx, qy) || !sunward.at(qx, qy) || layers->visibility.at(qx, qy) < 1.0f) continue;
+          const float* iq = rgb.pixel(qx, qy);
+          if (!(std::isfinite(iq[0]) && std::isfinite(iq[1]) && std::isfinite(iq[2]))) continue;
+          if ((LogChromaticity(iq) - chroma).cwiseAbs().sum() >= options.facing_away_chroma) continue;
+          float implied[3];
+          bool ok = true;
+          for (int c = 0; c < 3 && ok; ++c) {
+            const float rq = reflectance.at(qx, qy, c), sun = static_cast<float>(sun_color[c]);
+            ok = rq > 1e-4f && sun > 1e-6f;
+            if (ok)
+              implied[c] = (ip[c] / rq - layers->sky_shading.at(x, y, c) - layers->indirect_shading.at(x, y, c)) / sun;
+          }
+          if (!ok) continue;
+          std::sort(implied, implied + 3);
+          cosines.push_back(implied[1]);
+        }
+      if (cosines.empty()) continue;
+      const size_t mid = cosines.size() / 2;
+      std::nth_element(cosines.begin(), cosines.begin() + mid, cosines.end());
+      const float cosine = std::clamp(cosines[mid], 0.0f, 1.0f);
+      if (!(cosine > 0.0f)) continue;
+      ++out->facing_away_sun;
+      for (int c = 0; c < 3; ++c) layers->sun_shading.at(x, y, c) = static_cast<float>(sun_color[c]) * cosine;
+    }
+  if (out->facing_away_sun > 0) DivideReflectance(rgb, *layers, &layers->reflectance);
+}
+
+}  // namespace
+
 PixelLayersResult ComputePixelLayers(const View& view, const PixelLighting& lighting, const Image& binary_labels,
                                      const std::vector<ViewSample>& samples, const VertexIrradiance& irradiance,
                                      const Eigen::Vector3d& sun_color, const PixelLayersOptions& options) {
@@ -152,7 +208,14 @@ PixelLayersResult ComputePixelLayers(const View& view, const PixelLighting& ligh
   }
 
   DivideReflectance(view.image.rgb, layers, &layers.reflectance);
-  out.message = matte_note + "; " + shading_note;
+  std::string facing_note;
+  if (options.trust_labels_when_facing_away) {
+    EstimateFacingAwaySun(view.image.rgb, lighting.covered, sunward, sun_color, options, &layers, &out);
+    if (out.facing_away_lit > 0)
+      facing_note = Format("; ", out.facing_away_lit, " labelled-light px face away by the proxy, ", out.facing_away_sun,
+                           " got a sun cosine from lit neighbours");
+  }
+  out.message = matte_note + "; " + shading_note + facing_note;
   return out;
 }
 

@@ -30,6 +30,16 @@ struct PixelLayersOptions {
   // proxy's normals are approximate (fattened posts, blob canopies), the label is the photo's
   // evidence. S_sun stays the proxy's (0 there), so R there is unchanged.
   bool trust_labels_when_facing_away = true;
+  // ... and such a pixel then gets the sun cosine its photo implies: c = median over the nearby
+  // (Chebyshev radius) lit sun-facing pixels q of similar chromaticity (L1 of log-chromaticity
+  // below facing_away_chroma) of median_c (I_p / R_q − S_env,p) / L_sun, clamped to [0, 1]: the
+  // same-material assumption of stage 5. Without such a q, S_sun stays 0. Off: on the courtyard
+  // it takes reflectance LMSE 0.0131 → 0.0114 and shading LMSE 0.0079 → 0.0071, but relit PSNR
+  // drops 0.05–0.24 dB, because the relighter recomputes S_sun' from the proxy normal (0 there):
+  // turn it on once the relighter carries the layers' cosine (delta cosine, like v').
+  bool estimate_facing_away_sun = false;
+  int facing_away_radius_px = 5;
+  double facing_away_chroma = 0.15;
   // Shadings: true propagates the vertex values with the photo as guide (thesis §3.4.2); false
   // keeps the barycentric splat of the vertex values (the proxy-only shadings).
   bool propagate_shadings = false;
@@ -42,6 +52,8 @@ struct PixelLayersResult {
   IntrinsicLayers layers;
   size_t band_pixels = 0;         // unknown pixels of the tri-map
   size_t constrained_pixels = 0;  // pixels that carried a vertex value into the propagation
+  size_t facing_away_lit = 0;     // labelled-light pixels whose proxy normal faces away from the sun
+  size_t facing_away_sun = 0;     // ... of which got a sun cosine from their lit neighbours
   MatteResult matte;              // visibility solve (empty alpha when there was no boundary)
   MatteResult shading;            // shading propagation (when propagate_shadings)
   DiffusionFillResult fill;       // band fill of the propagated shadings

@@ -110,6 +110,34 @@ TEST(PixelLayers, LabelsOverrideTheProxyEvenWhereItsNormalFacesAway) {
   }
 }
 
+TEST(PixelLayers, FacingAwayLitPixelsCanTakeTheirNeighboursSunCosine) {
+  // A column the proxy says faces away (cosine 0) is truly lit at the plane's cosine 0.8; its lit,
+  // sun-facing neighbours of the same material give it that cosine back, and R the albedo.
+  PenumbraCase scene;
+  scene.lighting.visibility.Resize(PenumbraCase::kW, PenumbraCase::kH, 1, 1.0f);
+  Image labels(PenumbraCase::kW, PenumbraCase::kH, 1, 1.0f);
+  for (int y = 0; y < PenumbraCase::kH; ++y)
+    for (int x = 0; x < PenumbraCase::kW; ++x)
+      for (int c = 0; c < 3; ++c)
+        scene.view.image.rgb.at(x, y, c) = scene.albedo[c] * (0.8f * static_cast<float>(scene.sun[c]) + scene.env[c]);
+  for (int y = 0; y < PenumbraCase::kH; ++y) scene.lighting.sun_cosine.at(30, y) = 0.0f;
+  PixelLayersOptions estimate;
+  estimate.estimate_facing_away_sun = true;
+  const PixelLayersResult off = ComputePixelLayers(scene.view, scene.lighting, labels, {}, scene.irradiance, scene.sun);
+  const PixelLayersResult on =
+      ComputePixelLayers(scene.view, scene.lighting, labels, {}, scene.irradiance, scene.sun, estimate);
+  EXPECT_EQ(off.facing_away_lit, static_cast<size_t>(PenumbraCase::kH));
+  EXPECT_EQ(off.facing_away_sun, 0u);
+  EXPECT_EQ(on.facing_away_sun, static_cast<size_t>(PenumbraCase::kH));
+  for (int y = 0; y < PenumbraCase::kH; ++y)
+    for (int c = 0; c < 3; ++c) {
+      EXPECT_NEAR(on.layers.sun_shading.at(30, y, c), 0.8f * scene.sun[c], 1e-4) << y;
+      EXPECT_NEAR(on.layers.reflectance.at(30, y, c), scene.albedo[c], 1e-4) << y;
+      // Without the estimate R = I / S_env there: far too bright (clamped at 1).
+      EXPECT_GT(off.layers.reflectance.at(30, y, c), 1.5f * scene.albedo[c]) << y;
+    }
+}
+
 TEST(PixelLayers, NoBoundaryKeepsBinaryVisibilityAndBadBandThrows) {
   PenumbraCase scene;
   scene.lighting.visibility.Resize(PenumbraCase::kW, PenumbraCase::kH, 1, 1.0f);

@@ -61,8 +61,11 @@ def test_photographed_sun_returns_the_photo(cli, native, decomposed):
         covered = native.Relighter(str(decomposed), view.name).covered
         same_v = np.abs(v_new - v_old) < 1e-6
         # Shadow masks agree (IoU >= 0.85: the fixture's shadows are ~100 px, so the 3x3 opening shows)
-        # and the blurred band is a small part of the covered pixels.
-        a, b = (v_new < 0.5) & covered, (v_old < 0.5) & covered
+        # and the blurred band is a small part of the covered pixels. Compared where the proxy's normal
+        # faces the sun (S_sun > 0): elsewhere the relighter takes v' = 0 by convention while a label's
+        # light may stand in the layers; cos = 0 there, so the image is the same.
+        facing = (rgb(layer, "sun_shading") > 0).any(-1)
+        a, b = (v_new < 0.5) & covered & facing, (v_old < 0.5) & covered & facing
         if b.sum():
             assert (a & b).sum() / (a | b).sum() >= 0.85, view.name
         assert same_v[covered].mean() > 0.8, view.name

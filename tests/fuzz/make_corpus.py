@@ -6,7 +6,7 @@ bad-input cases (tests/data/bad/), one file per distinct input, named after the 
   mesh/        every proxy (.ply binary and ascii, .obj) of the fixture and the bad cases
   colmap/      cameras.txt, a NUL byte, images.txt (native/fuzz/inputs.h) of each case
   scene_json/  each case's scene.json
-  image/       every photo (EXR, PNG, JPEG) of the fixture and the bad cases
+  image/       every photo (EXR, PNG, JPEG) of the fixture and the bad cases, and extra/image/
 
 Deterministic; tests/python/test_fuzz_corpus.py checks the committed corpus is what this writes.
 Inputs that crashed a target live in tests/fuzz/regressions/<target>/ (kept by hand, not written here).
@@ -70,6 +70,11 @@ def seeds():
                         b"1 0 0 0 255 0\n1 1 0 0 0 255\n0 1 0 9 9 9\n4 0 1 2 3\n"))
     out["mesh"].append(("normals_uvs.obj", b"v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\n"
                         b"vt 1 1\nvn 0 0 1\nf 1/1/1 2/2/1 3/3/1\nf 1/1/1 3/3/1 4//1\n"))
+    # Image forms the cases lack (tiled, mipmapped and two-part EXRs, every EXR codec, valid and
+    # progressive JPEGs, 16-bit and alpha PNGs): written once by extra/make_image_seeds.cc.
+    extra = os.path.join(HERE, "extra", "image")
+    for image in sorted(os.listdir(extra)):
+        out["image"].append(("extra_" + image, read(os.path.join(extra, image))))
     for target, items in out.items():
         seen, unique = set(), []
         for file_name, data in items:

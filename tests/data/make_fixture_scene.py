@@ -50,8 +50,11 @@ def look_at(center, target):
     return r, -r @ center
 
 
-def shade(tracer, mesh, camera, sun):
-    """Returns the image and its exact layers for one camera and sun, each (H, W, C)."""
+def trace_sun(tracer, mesh, camera, sun):
+    """Ray casts every pixel centre of camera into mesh and the hit points towards the sun. Returns
+    per pixel (flattened, row-major): hit (bool), triangle (-1 where nothing is hit), points (world),
+    cos (n . sun clamped at 0; n the geometric normal) and visibility (1 where the sun reaches a
+    front-lit point, else 0). Shared by the fixture and the random scenes of test_properties.py."""
     h, w = camera.height, camera.width
     ys, xs = np.mgrid[0:h, 0:w]
     pixels = np.stack([xs.ravel() + 0.5, ys.ravel() + 0.5], 1).astype(np.float64)
@@ -69,6 +72,14 @@ def shade(tracer, mesh, camera, sun):
     shadow_origin = (points + 1e-3 * n).astype(np.float32)
     lit = ~tracer.occluded(shadow_origin, np.tile(sun, (len(points), 1)).astype(np.float32))
     visibility = np.where(cos > 0, lit, 0).astype(np.float64)
+    return {"hit": hit, "triangle": tri, "points": points, "cos": cos, "visibility": visibility}
+
+
+def shade(tracer, mesh, camera, sun):
+    """Returns the image and its exact layers for one camera and sun, each (H, W, C)."""
+    h, w = camera.height, camera.width
+    traced = trace_sun(tracer, mesh, camera, sun)
+    hit, points, cos, visibility = traced["hit"], traced["points"], traced["cos"], traced["visibility"]
     albedo = np.where(points[:, 2:3] > 1e-3, [0.6, 0.5, 0.4], [0.3, 0.35, 0.3])
     sun_shading = SUN_COLOR * cos[:, None]
     radiance = albedo * (sun_shading * visibility[:, None] + SKY_SHADING)

@@ -40,6 +40,7 @@ def test_outputs_exist_are_finite_and_in_range(cli, native, tmp_path):
     assert report["main_plane"]["found"] and report["main_plane"]["normal"] == pytest.approx([0, 0, 1])
     assert report["sun"]["estimate"]["pairs"] >= 1
     assert report["environment_map"]["diffusion_residual"] < 1e-4
+    assert report["environment_map"]["diffusion_converged"] is True
     assert all(np.isfinite(report["sun"]["color"]))
 
 

@@ -9,8 +9,9 @@ with the documented reason. Every run must give:
   - finite values in every layer, the environment map, the coloured proxy and lighting.json;
   - reflectance in the documented clamp [0, 1], visibility in [0, 1], shadings >= 0,
     shadow labels in {0, 0.5, 1};
-  - every solver's residual reported in lighting.json (diffusion fill of the environment map,
-    sky fit; the shadow-label min cut's energy when stage 5 runs);
+  - every solver's residual reported in lighting.json (diffusion fill of the environment map with
+    whether it converged, sky fit, penumbra matte; the shadow-label min cut's energy when stage 5
+    runs);
   - the same bytes from two runs (lighting.json: the same apart from its timings);
 and `sunshift relight` of each decomposition for a random sun and a grazing one (0.2-1 deg) gives
 finite, non-negative relit views with the same bytes from both decompositions, while a sun below
@@ -19,9 +20,15 @@ the horizon gets exit 1 and the documented reason.
 import json
 import math
 import os
+import sys
 
 import numpy as np
 import pytest
+
+from conftest import SOURCE_DIR
+
+sys.path.insert(0, os.path.join(SOURCE_DIR, "tests", "data"))
+import make_fixture_scene as fixture_generator  # noqa: E402  (the fixture's ray-cast shading)
 
 SEED = 20261213
 SCENES = 8
@@ -67,17 +74,6 @@ def random_sun(rng, kind):
     return np.array([math.cos(e) * math.cos(azimuth), math.cos(e) * math.sin(azimuth), math.sin(e)])
 
 
-def look_at(center, target):
-    """COLMAP world->camera (R, t) for a camera at center looking at target, world Z up."""
-    forward = target - center
-    forward /= np.linalg.norm(forward)
-    right = np.cross(forward, [0, 0, 1.0])
-    right /= np.linalg.norm(right)
-    down = np.cross(forward, right)
-    r = np.stack([right, down, forward])
-    return r, -r @ center
-
-
 def random_camera(rng, native):
     width = int(rng.choice([24, 40, 64]))
     height = width * 3 // 4
@@ -92,34 +88,23 @@ def random_camera(rng, native):
     azimuth = rng.uniform(0, 2 * math.pi)
     radius = rng.uniform(7, 12)
     center = np.array([radius * math.cos(azimuth), radius * math.sin(azimuth), rng.uniform(1.5, 7)])
-    r, t = look_at(center, np.array([*rng.uniform(-1, 1, 2), 0.5]))
+    r, t = fixture_generator.look_at(center, np.array([*rng.uniform(-1, 1, 2), 0.5]))
     q = native.qvec_from_rotation(r)
     return native.Camera(model, width, height, params, q, t), model, params, q, t
 
 
-def render(native, tracer, mesh, camera, sun, rng):
-    """Lambert sun with cast shadows + constant sky shading, per-face albedo, a little noise."""
-    h, w = camera.height, camera.width
-    ys, xs = np.mgrid[0:h, 0:w]
-    pixels = np.stack([xs.ravel() + 0.5, ys.ravel() + 0.5], 1).astype(np.float64)
-    dirs, ok = camera.unproject(pixels)
-    origins = np.tile(camera.center, (len(dirs), 1)).astype(np.float32)
-    hits = tracer.intersect(origins, dirs.astype(np.float32))
-    tri = hits["triangle"]
-    hit = (tri >= 0) & ok
-    points = origins + dirs.astype(np.float32) * np.where(hit, hits["t"], 0)[:, None]
-    v, f = mesh.vertices, mesh.triangles[np.maximum(tri, 0)]
-    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
-    cos = np.clip(n @ sun, 0, None)
-    lit = ~tracer.occluded((points + 1e-3 * n).astype(np.float32), np.tile(sun, (len(points), 1)).astype(np.float32))
+def render(tracer, mesh, camera, sun, rng):
+    """The fixture's Lambert sun with cast shadows + constant sky shading, with a random albedo per
+    face, random sun colour and sky, and a little noise."""
+    traced = fixture_generator.trace_sun(tracer, mesh, camera, sun)
+    tri, hit = np.maximum(traced["triangle"], 0), traced["hit"]
     albedos = rng.uniform(0.05, 0.9, (len(mesh.triangles), 3))
     sun_color = rng.uniform(0.6, 1.4, 3)
     sky_shading = rng.uniform(0.05, 0.4, 3)
-    radiance = albedos[np.maximum(tri, 0)] * (sun_color * (cos * lit)[:, None] + sky_shading)
+    radiance = albedos[tri] * (sun_color * (traced["cos"] * traced["visibility"])[:, None] + sky_shading)
     image = np.where(hit[:, None], radiance, rng.uniform(0.2, 1.0, 3))
     image *= 1 + rng.normal(0, 0.01, image.shape)
-    return np.clip(image, 0, None).astype(np.float32).reshape(h, w, 3)
+    return np.clip(image, 0, None).astype(np.float32).reshape(camera.height, camera.width, 3)
 
 
 def make_scene(native, root, rng, index):
@@ -140,12 +125,11 @@ def make_scene(native, root, rng, index):
         if random_images:
             image = rng.uniform(0, 2, (camera.height, camera.width, 3)).astype(np.float32)
         else:
-            image = render(native, tracer, mesh, camera, sun, rng)
+            image = render(tracer, mesh, camera, sun, rng)
         name = f"view{i}.exr"
         if i == 2:  # one 8-bit sRGB photo (clipped pixels get masked)
             name = f"view{i}.png"
-            srgb = np.clip(image, 0, 1)
-            srgb = np.where(srgb <= 0.0031308, srgb * 12.92, 1.055 * np.power(srgb, 1 / 2.4) - 0.055)
+            srgb = fixture_generator.to_srgb(image)
             native.write_image(str(folder / "images" / name), srgb.astype(np.float32), half=False)
         else:
             native.write_image(str(folder / "images" / name), image)
@@ -222,12 +206,12 @@ def check_outputs(native, out, report, label_shadows):
         assert math.isfinite(number), where
     assert min(report["sun"]["color"]) > 0
     env = report["environment_map"]
-    # Gauss-Seidel hole fill: tolerance 1e-5, cap 4000 sweeps (lighting/envmap.h). Stopped before
-    # the cap means converged; at the cap (scenes that observe little or no sky) the last residual
-    # is what the report gives, finite and non-negative.
+    # Gauss-Seidel hole fill: tolerance 1e-5, cap 4000 sweeps (lighting/envmap.h). The report says
+    # whether it converged; at the cap (scenes that observe little or no sky) it did not, and the
+    # last residual is what the report gives, finite and non-negative.
     assert 0 <= env["diffusion_iterations"] <= 4000 and env["diffusion_residual"] >= 0, env
-    if env["diffusion_iterations"] < 4000:
-        assert env["diffusion_residual"] < 1e-5, env
+    assert env["diffusion_converged"] == (env["diffusion_residual"] < 1e-5), env
+    assert env["diffusion_converged"] or env["diffusion_iterations"] == 4000, env
     sky = report["sky"]
     assert {"converged", "iterations", "rms_relative_residual", "message"} <= sky.keys(), sky
     if sky["iterations"] == 0:  # too few sky samples: the fit did not run, and the report says why
@@ -239,6 +223,10 @@ def check_outputs(native, out, report, label_shadows):
         assert labels["ran"] == label_shadows or "why" in labels, labels
         if labels["ran"]:
             assert labels["energy"] >= 0, labels  # the exact min cut's energy (a sum of costs in [0, 1])
+        layers = view["layers"]
+        assert layers["matte_iterations"] >= 0 and layers["matte_residual"] >= 0, layers
+        if layers["band_pixels"] > 0:  # the penumbra matte ran: CG to a relative residual of 1e-8 (intrinsic/matting.h)
+            assert layers["matte_iterations"] > 0 and layers["matte_residual"] <= 1e-8, layers
 
     names = sorted(p.stem for p in (out / "layers").glob("*.exr"))
     assert names == sorted(v["name"] for v in report["views"])

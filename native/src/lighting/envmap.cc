@@ -145,6 +145,8 @@ void FillBelowHorizon(EnvironmentMap* env, const Eigen::Vector3d& fallback, cons
     if (!known[t])
       for (int c = 0; c < 3; ++c) env->radiance.values()[t * 3 + c] = static_cast<float>(below_mean[c]);
   env->diffusion_residual = 0.0;
+  env->diffusion_iterations = 0;
+  env->diffusion_converged = unknown == 0;
   if (unknown > 0) {
     for (env->diffusion_iterations = 0; env->diffusion_iterations < options.diffusion_max_iterations;) {
       ++env->diffusion_iterations;
@@ -165,7 +167,8 @@ void FillBelowHorizon(EnvironmentMap* env, const Eigen::Vector3d& fallback, cons
           }
         }
       env->diffusion_residual = max_change / scale;
-      if (env->diffusion_residual < options.diffusion_tolerance) break;
+      env->diffusion_converged = env->diffusion_residual < options.diffusion_tolerance;
+      if (env->diffusion_converged) break;
     }
   }
 }

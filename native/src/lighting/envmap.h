@@ -64,6 +64,7 @@ struct EnvironmentMap {
   bool sky_model_used = false;  // false: too few sky texels; unseen sky = mean observed sky colour
   int diffusion_iterations = 0;
   double diffusion_residual = 0.0;  // last max change, relative to the mean radiance
+  bool diffusion_converged = true;  // residual below diffusion_tolerance (or nothing to fill)
   size_t observed_sky_texels = 0, observed_texels = 0;
   size_t model_detected_sky_texels = 0;  // of observed_sky_texels, added by the model-agreement pass
 
@@ -74,8 +75,9 @@ struct EnvironmentMap {
 // Fills the texels below the horizon that are not observed within options.distant_ground_deg of
 // it by Laplace diffusion from the observed ones there; the sky is not a boundary (zero flux
 // through the horizon), so sky radiance does not leak into the ground. Starts from the mean of the known
-// texels below the horizon, or `fallback` when there are none. Sets diffusion_iterations and
-// diffusion_residual (last max change relative to the mean radiance of the map).
+// texels below the horizon, or `fallback` when there are none. Sets diffusion_iterations,
+// diffusion_residual (last max change relative to the mean radiance of the map) and
+// diffusion_converged (false: stopped at diffusion_max_iterations above the tolerance).
 void FillBelowHorizon(EnvironmentMap* env, const Eigen::Vector3d& fallback, const EnvMapOptions& options = {});
 
 EnvironmentMap BuildEnvironmentMap(const std::vector<View>& views, const std::vector<ViewMaps>& maps,

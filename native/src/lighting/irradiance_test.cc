@@ -155,6 +155,38 @@ TEST(FillBelowHorizon, SkyDoesNotLeakIntoTheGround) {
   for (int c = 0; c < 3; ++c) EXPECT_EQ(env.radiance.at(3, 2, c), sky[c]);  // sky untouched
   EXPECT_LT(env.diffusion_residual, 1e-7);
   EXPECT_GT(env.diffusion_iterations, 0);
+  EXPECT_TRUE(env.diffusion_converged);
+}
+
+// The fill reports whether it converged: two ground values seen in opposite halves of the horizon
+// need many sweeps; capped at 3 it stops above the tolerance, says so, and gives its last residual.
+TEST(FillBelowHorizon, ReportsWhetherItConverged) {
+  EnvironmentMap env;
+  env.width = 64;
+  env.height = 32;
+  env.radiance.Resize(env.width, env.height, 3);
+  env.sky.Resize(env.width, env.height, 1, 0);
+  env.observed.Resize(env.width, env.height, 1, 0);
+  for (int y = 0; y < env.height; ++y)
+    for (int x = 0; x < env.width; ++x) {
+      env.sky.at(x, y) = env.Direction(x, y).z() > 0.0;
+      env.observed.at(x, y) = env.sky.at(x, y) || y == env.height / 2;
+      for (int c = 0; c < 3; ++c)
+        env.radiance.at(x, y, c) = env.sky.at(x, y) ? 0.8f : y == env.height / 2 ? (x < env.width / 2 ? 0.1f : 0.5f) : 0.0f;
+    }
+  EnvironmentMap capped = env;
+  EnvMapOptions options;
+  options.diffusion_max_iterations = 3;
+  FillBelowHorizon(&capped, Eigen::Vector3d::Constant(0.5), options);
+  EXPECT_EQ(capped.diffusion_iterations, 3);
+  EXPECT_FALSE(capped.diffusion_converged);
+  EXPECT_GT(capped.diffusion_residual, options.diffusion_tolerance);
+  EXPECT_TRUE(std::isfinite(capped.diffusion_residual));
+  FillBelowHorizon(&env, Eigen::Vector3d::Constant(0.5));
+  EXPECT_TRUE(env.diffusion_converged);
+  EXPECT_GT(env.diffusion_iterations, 3);
+  EXPECT_LT(env.diffusion_iterations, EnvMapOptions().diffusion_max_iterations);
+  EXPECT_LT(env.diffusion_residual, EnvMapOptions().diffusion_tolerance);
 }
 
 TEST(FillBelowHorizon, NoKnownGroundUsesTheFallback) {

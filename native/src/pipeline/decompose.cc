@@ -225,6 +225,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                                {"model_detected_sky_texels", env.model_detected_sky_texels},
                                {"diffusion_iterations", env.diffusion_iterations},
                                {"diffusion_residual", Number(env.diffusion_residual)},
+                               {"diffusion_converged", env.diffusion_converged},
                                // Columns tangent, bitangent, up: texel (x, y) looks along frame ·
                                // (sinθ cosφ, sinθ sinφ, cosθ), φ = 2π(x+½)/W − π, θ = π(y+½)/H, row 0 on top.
                                {"frame", {Vec(env.frame.col(0)), Vec(env.frame.col(1)), Vec(env.frame.col(2))}}};

@@ -80,11 +80,6 @@ Mask ShadowMask(const Image& visibility) {
   return shadow;  // DESIGN.md: shadow = v_sun < 0.5
 }
 
-// Layers written by decompose: out/layers/<name>.exr (or a baseline's) with named channels.
-std::optional<IntrinsicLayers> ReadLayers(const fs::path& path, int w, int h) {
-  return ReadLayersFile(path.string(), w, h);
-}
-
 Image LayersShading(const IntrinsicLayers& l) {
   return TotalShading(l.visibility, l.sun_shading, l.sky_shading, l.indirect_shading);
 }
@@ -276,9 +271,10 @@ json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress
     const Image flat(w, h, 3, 1.0f);
     const Mask no_shadow(w, h, 1, 0);
 
-    const std::optional<IntrinsicLayers> method = ReadLayers(out_dir / "layers" / (view.name + ".exr"), w, h);
+    const std::optional<IntrinsicLayers> method =
+        ReadLayersFile((out_dir / "layers" / (view.name + ".exr")).string(), w, h);
     const std::optional<IntrinsicLayers> proxy =
-        ReadLayers(out_dir / "baselines" / "proxy_only" / (view.name + ".exr"), w, h);
+        ReadLayersFile((out_dir / "baselines" / "proxy_only" / (view.name + ".exr")).string(), w, h);
     // score(layers) for the method and the proxy-only baseline; "missing"/"pending" without them.
     auto both = [&](auto score, double identity) {
       return Figure(method ? json(score(*method)) : json(kMissing), identity,

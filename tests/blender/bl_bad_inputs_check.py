@@ -3,12 +3,14 @@
 argv after "--": CASES_JSON NAME [NAME ...]. For a case that does not load, both operators must
 raise RuntimeError (bpy's way of surfacing an operator ERROR report) carrying the expected message,
 and leave bpy.data as it was. A `pixels_only` case loads at header level (both operators finish);
-the broken photo is then decoded by Blender itself, which must not crash. A valid case imports.
+the broken photo is then decoded by Blender itself, which must not crash, and Decompose (which
+decodes the photos) must raise the expected message, writing nothing. A valid case imports.
 Prints SUNSHIFT_RESULT {json}; any failed assert exits non-zero (--python-exit-code 1).
 """
 import json
 import os
 import sys
+import tempfile
 
 import addon_utils
 import bpy
@@ -64,6 +66,12 @@ for name in names:
             if image.has_data:
                 assert len(image.pixels) == image.size[0] * image.size[1] * image.channels
         entry["decoded"] = decoded
+        if c["pixels_only"]:
+            with tempfile.TemporaryDirectory() as tmp:
+                settings.output_path = os.path.join(tmp, "out")
+                entry["decompose"] = expect_error(bpy.ops.sunshift.decompose, c)
+                written = [f for _, _, files in os.walk(tmp) for f in files]
+                assert not written, (name, written)  # failed before writing any output
     results[name] = entry
 
 # Which module ran: scripts/test-asan.sh must exercise the sanitized one inside Blender.

@@ -1,27 +1,24 @@
-"""Hard inputs in real Blender: the add-on's Check Scene and Import Scene report each bad case as an
-operator error naming the file and the problem, change nothing, and never crash Blender."""
+"""Hard inputs in real Blender: the add-on's Check Scene and Import Scene report each bad case of
+tests/data/bad as an operator error naming the file and the problem, change nothing, and never
+crash Blender; for photos whose header is fine but whose pixels are broken, Decompose does."""
 import json
 import os
 
 from conftest import SOURCE_DIR, result_of
 
 MANIFEST = os.path.join(SOURCE_DIR, "tests", "data", "bad", "cases.json")
-# One of each family; the CLI and module tests (tests/python/test_bad_inputs.py) run all of them.
-ERRORS = ["json_invalid", "json_missing_proxy", "sun_below_horizon", "sun_direction_overflow",
-          "sun_time_without_offset", "ply_index_out_of_range", "ply_nan_vertex", "ply_huge_vertex_count",
-          "obj_index_out_of_range", "camera_zero_focal", "camera_unknown_model", "image_zero_quaternion",
-          "image_duplicate_name", "image_missing", "image_size_mismatch", "exr_header_100000x100000",
-          "png_header_100000x100000", "jpeg_corrupt_header"]
+with open(MANIFEST, encoding="utf-8") as _fh:
+    CASES = json.load(_fh)["cases"]
+# Every case that does not load: the same list the CLI and module tests (tests/python/test_bad_inputs.py) run.
+ERRORS = [c["case"] for c in CASES if c["exit"] == 1 and not c["pixels_only"]]
 # Header-level loads succeed; the broken pixels reach Blender's own image loader.
-PIXELS_ONLY = ["exr_truncated", "png_truncated", "jpeg_truncated"]
+PIXELS_ONLY = [c["case"] for c in CASES if c["pixels_only"]]
 VALID = ["valid_non_ascii_scène_日本", "valid_ply_zero_area_faces", "valid_view_sees_no_proxy"]
 
 
 def test_operators_report_bad_inputs_without_crashing(run_blender):
-    with open(MANIFEST, encoding="utf-8") as fh:
-        cases = {c["case"]: c for c in json.load(fh)["cases"]}
-    assert all(cases[n]["exit"] == 1 and not cases[n]["pixels_only"] for n in ERRORS)
-    assert all(cases[n]["pixels_only"] for n in PIXELS_ONLY)
+    cases = {c["case"]: c for c in CASES}
+    assert len(ERRORS) >= 30 and len(PIXELS_ONLY) >= 3, (ERRORS, PIXELS_ONLY)
     assert all(cases[n]["exit"] == 0 for n in VALID)
     r = run_blender("bl_bad_inputs_check.py", MANIFEST, *ERRORS, *PIXELS_ONLY, *VALID)
     assert r.returncode >= 0, f"Blender killed by signal {-r.returncode}"
@@ -37,6 +34,9 @@ def test_operators_report_bad_inputs_without_crashing(run_blender):
             assert cases[name]["expect"] in message, (name, op, message)
     for name in PIXELS_ONLY + VALID:
         assert len(result[name]["decoded"]) == 3, (name, result[name])
+    for name in PIXELS_ONLY:  # Decompose decodes the photos: the operator error carries the reason
+        message = result[name]["decompose"]
+        assert message.startswith("Error: Sunshift: ") and cases[name]["expect"] in message, (name, message)
     # The valid scenes' photos decode at their camera's size, non-ASCII names included.
     for name in VALID:
         assert all(d["has_data"] and d["size"] == [64, 48] for d in result[name]["decoded"].values()), result[name]

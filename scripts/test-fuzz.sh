@@ -4,8 +4,7 @@
 #   fuzz_mesh        the PLY/OBJ proxy loader        seeds tests/fuzz/corpus/mesh
 #   fuzz_colmap      the COLMAP text loader          seeds tests/fuzz/corpus/colmap
 #   fuzz_scene_json  scene.json and the sun          seeds tests/fuzz/corpus/scene_json
-#   fuzz_image       the photo loader (OIIO)         seeds tests/fuzz/corpus/image  (on request:
-#                    it has an open finding, tests/fuzz/open/README.md)
+#   fuzz_image       the photo loader (OIIO)         seeds tests/fuzz/corpus/image
 # Every run first replays its seeds and tests/fuzz/regressions/<target>/ (past crashes), then
 # mutates. Any crash, sanitizer report, leak, timeout or out-of-memory fails this script; the
 # input is kept in build-fuzz/artifacts/<target>/ (reproduce: build-fuzz/fuzz/fuzz_<target> FILE).
@@ -13,17 +12,19 @@
 # Each target runs a fixed number of inputs (about a minute each on an idle 2-core machine), with
 # FUZZ_SECONDS as a cap: a time-bounded run explores further on a faster machine, so the same commit
 # could pass here and fail in CI; with -runs and -seed the inputs are the same on every machine.
-#   FUZZ_RUNS     inputs per target (default: mesh 20000, colmap and scene_json 1000000, image 3000)
+#   FUZZ_RUNS     inputs per target (default: mesh 20000, colmap and scene_json 1000000, image 4000)
 #   FUZZ_SECONDS  cap in seconds per target (default 120)     FUZZ_SEED  libFuzzer seed (default 1)
-#   FUZZ_TARGETS  the targets to run (default "mesh colmap scene_json")
+#   FUZZ_TARGETS  the targets to run (default "mesh colmap scene_json image")
+# A finding that cannot be fixed at once is recorded in tests/fuzz/open/README.md and its target
+# leaves the default list until it is fixed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
 bash scripts/install-deps.sh
 seconds=${FUZZ_SECONDS:-120}
-declare -A default_runs=([mesh]=20000 [colmap]=1000000 [scene_json]=1000000 [image]=3000)
+declare -A default_runs=([mesh]=20000 [colmap]=1000000 [scene_json]=1000000 [image]=4000)
 seed=${FUZZ_SEED:-1}
-read -r -a targets <<<"${FUZZ_TARGETS:-mesh colmap scene_json}"
+read -r -a targets <<<"${FUZZ_TARGETS:-mesh colmap scene_json image}"
 
 start=$SECONDS
 cmake --preset fuzz >/dev/null

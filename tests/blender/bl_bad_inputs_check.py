@@ -4,7 +4,8 @@ argv after "--": CASES_JSON NAME [NAME ...]. For a case that does not load, both
 raise RuntimeError (bpy's way of surfacing an operator ERROR report) carrying the expected message,
 and leave bpy.data as it was. A `pixels_only` case loads at header level (both operators finish);
 the broken photo is then decoded by Blender itself, which must not crash, and Decompose (which
-decodes the photos) must raise the expected message, writing nothing. A valid case imports.
+decodes the photos) must raise the expected message, writing nothing. A valid case imports; if
+its decomposition fails as documented (no view sees the proxy), Decompose reports that reason.
 Prints SUNSHIFT_RESULT {json}; any failed assert exits non-zero (--python-exit-code 1).
 """
 import json
@@ -66,10 +67,12 @@ for name in names:
             if image.has_data:
                 assert len(image.pixels) == image.size[0] * image.size[1] * image.channels
         entry["decoded"] = decoded
-        if c["pixels_only"]:
+        # Decompose decodes the photos (pixels_only) or fails later with a documented reason.
+        failing = c if c["pixels_only"] else c["decompose"] if c["decompose"]["exit"] == 1 else None
+        if failing is not None:
             with tempfile.TemporaryDirectory() as tmp:
                 settings.output_path = os.path.join(tmp, "out")
-                entry["decompose"] = expect_error(bpy.ops.sunshift.decompose, c)
+                entry["decompose"] = expect_error(bpy.ops.sunshift.decompose, dict(failing, case=name, file=""))
                 written = [f for _, _, files in os.walk(tmp) for f in files]
                 assert not written, (name, written)  # failed before writing any output
     results[name] = entry

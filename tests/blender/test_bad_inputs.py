@@ -13,7 +13,7 @@ with open(MANIFEST, encoding="utf-8") as _fh:
 ERRORS = [c["case"] for c in CASES if c["exit"] == 1 and not c["pixels_only"]]
 # Header-level loads succeed; the broken pixels reach Blender's own image loader.
 PIXELS_ONLY = [c["case"] for c in CASES if c["pixels_only"]]
-VALID = ["valid_non_ascii_scène_日本", "valid_ply_zero_area_faces", "valid_view_sees_no_proxy"]
+VALID = ["valid_non_ascii_scène_日本", "valid_ply_zero_area_faces", "valid_view_sees_no_proxy", "no_view_sees_proxy"]
 
 
 def test_operators_report_bad_inputs_without_crashing(run_blender):
@@ -37,6 +37,12 @@ def test_operators_report_bad_inputs_without_crashing(run_blender):
     for name in PIXELS_ONLY:  # Decompose decodes the photos: the operator error carries the reason
         message = result[name]["decompose"]
         assert message.startswith("Error: Sunshift: ") and cases[name]["expect"] in message, (name, message)
+    for name in VALID:  # a valid scene whose decomposition fails as documented: that reason, as an error
+        expected = cases[name]["decompose"]
+        assert ("decompose" in result[name]) == (expected["exit"] == 1), (name, result[name])
+        if expected["exit"] == 1:
+            assert result[name]["decompose"].startswith("Error: Sunshift: ") and \
+                expected["expect"] in result[name]["decompose"], (name, result[name])
     # The valid scenes' photos decode at their camera's size, non-ASCII names included.
     for name in VALID:
         assert all(d["has_data"] and d["size"] == [64, 48] for d in result[name]["decoded"].values()), result[name]

@@ -63,6 +63,10 @@ int main(int argc, char** argv) {
                       "stage-5 shadow labels (default); --no-label-shadows keeps the proxy's visibility");
   bool refine = false;
   decompose->add_flag("--refine", refine, "stage-7 S_env refinement and penumbra re-solve (off: no measured gain yet)");
+  std::string unseen_sky = "atmosphere";
+  decompose->add_option("--unseen-sky", unseen_sky,
+                        "model of the sky no photo sees: atmosphere (single scattering, default) or preetham")
+      ->check(CLI::IsMember({"atmosphere", "preetham"}))->capture_default_str();
 
   CLI::App* relight = app.add_subcommand("relight", "re-render the decomposed views for a new sun");
   relight->add_option("OUT", out_dir, "folder written by decompose")->required();
@@ -104,6 +108,9 @@ int main(int argc, char** argv) {
       options.irradiance.rays_per_vertex = rays;
       options.label_shadows = label_shadows;
       options.refine = refine;
+      options.environment.unseen_sky = unseen_sky == "preetham"
+                                           ? sunshift::EnvMapOptions::UnseenSky::kPreetham
+                                           : sunshift::EnvMapOptions::UnseenSky::kAtmosphere;
       const nlohmann::json report = sunshift::Decompose(scene, options, StderrProgress(quiet));
       const auto& color = report["sun"]["color"];
       std::cout << "sun colour " << color[0] << " " << color[1] << " " << color[2] << ", sky "

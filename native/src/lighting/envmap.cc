@@ -5,6 +5,7 @@
 #include <random>
 
 #include "core/error.h"
+#include "lighting/atmosphere.h"
 
 namespace sunshift {
 namespace {
@@ -271,17 +272,38 @@ EnvironmentMap BuildEnvironmentMap(const std::vector<View>& views, const std::ve
     }
   }
   progress.Report("environment", 0.6);
+  if (env.sky_model_used && options.unseen_sky == EnvMapOptions::UnseenSky::kAtmosphere) {
+    env.atmosphere_fit = FitAtmosphereSky(sky_samples, sun_direction, env.frame.col(2), options.atmosphere_fit);
+    env.atmosphere_used = env.atmosphere_fit.samples_used >= options.atmosphere_fit.min_samples &&
+                          env.atmosphere_fit.scale.allFinite() && env.atmosphere_fit.scale.maxCoeff() > 0.0;
+  }
+  std::vector<int> unseen;  // texel indices of the unseen sky
+  std::vector<Eigen::Vector3d> unseen_directions;
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) {
       if (env.observed.at(x, y)) continue;
       const Eigen::Vector3d dir = env.Direction(x, y);
       if (dir.dot(env.frame.col(2)) <= 0.0) continue;
+      unseen.push_back(y * w + x);
+      unseen_directions.push_back(dir);
+    }
+  if (env.atmosphere_used) {
+    const AtmospherePaths paths(unseen_directions, sun_direction, env.frame.col(2), options.atmosphere_fit.quadrature);
+    for (size_t i = 0; i < unseen.size(); ++i) {
+      const Eigen::Vector3d value =
+          env.atmosphere_fit.scale.cwiseProduct(paths.Radiance(i, env.atmosphere_fit.aerosol_density));
+      for (int c = 0; c < 3; ++c) env.radiance.values()[static_cast<size_t>(unseen[i]) * 3 + c] = static_cast<float>(std::max(0.0, value[c]));
+    }
+  } else {
+    for (size_t i = 0; i < unseen.size(); ++i) {
       Eigen::Vector3d value = sky_mean;
       if (env.sky_model_used)
-        value = env.sky_fit.scale.cwiseProduct(PreethamSkyRgb(dir, sun_direction, env.frame.col(2), env.sky_fit.turbidity));
-      for (int c = 0; c < 3; ++c) env.radiance.at(x, y, c) = static_cast<float>(std::max(0.0, value[c]));
-      env.sky.at(x, y) = 1;
+        value = env.sky_fit.scale.cwiseProduct(
+            PreethamSkyRgb(unseen_directions[i], sun_direction, env.frame.col(2), env.sky_fit.turbidity));
+      for (int c = 0; c < 3; ++c) env.radiance.values()[static_cast<size_t>(unseen[i]) * 3 + c] = static_cast<float>(std::max(0.0, value[c]));
     }
+  }
+  for (int t : unseen) env.sky.values()[static_cast<size_t>(t)] = 1;
 
   FillBelowHorizon(&env, 0.5 * sky_mean, options);
   progress.Report("environment", 1.0);

@@ -47,6 +47,13 @@ struct EnvMapOptions {
   double sky_model_agreement = 1.5;
   double sky_model_max_chroma_distance = 0.05;
   SkyFitOptions sky_fit;
+  // The model that fills the sky no photo sees. kAtmosphere (default): the single-scattering sky
+  // of lighting/atmosphere.h fitted to the observed sky texels; on the courtyard the unseen dome
+  // comes out est/GT 1.03/1.03/0.99 instead of Preetham's 0.72/0.90/0.96 (issue 4). Preetham's fit
+  // is made either way: the sky detector's second pass and the relighting weights use its T.
+  enum class UnseenSky { kAtmosphere, kPreetham };
+  UnseenSky unseen_sky = UnseenSky::kAtmosphere;
+  AtmosphereFitOptions atmosphere_fit;
   // Observed texels below the horizon count as distant ground only down to this depression angle;
   // steeper ones are refilled by the diffusion (see FillBelowHorizon).
   double distant_ground_deg = 10.0;
@@ -61,6 +68,8 @@ struct EnvironmentMap {
   Mask sky;         // 1: sky (observed by colour, or filled by the sky model)
   Mask observed;    // 1: a photo pixel landed here
   SkyFit sky_fit;   // the fitted Perez/Preetham model
+  AtmosphereSkyFit atmosphere_fit;  // the fitted single-scattering model (when unseen_sky asks for it)
+  bool atmosphere_used = false;     // true: the unseen sky is atmosphere_fit, else sky_fit (or constant)
   bool sky_model_used = false;  // false: too few sky texels; unseen sky = mean observed sky colour
   int diffusion_iterations = 0;
   double diffusion_residual = 0.0;  // last max change, relative to the mean radiance

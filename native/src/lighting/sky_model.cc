@@ -2,9 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <limits>
 
 #include "core/error.h"
+#include "lighting/atmosphere.h"
 
 namespace sunshift {
 namespace {
@@ -105,6 +107,7 @@ double SunZenithOrThrow(const Eigen::Vector3d& sun_unit, const Eigen::Vector3d& 
 
 // A validated sample with its geometry precomputed.
 struct PreparedSample {
+  Eigen::Vector3d direction;  // unit
   double cos_theta;          // clamped to kSkyHorizonCos
   double gamma;              // angle to the sun, radians
   Eigen::Vector3d radiance;  // A_p
@@ -117,18 +120,12 @@ struct Objective {
   Eigen::Vector3d scale = Eigen::Vector3d::Zero();
 };
 
-// Eq. 3.4 at a fixed T with the closed-form k.
-Objective EvaluateObjective(const std::vector<PreparedSample>& samples, double turbidity, double theta_sun,
-                            std::vector<Eigen::Vector3d>& model_buffer) {
-  const SkyState state = MakeSkyState(turbidity, theta_sun);
-  model_buffer.resize(samples.size());
+// Eq. 3.4 for given model values f_p (one per sample) with the closed-form k.
+Objective ScaledObjective(const std::vector<PreparedSample>& samples, const std::vector<Eigen::Vector3d>& model) {
   Eigen::Vector3d numerator = Eigen::Vector3d::Zero(), denominator = Eigen::Vector3d::Zero();
   for (size_t i = 0; i < samples.size(); ++i) {
-    const PreparedSample& p = samples[i];
-    const Eigen::Vector3d f = Evaluate(state, p.cos_theta, p.gamma);
-    model_buffer[i] = f;
-    numerator += p.relative_weight * f.cwiseProduct(p.radiance);
-    denominator += p.relative_weight * f.cwiseProduct(f);
+    numerator += samples[i].relative_weight * model[i].cwiseProduct(samples[i].radiance);
+    denominator += samples[i].relative_weight * model[i].cwiseProduct(model[i]);
   }
   Objective result;
   for (int c = 0; c < 3; ++c)
@@ -138,8 +135,18 @@ Objective EvaluateObjective(const std::vector<PreparedSample>& samples, double t
   // catastrophically near an exact fit, where the search needs the objective most precisely.
   for (size_t i = 0; i < samples.size(); ++i)
     result.value += samples[i].relative_weight *
-                    (result.scale.cwiseProduct(model_buffer[i]) - samples[i].radiance).squaredNorm();
+                    (result.scale.cwiseProduct(model[i]) - samples[i].radiance).squaredNorm();
   return result;
+}
+
+// Eq. 3.4 at a fixed T with the closed-form k.
+Objective EvaluateObjective(const std::vector<PreparedSample>& samples, double turbidity, double theta_sun,
+                            std::vector<Eigen::Vector3d>& model_buffer) {
+  const SkyState state = MakeSkyState(turbidity, theta_sun);
+  model_buffer.resize(samples.size());
+  for (size_t i = 0; i < samples.size(); ++i)
+    model_buffer[i] = Evaluate(state, samples[i].cos_theta, samples[i].gamma);
+  return ScaledObjective(samples, model_buffer);
 }
 
 void ValidateOptions(const SkyFitOptions& o) {
@@ -162,29 +169,9 @@ void ValidateOptions(const SkyFitOptions& o) {
   if (o.min_samples < 1) throw Error("SkyFitOptions: min_samples must be at least 1");
 }
 
-}  // namespace
-
-Eigen::Vector3d PreethamSkyRgb(const Eigen::Vector3d& direction, const Eigen::Vector3d& sun_direction,
-                               const Eigen::Vector3d& up, double turbidity) {
-  if (!(turbidity >= kMinSkyTurbidity && turbidity <= kMaxSkyTurbidity))
-    throw Error(Format("sky model: turbidity ", turbidity, " is outside Preetham's valid range [",
-                       kMinSkyTurbidity, ", ", kMaxSkyTurbidity, "]"));
-  const Eigen::Vector3d d = UnitOrThrow(direction, "direction");
-  const Eigen::Vector3d s = UnitOrThrow(sun_direction, "sun direction");
-  const Eigen::Vector3d u = UnitOrThrow(up, "up");
-  const double theta_sun = SunZenithOrThrow(s, u);
-  const SkyState state = MakeSkyState(turbidity, theta_sun);
-  return Evaluate(state, std::max(d.dot(u), kSkyHorizonCos), AngleBetweenUnit(d, s));
-}
-
-SkyFit FitSky(const std::vector<SkySample>& samples, const Eigen::Vector3d& sun_direction,
-              const Eigen::Vector3d& up, const SkyFitOptions& options) {
-  ValidateOptions(options);
-  const Eigen::Vector3d sun = UnitOrThrow(sun_direction, "sun direction");
-  const Eigen::Vector3d u = UnitOrThrow(up, "up");
-  const double theta_sun = SunZenithOrThrow(sun, u);
-
-  // Usable samples: finite, positive weight, above the horizon, not black.
+// Usable samples: finite, positive weight, above the horizon, not black (see FitSky).
+std::vector<PreparedSample> PrepareSamples(const std::vector<SkySample>& samples, const Eigen::Vector3d& sun,
+                                           const Eigen::Vector3d& u) {
   std::vector<PreparedSample> prepared;
   prepared.reserve(samples.size());
   for (const SkySample& sample : samples) {
@@ -196,7 +183,7 @@ SkyFit FitSky(const std::vector<SkySample>& samples, const Eigen::Vector3d& sun_
     const double cos_theta = d.dot(u);
     const double radiance_sq = sample.radiance.squaredNorm();
     if (!(cos_theta > 0.0) || !(radiance_sq > 0.0)) continue;
-    prepared.push_back({std::max(cos_theta, kSkyHorizonCos), AngleBetweenUnit(d, sun), sample.radiance,
+    prepared.push_back({d, std::max(cos_theta, kSkyHorizonCos), AngleBetweenUnit(d, sun), sample.radiance,
                         sample.weight, sample.weight / radiance_sq});
   }
   if (!prepared.empty()) {
@@ -211,29 +198,27 @@ SkyFit FitSky(const std::vector<SkySample>& samples, const Eigen::Vector3d& sun_
                                   }),
                    prepared.end());
   }
+  return prepared;
+}
 
-  SkyFit fit;
-  fit.samples_used = prepared.size();
-  fit.turbidity = options.initial_turbidity;
-  if (prepared.size() < options.min_samples) {
-    fit.rms_relative_residual = std::numeric_limits<double>::quiet_NaN();
-    fit.message = Format("sky fit skipped: ", prepared.size(), " usable sky samples of ", samples.size(),
-                         ", at least ", options.min_samples, " needed; fall back to a constant sky");
-    return fit;
-  }
-  double weight_sum = 0;
-  for (const PreparedSample& p : prepared) weight_sum += p.weight;
+struct Minimum {
+  double x = 0;
+  int iterations = 0;      // Brent iterations
+  bool converged = false;  // bracket narrower than the tolerance within the cap
+  double bracket = 0;      // final bracket width
+  size_t scan_points = 0;
+};
 
-  std::vector<Eigen::Vector3d> buffer;
-  auto objective = [&](double t) { return EvaluateObjective(prepared, t, theta_sun, buffer).value; };
-
-  // Coarse scan: a uniform grid over the bounds plus t₀. Visited in order of distance from t₀ and
-  // replaced only by a strictly lower value, so a flat objective keeps the thesis' t₀.
-  const double lo = options.min_turbidity, hi = options.max_turbidity, t0 = options.initial_turbidity;
-  const int cells = std::max(1, static_cast<int>(std::ceil((hi - lo) / options.scan_step)));
+// Coarse scan of f over [lo, hi] (spacing scan_step, plus x0), then Brent's bounded minimisation
+// in the two scan cells around the best scan point (see the file comment of sky_model.h).
+Minimum ScanThenBrent(const std::function<double(double)>& objective, double lo, double hi, double x0,
+                      double scan_step, double tolerance, int max_iterations) {
+  // Coarse scan: a uniform grid over the bounds plus x₀. Visited in order of distance from x₀ and
+  // replaced only by a strictly lower value, so a flat objective keeps x₀.
+  const int cells = std::max(1, static_cast<int>(std::ceil((hi - lo) / scan_step)));
   std::vector<double> grid;
   for (int i = 0; i <= cells; ++i) grid.push_back(i == cells ? hi : lo + (hi - lo) * i / cells);
-  grid.push_back(t0);
+  grid.push_back(x0);
   std::sort(grid.begin(), grid.end());
   grid.erase(std::unique(grid.begin(), grid.end()), grid.end());
   std::vector<double> values(grid.size());
@@ -241,11 +226,10 @@ SkyFit FitSky(const std::vector<SkySample>& samples, const Eigen::Vector3d& sun_
   std::vector<size_t> order(grid.size());
   for (size_t i = 0; i < order.size(); ++i) order[i] = i;
   std::stable_sort(order.begin(), order.end(),
-                   [&](size_t a, size_t b) { return std::abs(grid[a] - t0) < std::abs(grid[b] - t0); });
+                   [&](size_t a, size_t b) { return std::abs(grid[a] - x0) < std::abs(grid[b] - x0); });
   size_t best = order[0];
   for (size_t i : order)
     if (values[i] < values[best]) best = i;
-
   // Brent's minimisation (Brent 1973, ch. 5) on the two scan cells around the best scan point,
   // started from it: parabolic steps through the three best points, golden-section steps when the
   // parabola is not trusted. Stops when the bracket [a, b] is narrower than the tolerance.
@@ -259,13 +243,13 @@ SkyFit FitSky(const std::vector<SkySample>& samples, const Eigen::Vector3d& sun_
   bool converged = false;
   while (true) {
     const double middle = 0.5 * (a + b);
-    const double tol1 = 0.25 * options.tolerance + 1e-12 * std::abs(x);
+    const double tol1 = 0.25 * tolerance + 1e-12 * std::abs(x);
     const double tol2 = 2.0 * tol1;
     if (std::abs(x - middle) <= tol2 - 0.5 * (b - a)) {
       converged = true;
       break;
     }
-    if (iterations >= options.max_iterations) break;
+    if (iterations >= max_iterations) break;
     bool golden = true;
     if (std::abs(previous_step) > tol1) {
       const double r = (x - w) * (fx - fv);
@@ -309,14 +293,64 @@ SkyFit FitSky(const std::vector<SkySample>& samples, const Eigen::Vector3d& sun_
     }
   }
 
+  Minimum result;
+  result.x = x;
+  result.iterations = iterations;
+  result.converged = converged;
+  result.bracket = b - a;
+  result.scan_points = grid.size();
+  return result;
+}
+
+}  // namespace
+
+Eigen::Vector3d PreethamSkyRgb(const Eigen::Vector3d& direction, const Eigen::Vector3d& sun_direction,
+                               const Eigen::Vector3d& up, double turbidity) {
+  if (!(turbidity >= kMinSkyTurbidity && turbidity <= kMaxSkyTurbidity))
+    throw Error(Format("sky model: turbidity ", turbidity, " is outside Preetham's valid range [",
+                       kMinSkyTurbidity, ", ", kMaxSkyTurbidity, "]"));
+  const Eigen::Vector3d d = UnitOrThrow(direction, "direction");
+  const Eigen::Vector3d s = UnitOrThrow(sun_direction, "sun direction");
+  const Eigen::Vector3d u = UnitOrThrow(up, "up");
+  const double theta_sun = SunZenithOrThrow(s, u);
+  const SkyState state = MakeSkyState(turbidity, theta_sun);
+  return Evaluate(state, std::max(d.dot(u), kSkyHorizonCos), AngleBetweenUnit(d, s));
+}
+
+SkyFit FitSky(const std::vector<SkySample>& samples, const Eigen::Vector3d& sun_direction,
+              const Eigen::Vector3d& up, const SkyFitOptions& options) {
+  ValidateOptions(options);
+  const Eigen::Vector3d sun = UnitOrThrow(sun_direction, "sun direction");
+  const Eigen::Vector3d u = UnitOrThrow(up, "up");
+  const double theta_sun = SunZenithOrThrow(sun, u);
+  const std::vector<PreparedSample> prepared = PrepareSamples(samples, sun, u);
+
+  SkyFit fit;
+  fit.samples_used = prepared.size();
+  fit.turbidity = options.initial_turbidity;
+  if (prepared.size() < options.min_samples) {
+    fit.rms_relative_residual = std::numeric_limits<double>::quiet_NaN();
+    fit.message = Format("sky fit skipped: ", prepared.size(), " usable sky samples of ", samples.size(),
+                         ", at least ", options.min_samples, " needed; fall back to a constant sky");
+    return fit;
+  }
+  double weight_sum = 0;
+  for (const PreparedSample& p : prepared) weight_sum += p.weight;
+
+  std::vector<Eigen::Vector3d> buffer;
+  auto objective = [&](double t) { return EvaluateObjective(prepared, t, theta_sun, buffer).value; };
+  const double lo = options.min_turbidity, hi = options.max_turbidity;
+  const Minimum m = ScanThenBrent(objective, lo, hi, options.initial_turbidity, options.scan_step,
+                                  options.tolerance, options.max_iterations);
+  const double x = m.x;
   const Objective at_best = EvaluateObjective(prepared, x, theta_sun, buffer);
   fit.turbidity = x;
   fit.scale = at_best.scale;
   fit.rms_relative_residual = std::sqrt(at_best.value / weight_sum);  // weight_sum > 0: weights > 0
-  fit.iterations = iterations;
-  fit.converged = converged;
-  if (converged) {
-    fit.message = Format("turbidity ", x, " from a ", grid.size(), "-point scan and ", iterations,
+  fit.iterations = m.iterations;
+  fit.converged = m.converged;
+  if (m.converged) {
+    fit.message = Format("turbidity ", x, " from a ", m.scan_points, "-point scan and ", m.iterations,
                          " Brent iterations on ", prepared.size(), " samples; rms relative residual ",
                          fit.rms_relative_residual);
     if (x - lo <= options.tolerance)
@@ -325,9 +359,71 @@ SkyFit FitSky(const std::vector<SkySample>& samples, const Eigen::Vector3d& sun_
       fit.message += Format(" (at the upper bound ", hi, ": the sky looks hazier than that)");
   } else {
     fit.message = Format("sky fit stopped after max_iterations = ", options.max_iterations,
-                         " Brent iterations with a bracket of width ", b - a, " > tolerance ",
+                         " Brent iterations with a bracket of width ", m.bracket, " > tolerance ",
                          options.tolerance, "; best turbidity ", x);
   }
+  return fit;
+}
+
+AtmosphereSkyFit FitAtmosphereSky(const std::vector<SkySample>& samples, const Eigen::Vector3d& sun_direction,
+                                  const Eigen::Vector3d& up, const AtmosphereFitOptions& options) {
+  if (!(options.min_aerosol >= kMinAerosolDensity && options.max_aerosol <= kMaxAerosolDensity &&
+        options.min_aerosol < options.max_aerosol && options.initial_aerosol >= options.min_aerosol &&
+        options.initial_aerosol <= options.max_aerosol))
+    throw Error(Format("AtmosphereFitOptions: need ", kMinAerosolDensity, " <= min_aerosol <= initial_aerosol <= ",
+                       "max_aerosol <= ", kMaxAerosolDensity, ", got ", options.min_aerosol, ", ",
+                       options.initial_aerosol, ", ", options.max_aerosol));
+  if (!(options.tolerance > 0.0 && std::isfinite(options.tolerance)) || options.max_iterations < 1 ||
+      !(options.scan_step > 0.0 && options.scan_step <= 1.0) || options.min_samples < 1)
+    throw Error(Format("AtmosphereFitOptions: need tolerance > 0, max_iterations >= 1, 0 < scan_step <= 1 and ",
+                       "min_samples >= 1, got ", options.tolerance, ", ", options.max_iterations, ", ",
+                       options.scan_step, ", ", options.min_samples));
+  const Eigen::Vector3d sun = UnitOrThrow(sun_direction, "sun direction");
+  const Eigen::Vector3d u = UnitOrThrow(up, "up");
+  SunZenithOrThrow(sun, u);
+  const std::vector<PreparedSample> prepared = PrepareSamples(samples, sun, u);
+
+  AtmosphereSkyFit fit;
+  fit.samples_used = prepared.size();
+  fit.aerosol_density = options.initial_aerosol;
+  if (prepared.size() < options.min_samples) {
+    fit.rms_relative_residual = std::numeric_limits<double>::quiet_NaN();
+    fit.message = Format("atmosphere sky fit skipped: ", prepared.size(), " usable sky samples of ",
+                         samples.size(), ", at least ", options.min_samples, " needed");
+    return fit;
+  }
+  std::vector<Eigen::Vector3d> directions;
+  directions.reserve(prepared.size());
+  double weight_sum = 0;
+  for (const PreparedSample& p : prepared) {
+    directions.push_back(p.direction);
+    weight_sum += p.weight;
+  }
+  const AtmospherePaths paths(directions, sun, u, options.quadrature);
+  std::vector<Eigen::Vector3d> model(prepared.size());
+  // The search runs in log10 a: the sky's shape changes by similar amounts per factor of density.
+  auto objective_at = [&](double log_a) {
+    const double a = std::pow(10.0, log_a);
+    for (size_t i = 0; i < prepared.size(); ++i) model[i] = paths.Radiance(i, a);
+    return ScaledObjective(prepared, model);
+  };
+  const double lo = std::log10(options.min_aerosol), hi = std::log10(options.max_aerosol);
+  const Minimum m =
+      ScanThenBrent([&](double log_a) { return objective_at(log_a).value; }, lo, hi,
+                    std::log10(options.initial_aerosol), options.scan_step, options.tolerance, options.max_iterations);
+  const Objective at_best = objective_at(m.x);
+  // pow of a bracketed log stays inside the bounds up to rounding: clamp for the range check.
+  fit.aerosol_density = std::clamp(std::pow(10.0, m.x), options.min_aerosol, options.max_aerosol);
+  fit.scale = at_best.scale;
+  fit.rms_relative_residual = std::sqrt(at_best.value / weight_sum);  // weight_sum > 0: weights > 0
+  fit.iterations = m.iterations;
+  fit.converged = m.converged;
+  fit.message = Format(m.converged ? "aerosol density " : "atmosphere sky fit hit max_iterations; best aerosol density ",
+                       fit.aerosol_density, " (x standard clear sky) from a ", m.scan_points, "-point scan and ",
+                       m.iterations, " Brent iterations on ", prepared.size(), " samples; rms relative residual ",
+                       fit.rms_relative_residual);
+  if (m.x - lo <= options.tolerance) fit.message += " (at the lower bound)";
+  else if (hi - m.x <= options.tolerance) fit.message += " (at the upper bound)";
   return fit;
 }
 

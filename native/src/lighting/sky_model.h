@@ -32,6 +32,8 @@
 #include <string>
 #include <vector>
 
+#include "lighting/atmosphere.h"
+
 namespace sunshift {
 
 // Preetham's fits are valid for 1.7 ≤ T ≤ 10: below ~1.6 the luminance factor 1 + A_Y·exp(B_Y)
@@ -87,5 +89,34 @@ struct SkyFit {
 // invalid options. Deterministic.
 SkyFit FitSky(const std::vector<SkySample>& samples, const Eigen::Vector3d& sun_direction,
               const Eigen::Vector3d& up, const SkyFitOptions& options = {});
+
+// The physically based single-scattering sky of lighting/atmosphere.h fitted the same way (eq.
+// 3.4 with the closed-form per-channel k), its shape parameter being the aerosol density a instead
+// of Preetham's T: a scan over log10 a and Brent's method, as for T.
+struct AtmosphereFitOptions {
+  double initial_aerosol = 1.0;   // the standard clear sky (Bruneton & Neyret 2008)
+  double min_aerosol = 0.03;      // nearly pure Rayleigh
+  double max_aerosol = 30.0;      // vertical aerosol optical depth ≈ 0.8: haze, where single
+                                  // scattering is no longer a fair model
+  double tolerance = 1e-3;        // width in log10 a of the final bracket
+  int max_iterations = 100;       // Brent iterations after the scan
+  double scan_step = 0.125;       // in log10 a
+  size_t min_samples = 20;
+  AtmosphereQuadrature quadrature;
+};
+
+struct AtmosphereSkyFit {
+  double aerosol_density = 0;                       // a, relative to the standard clear sky
+  Eigen::Vector3d scale = Eigen::Vector3d::Zero();  // radiance = k ⊙ AtmosphereSkyRgb(a)
+  double rms_relative_residual = 0;                 // as SkyFit's; NaN if no fit
+  int iterations = 0;
+  bool converged = false;
+  std::string message;
+  size_t samples_used = 0;
+};
+
+// Same sample checks, fallbacks and errors as FitSky. Deterministic.
+AtmosphereSkyFit FitAtmosphereSky(const std::vector<SkySample>& samples, const Eigen::Vector3d& sun_direction,
+                                  const Eigen::Vector3d& up, const AtmosphereFitOptions& options = {});
 
 }  // namespace sunshift

@@ -218,7 +218,17 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                    {"iterations", env.sky_fit.iterations},
                    {"converged", env.sky_fit.converged},
                    {"message", env.sky_fit.message},
-                   {"samples", env.sky_fit.samples_used}};
+                   {"samples", env.sky_fit.samples_used},
+                   // What fills the unseen dome; "perez-preetham" above stays the model relighting uses.
+                   {"unseen_sky", env.atmosphere_used
+                                      ? json{{"model", "single-scattering atmosphere"},
+                                             {"aerosol_density", Number(env.atmosphere_fit.aerosol_density)},
+                                             {"scale", Vec(env.atmosphere_fit.scale)},
+                                             {"rms_relative_residual", Number(env.atmosphere_fit.rms_relative_residual)},
+                                             {"iterations", env.atmosphere_fit.iterations},
+                                             {"converged", env.atmosphere_fit.converged},
+                                             {"message", env.atmosphere_fit.message}}
+                                      : json{{"model", env.sky_model_used ? "perez-preetham" : "constant"}}}};
   report["environment_map"] = {{"width", env.width}, {"height", env.height},
                                {"observed_texels", env.observed_texels},
                                {"observed_sky_texels", env.observed_sky_texels},

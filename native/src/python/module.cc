@@ -331,12 +331,16 @@ PYBIND11_MODULE(_native, m) {
         }, py::arg("scene"), py::arg("out_dir"), py::arg("rays_per_vertex") = 256, py::arg("label_shadows") = true,
         py::arg("progress") = py::none(), "runs `sunshift decompose`; returns the lighting.json report as a dict");
   m.def("vertex_lighting", [](const Scene& scene, int rays_per_vertex, const py::object& env_radiance,
-                              const py::object& env_sky, bool attenuate_indirect) {
+                              const py::object& env_sky, bool attenuate_indirect, const std::string& unseen_sky) {
           // Stages 1-3 as decompose runs them; env_radiance (H, W, 3) [+ env_sky (H, W) bool]
           // replaces the estimated environment map (same frame and size), e.g. by a ground truth.
           DecomposeOptions options;
           options.irradiance.rays_per_vertex = rays_per_vertex;
           options.irradiance.attenuate_indirect = attenuate_indirect;
+          if (unseen_sky != "atmosphere" && unseen_sky != "preetham")
+            throw Error(Format("vertex_lighting: unseen_sky must be 'atmosphere' or 'preetham', got '", unseen_sky, "'"));
+          options.environment.unseen_sky = unseen_sky == "preetham" ? EnvMapOptions::UnseenSky::kPreetham
+                                                                    : EnvMapOptions::UnseenSky::kAtmosphere;
           py::gil_scoped_release release;
           const RayTracer tracer(scene.proxy);
           std::vector<ViewMaps> maps;
@@ -399,9 +403,14 @@ PYBIND11_MODULE(_native, m) {
           d["sky_turbidity"] = env.sky_fit.turbidity;
           d["sky_scale"] = env.sky_fit.scale;
           d["sky_residual"] = env.sky_fit.rms_relative_residual;
+          d["atmosphere_used"] = env.atmosphere_used;
+          d["atmosphere_aerosol"] = env.atmosphere_fit.aerosol_density;
+          d["atmosphere_scale"] = env.atmosphere_fit.scale;
+          d["atmosphere_residual"] = env.atmosphere_fit.rms_relative_residual;
           return d;
         }, py::arg("scene"), py::arg("rays_per_vertex") = 256, py::arg("env_radiance") = py::none(),
         py::arg("env_sky") = py::none(), py::arg("attenuate_indirect") = IrradianceOptions().attenuate_indirect,
+        py::arg("unseen_sky") = "atmosphere",
         "stages 1-4 (per-vertex shadings, sun colour) for bench/lighting.py; optionally with a given environment map");
   m.def("evaluate", [](const Scene& scene, const std::string& out_dir, const py::object& progress) {
           const Progress p = ProgressFrom(progress);

@@ -15,7 +15,8 @@ Prints:
     that see the vertex): bias (Σ est / Σ GT − 1) per channel and the spread (median |est/GT − 1|),
     for (a) the estimated environment map, (b) the true sky above the horizon through our own
     irradiance code, which splits the S_sky error into environment map vs visibility from the proxy;
-    and L_sun (eq. 3.5, stage 4) from each;
+    and L_sun (eq. 3.5, stage 4) from each; (a') as (a) with the Preetham model for the unseen sky
+    (the default before the single-scattering atmosphere), the baseline in the same run;
     (c) as (b) with the thesis' cosine attenuation of proxy bounces (off by default).
 """
 import argparse
@@ -143,6 +144,7 @@ def main():
     gt_sky_img = gt_sky_img[..., :3].astype(np.float64)
 
     base = _native.vertex_lighting(scene, args.rays)
+    preetham = _native.vertex_lighting(scene, args.rays, unseen_sky="preetham")
     frame = np.asarray(base["env_frame"])
     env = base["env_radiance"].astype(np.float64)
     h, w = env.shape[:2]
@@ -156,14 +158,17 @@ def main():
 
     results = {"scene": args.scene, "rays": args.rays,
                "sky_fit": {"turbidity": base["sky_turbidity"], "scale": np.asarray(base["sky_scale"]).tolist(),
-                           "residual": base["sky_residual"]},
+                           "residual": base["sky_residual"], "atmosphere_used": base["atmosphere_used"],
+                           "aerosol_density": base["atmosphere_aerosol"],
+                           "atmosphere_scale": np.asarray(base["atmosphere_scale"]).tolist(),
+                           "atmosphere_residual": base["atmosphere_residual"]},
                "env_vs_gt": env_regions(env, gt_env, sky, observed, frame, scene.sun_direction),
                "horizontal_unoccluded_sky_shading": {
                    "estimated_env": cosine_weighted_sky(np.where(sky[..., None] & above[..., None], env, 0), frame),
                    "gt_sky": cosine_weighted_sky(np.where(above[..., None], gt_env, 0), frame)}}
 
     # (a) as estimated; (b) the true sky above the horizon (all of it sky), the estimated map below.
-    runs = {"estimated env": base}
+    runs = {"estimated env": base, "estimated env, Preetham unseen sky": preetham}
     env_b = np.where(above[..., None], gt_env, env).astype(np.float32)
     runs["true sky above horizon"] = _native.vertex_lighting(scene, args.rays, env_b, above.astype(np.float32))
     runs["true sky, thesis' cos attenuation of S_ind"] = _native.vertex_lighting(
@@ -193,6 +198,9 @@ def main():
 def print_report(r):
     f = r["sky_fit"]
     print(f"sky fit: turbidity {f['turbidity']:.3f}, k {np.round(f['scale'], 5).tolist()}, residual {f['residual']:.4f}")
+    if f["atmosphere_used"]:
+        print(f"unseen sky: single-scattering atmosphere, aerosol density {f['aerosol_density']:.3f}, "
+              f"k {np.round(f['atmosphere_scale'], 4).tolist()}, residual {f['atmosphere_residual']:.4f}")
     s = r["horizontal_unoccluded_sky_shading"]
     print(f"unoccluded horizontal S_sky: estimated env {np.round(s['estimated_env'], 4).tolist()}  "
           f"true sky {np.round(s['gt_sky'], 4).tolist()}")

@@ -218,8 +218,10 @@ size_t FindPairs(const SunColorView& view, const Mask& shadow, const Mask& lit_m
       bool good = true;
       for (int c = 0; c < 3 && good; ++c) {
         const double denominator = is[c] * cl;
-        good = std::abs(denominator) > options.min_denominator;
-        if (good) l[c] = (il[c] * es[c] - is[c] * el[c]) / denominator;
+        const double numerator = il[c] * es[c] - is[c] * el[c];
+        good = std::abs(denominator) > options.min_denominator &&
+               numerator >= options.min_relative_contrast * il[c] * es[c];
+        if (good) l[c] = numerator / denominator;
         good = good && l[c] > 0.0 && std::isfinite(l[c]);
       }
       if (!good) continue;

@@ -25,6 +25,10 @@ struct SunColorOptions {
   double normal_jump_deg = 25.0;     // normal change between walk pixels = discontinuity
   double min_sun_cosine = 0.1;       // the lit point must face the sun
   double min_denominator = 1e-5;     // eq. 3.5: |I_s · c_l| below this is rejected
+  // Eq. 3.5 needs contrast: per channel the sun's share of the lit pixel,
+  // (I_l·E_s − I_s·E_l) / (I_l·E_s), must reach this, else I_l ≈ I_s (a faint or wrong shadow)
+  // and the pair returns noise around a far too small L.
+  double min_relative_contrast = 0.05;
   size_t min_pairs = 10;             // fewer: not enough evidence, see SunColorEstimate::ok
   // Which candidate of each walk forms the pair: the thesis takes the brightest lit and the
   // darkest shadow pixel; on textured ground (paving joints) that pairs a bright stone with a dark

@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include <Eigen/Geometry>
+#include <tbb/parallel_for.h>
 
 #include "core/error.h"
 
@@ -150,8 +151,11 @@ AtmospherePaths::AtmospherePaths(const std::vector<Eigen::Vector3d>& directions,
   steps_per_path_ = n;
   paths_ = directions.size();
   steps_.resize(paths_ * static_cast<size_t>(n));
-  for (size_t i = 0; i < paths_; ++i) {
-    const Eigen::Vector3d d = LocalDirection(UnitOrThrow(directions[i], "direction"), frame);
+  // Checked before the parallel loop: an exception must not leave it.
+  for (const Eigen::Vector3d& d : directions) UnitOrThrow(d, "direction");
+  // Each path is independent and written to its own slots: deterministic under any scheduling.
+  tbb::parallel_for(size_t(0), paths_, [&](size_t i) {
+    const Eigen::Vector3d d = LocalDirection(directions[i].normalized(), frame);
     const double nu = std::clamp(d.dot(sun), -1.0, 1.0);
     const double phase_r = RayleighPhase(nu), phase_m = MiePhase(nu);
     const double length = DistanceToTop(kEarthRadiusM, d.z());
@@ -179,7 +183,7 @@ AtmospherePaths::AtmospherePaths(const std::vector<Eigen::Vector3d>& directions,
         step.mie += (transmittance * rho_m * dt * phase_m) * spectrum.rgb[l];
       }
     }
-  }
+  });
 }
 
 Eigen::Vector3d AtmospherePaths::Radiance(size_t i, double aerosol_density) const {

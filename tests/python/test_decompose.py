@@ -104,3 +104,19 @@ def test_no_label_shadows_reports_why_labelling_did_not_run(cli, tmp_path):
     report = run(cli, FIXTURE_SCENE, tmp_path / "out", "--no-label-shadows")
     assert report["layers"]["model"].startswith("proxy visibility")
     assert all("--no-label-shadows" in v["shadow_labels"]["why"] for v in report["views"])
+
+
+def test_unseen_sky_model_option(cli, tmp_path):
+    """The unseen sky is the fitted single-scattering atmosphere by default, Preetham on request;
+    the Preetham fit (which relighting reads) is reported either way; a bad name is refused."""
+    default = run(cli, FIXTURE_SCENE, tmp_path / "a")
+    preetham = run(cli, FIXTURE_SCENE, tmp_path / "p", "--unseen-sky", "preetham")
+    assert default["sky"]["model"] == preetham["sky"]["model"] == "perez-preetham"
+    assert default["sky"]["turbidity"] == preetham["sky"]["turbidity"]
+    unseen = default["sky"]["unseen_sky"]
+    assert unseen["model"] == "single-scattering atmosphere", unseen
+    assert 0.03 <= unseen["aerosol_density"] <= 30 and unseen["converged"]
+    assert all(k > 0 for k in unseen["scale"]) and np.isfinite(unseen["rms_relative_residual"])
+    assert preetham["sky"]["unseen_sky"] == {"model": "perez-preetham"}
+    r = cli("-q", "decompose", FIXTURE_SCENE, "-o", tmp_path / "x", "--unseen-sky", "hosek")
+    assert r.returncode != 0 and "unseen-sky" in r.stderr

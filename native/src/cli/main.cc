@@ -114,7 +114,8 @@ int main(int argc, char** argv) {
       const nlohmann::json report = sunshift::Decompose(scene, options, StderrProgress(quiet));
       const auto& color = report["sun"]["color"];
       std::cout << "sun colour " << color[0] << " " << color[1] << " " << color[2] << ", sky "
-                << report["sky"]["model"].get<std::string>() << ", layers: " << report["layers"]["model"].get<std::string>() << "\n"
+                << report["sky"]["model"].get<std::string>() << " (unseen sky: "
+                << report["sky"]["unseen_sky"]["model"].get<std::string>() << "), layers: " << report["layers"]["model"].get<std::string>() << "\n"
                 << "wrote " << out_dir << "/{lighting.json,envmap.exr,proxy_colored.ply,layers/}\n";
       return 0;
     }

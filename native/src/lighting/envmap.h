@@ -1,7 +1,8 @@
 // Stage 2, environment (thesis §3.2, DESIGN.md stage 2): a lat-long map of the light arriving from
 // beyond the proxy, from the photo pixels the proxy does not cover; sky pixels told apart by
-// colour above the horizon (the proxy's main plane); the unseen sky filled by a fitted
-// Perez/Preetham model; holes below the horizon filled by diffusion.
+// colour above the horizon (the proxy's main plane); the unseen sky filled by a fitted model
+// (single-scattering atmosphere by default, Perez/Preetham as DESIGN.md stage 2 names on request;
+// Preetham is fitted either way); holes below the horizon filled by diffusion.
 #pragma once
 
 #include <Eigen/Core>

@@ -70,6 +70,24 @@ struct RayTracer::Embree {
   }
 };
 
+RayBatch ParallelRays(const std::vector<Eigen::Vector3f>& origins, const std::vector<size_t>& indices,
+                      const Eigen::Vector3f& direction) {
+  RayBatch rays;
+  rays.origins.resize(static_cast<Eigen::Index>(indices.size()), 3);
+  rays.directions.resize(rays.origins.rows(), 3);
+  for (size_t i = 0; i < indices.size(); ++i) {
+    rays.origins.row(static_cast<Eigen::Index>(i)) = origins[indices[i]].transpose();
+    rays.directions.row(static_cast<Eigen::Index>(i)) = direction.transpose();
+  }
+  return rays;
+}
+
+RayBatch ParallelRays(const std::vector<Eigen::Vector3f>& origins, const Eigen::Vector3f& direction) {
+  std::vector<size_t> all(origins.size());
+  for (size_t i = 0; i < all.size(); ++i) all[i] = i;
+  return ParallelRays(origins, all, direction);
+}
+
 RayTracer::RayTracer(const Mesh& mesh, const std::string& what)
     : mesh_(mesh), triangle_normals_(TriangleNormals(mesh)), embree_(std::make_unique<Embree>()) {
   ValidateMesh(mesh_, what);

@@ -21,6 +21,12 @@ struct RayBatch {
   float t_far = std::numeric_limits<float>::infinity();
 };
 
+// Rays from `origins[i]`, or from `origins[indices[i]]` when `indices` is given, all along one
+// `direction`: the shadow rays towards a sun.
+RayBatch ParallelRays(const std::vector<Eigen::Vector3f>& origins, const Eigen::Vector3f& direction);
+RayBatch ParallelRays(const std::vector<Eigen::Vector3f>& origins, const std::vector<size_t>& indices,
+                      const Eigen::Vector3f& direction);
+
 // Up to 16 rays that share one direction, from neighbouring pixels (a 4x4 tile): Embree traces
 // such a coherent packet at about 4x the single-ray rate (TOOLCHAIN.md). For callers that choose
 // their rays pixel by pixel (the relight visibility) rather than as one batch.

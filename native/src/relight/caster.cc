@@ -165,14 +165,7 @@ ViewCaster BuildViewCaster(const CasterInput& in, const CasterOptions& options) 
   counts.shadow_pixels = shadow_pixels.size();
   std::vector<float> distance(n_pixels, -1.0f);  // < 0: unknown
   {
-    RayBatch rays;
-    rays.origins.resize(static_cast<Eigen::Index>(shadow_pixels.size()), 3);
-    rays.directions.resize(rays.origins.rows(), 3);
-    for (size_t i = 0; i < shadow_pixels.size(); ++i) {
-      rays.origins.row(static_cast<Eigen::Index>(i)) = origin[shadow_pixels[i]].transpose();
-      rays.directions.row(static_cast<Eigen::Index>(i)) = omega.transpose();
-    }
-    const HitBatch hits = in.proxy.Intersect(rays);
+    const HitBatch hits = in.proxy.Intersect(ParallelRays(origin, shadow_pixels, omega));
     out.proxy_triangle.assign(n_pixels, -1);
     for (size_t i = 0; i < shadow_pixels.size(); ++i)
       if (std::isfinite(hits.t[i])) {
@@ -422,14 +415,7 @@ ViewCaster BuildViewCaster(const CasterInput& in, const CasterOptions& options) 
           Eigen::Map<const Vec3f>(L.normal_world.data() + 3 * p).dot(omega) > 0.0f)
         lit.push_back(p);
     counts.lit_rays = lit.size();
-    RayBatch rays;
-    rays.origins.resize(static_cast<Eigen::Index>(lit.size()), 3);
-    rays.directions.resize(rays.origins.rows(), 3);
-    for (size_t i = 0; i < lit.size(); ++i) {
-      rays.origins.row(static_cast<Eigen::Index>(i)) = origin[lit[i]].transpose();
-      rays.directions.row(static_cast<Eigen::Index>(i)) = omega.transpose();
-    }
-    const std::vector<int> lit_hits = CountCrossings(tracer, rays);
+    const std::vector<int> lit_hits = CountCrossings(tracer, ParallelRays(origin, lit, omega));
     for (size_t t = 0; t < triangles.size(); ++t)
       if (lit_hits[t] > options.max_lit_hits) {
         keep[t] = 0;
@@ -460,13 +446,7 @@ std::vector<int> ProxyLitCrossings(const PixelLighting& lighting, const Mask& sh
       if (!p.allFinite() || !n.allFinite() || !(n.dot(omega) > 0.0f)) continue;
       origins.push_back(p + offset * n);
     }
-  RayBatch rays;
-  rays.origins.resize(static_cast<Eigen::Index>(origins.size()), 3);
-  rays.directions.resize(rays.origins.rows(), 3);
-  for (size_t i = 0; i < origins.size(); ++i) {
-    rays.origins.row(static_cast<Eigen::Index>(i)) = origins[i].transpose();
-    rays.directions.row(static_cast<Eigen::Index>(i)) = omega.transpose();
-  }
+  RayBatch rays = ParallelRays(origins, omega);
   rays.t_near = offset;
   return CountCrossings(proxy, rays);
 }
@@ -572,13 +552,7 @@ Mesh FuseCasters(const std::vector<const ViewCaster*>& casters, const std::vecto
       }
   }
   local.lit_rays = origins.size();
-  RayBatch rays;
-  rays.origins.resize(static_cast<Eigen::Index>(origins.size()), 3);
-  rays.directions.resize(rays.origins.rows(), 3);
-  for (size_t i = 0; i < origins.size(); ++i) {
-    rays.origins.row(static_cast<Eigen::Index>(i)) = origins[i].transpose();
-    rays.directions.row(static_cast<Eigen::Index>(i)) = omega.transpose();
-  }
+  const RayBatch rays = ParallelRays(origins, omega);
   const RayTracer tracer(all);
   const std::vector<int> crossings = CountCrossings(tracer, rays);
 

@@ -227,15 +227,8 @@ size_t LitRaysBlocked(const Scene& scene, const Mesh& caster, const Eigen::Vecto
       if (scene.lighting.covered.at(x, y) && n.dot(sun.cast<float>()) > 0 && scene.lighting.visibility.at(x, y) > 0.5f)
         origins.push_back(p + offset * n);
     }
-  RayBatch rays;
-  rays.origins.resize(static_cast<Eigen::Index>(origins.size()), 3);
-  rays.directions.resize(rays.origins.rows(), 3);
-  for (size_t i = 0; i < origins.size(); ++i) {
-    rays.origins.row(static_cast<Eigen::Index>(i)) = origins[i].transpose();
-    rays.directions.row(static_cast<Eigen::Index>(i)) = sun.cast<float>().transpose();
-  }
   size_t blocked = 0;
-  for (const uint8_t b : sheet.Occluded(rays)) blocked += b;
+  for (const uint8_t b : sheet.Occluded(ParallelRays(origins, sun.cast<float>()))) blocked += b;
   return blocked;
 }
 

@@ -75,10 +75,16 @@ void CheckPlyHeader(const std::string& path) {
       return Error(Format(path, ": PLY header line ", number, ": ", what, " (corrupt file?)"));
     };
     // Assimp hangs on a header line with content after end_header behind a \v (fuzz_mesh):
-    // only spaces, tabs and a CR may separate or end header tokens, and end_header stands alone.
-    for (const char c : line)
+    // only spaces and tabs may separate header tokens, a CR may end a line, and end_header
+    // stands alone.
+    for (size_t i = 0; i < line.size(); ++i) {
+      const char c = line[i];
       if (static_cast<unsigned char>(c) < 0x20 && c != '\t' && c != '\r')
         throw bad(Format("control character ", static_cast<int>(static_cast<unsigned char>(c))));
+      // Assimp reads forever on a line of bare CRs before end_header (fuzz_mesh): a CR may only
+      // end a line (CRLF).
+      if (c == '\r' && i + 1 != line.size()) throw bad("carriage return inside a line");
+    }
     if (t.empty()) continue;
     const std::string& word = t[0];
     if (word == "end_header") {

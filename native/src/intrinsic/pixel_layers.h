@@ -33,11 +33,12 @@ struct PixelLayersOptions {
   // ... and such a pixel then gets the sun cosine its photo implies: c = median over the nearby
   // (Chebyshev radius) lit sun-facing pixels q of similar chromaticity (L1 of log-chromaticity
   // below facing_away_chroma) of median_c (I_p / R_q − S_env,p) / L_sun, clamped to [0, 1]: the
-  // same-material assumption of stage 5. Without such a q, S_sun stays 0. Off: on the courtyard
-  // it takes reflectance LMSE 0.0131 → 0.0114 and shading LMSE 0.0079 → 0.0071, but relit PSNR
-  // drops 0.05–0.24 dB, because the relighter recomputes S_sun' from the proxy normal (0 there):
-  // turn it on once the relighter carries the layers' cosine (delta cosine, like v').
-  bool estimate_facing_away_sun = false;
+  // same-material assumption of stage 5. Without such a q, S_sun stays 0. The relighter carries
+  // the estimate as an effective normal (MeasuredSunNormals, the delta cosine). On the courtyard,
+  // same run: reflectance LMSE 0.0138 → 0.0120, shading LMSE 0.0081 → 0.0072, relit PSNR
+  // +0.46 / +0.13 / +0.14 / +0.51 dB (az+10 / az+40 / el+15 / el−15); without the delta cosine
+  // the same estimate lost 0.06–0.27 dB.
+  bool estimate_facing_away_sun = true;
   int facing_away_radius_px = 5;
   double facing_away_chroma = 0.15;
   // Shadings: true propagates the vertex values with the photo as guide (thesis §3.4.2); false

@@ -90,10 +90,12 @@ TEST(PixelLayers, LabelsOverrideTheProxyEvenWhereItsNormalFacesAway) {
     scene.lighting.sun_cosine.at(5, y) = 0.0f;
     labels.at(0, y) = 0.5f;  // unlabelled: reported as such
   }
-  PixelLayersOptions geometry_first;
+  PixelLayersOptions trust_only;  // the cosine estimate off (its own test is below)
+  trust_only.estimate_facing_away_sun = false;
+  PixelLayersOptions geometry_first = trust_only;
   geometry_first.trust_labels_when_facing_away = false;
   const PixelLayersResult trusted =
-      ComputePixelLayers(scene.view, scene.lighting, labels, {}, scene.irradiance, scene.sun);
+      ComputePixelLayers(scene.view, scene.lighting, labels, {}, scene.irradiance, scene.sun, trust_only);
   const PixelLayersResult forced =
       ComputePixelLayers(scene.view, scene.lighting, labels, {}, scene.irradiance, scene.sun, geometry_first);
   for (int y = 0; y < PenumbraCase::kH; ++y) {
@@ -121,11 +123,11 @@ TEST(PixelLayers, FacingAwayLitPixelsCanTakeTheirNeighboursSunCosine) {
       for (int c = 0; c < 3; ++c)
         scene.view.image.rgb.at(x, y, c) = scene.albedo[c] * (0.8f * static_cast<float>(scene.sun[c]) + scene.env[c]);
   for (int y = 0; y < PenumbraCase::kH; ++y) scene.lighting.sun_cosine.at(30, y) = 0.0f;
-  PixelLayersOptions estimate;
-  estimate.estimate_facing_away_sun = true;
-  const PixelLayersResult off = ComputePixelLayers(scene.view, scene.lighting, labels, {}, scene.irradiance, scene.sun);
-  const PixelLayersResult on =
-      ComputePixelLayers(scene.view, scene.lighting, labels, {}, scene.irradiance, scene.sun, estimate);
+  PixelLayersOptions no_estimate;  // the default estimates
+  no_estimate.estimate_facing_away_sun = false;
+  const PixelLayersResult off =
+      ComputePixelLayers(scene.view, scene.lighting, labels, {}, scene.irradiance, scene.sun, no_estimate);
+  const PixelLayersResult on = ComputePixelLayers(scene.view, scene.lighting, labels, {}, scene.irradiance, scene.sun);
   EXPECT_EQ(off.facing_away_lit, static_cast<size_t>(PenumbraCase::kH));
   EXPECT_EQ(off.facing_away_sun, 0u);
   EXPECT_EQ(on.facing_away_sun, static_cast<size_t>(PenumbraCase::kH));

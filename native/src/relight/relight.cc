@@ -127,6 +127,44 @@ RelightWeights DeriveRelightWeights(const LightingModel& model, const Eigen::Vec
   return RelightWeightModel(model).Derive(new_sun, sun_radiance, description);
 }
 
+EffectiveSunNormals MeasuredSunNormals(const Image& proxy_normal_world, const Mask& covered, const Image& sun_shading,
+                                       const Eigen::Vector3d& sun_color, const Eigen::Vector3d& sun_direction,
+                                       float tolerance) {
+  const int w = proxy_normal_world.width(), h = proxy_normal_world.height();
+  if (proxy_normal_world.channels() != 3 || !covered.SameSize(proxy_normal_world) || covered.channels() != 1 ||
+      !sun_shading.SameSize(proxy_normal_world) || sun_shading.channels() != 3)
+    throw InternalError("MeasuredSunNormals: normals, mask and sun shading differ in size or channels");
+  EffectiveSunNormals out;
+  out.normal_world = proxy_normal_world;
+  const double color_norm2 = sun_color.squaredNorm();
+  const double omega_norm = sun_direction.norm();
+  // No sun colour or no direction: nothing to measure a cosine against; the proxy's normals stay.
+  if (!(color_norm2 > 1e-12) || !std::isfinite(color_norm2) || !(omega_norm > 0.0) || !std::isfinite(omega_norm))
+    return out;
+  const Eigen::Vector3d omega = sun_direction / omega_norm;
+  const Eigen::Vector3f omega_f = omega.cast<float>();
+  for (int p = 0; p < w * h; ++p) {
+    if (!covered.values()[static_cast<size_t>(p)]) continue;
+    const float* s = sun_shading.data() + 3 * static_cast<size_t>(p);
+    float* normal = out.normal_world.data() + 3 * static_cast<size_t>(p);
+    Eigen::Map<Eigen::Vector3f> n_f(normal);
+    if (!n_f.allFinite() || !(std::isfinite(s[0]) && std::isfinite(s[1]) && std::isfinite(s[2]))) continue;
+    const double measured =
+        std::clamp((s[0] * sun_color[0] + s[1] * sun_color[1] + s[2] * sun_color[2]) / color_norm2, 0.0, 1.0);
+    // The same float cosine the proxy-only layers and the relighter compute.
+    const float proxy_cosine = std::max(0.0f, n_f.dot(omega_f));
+    if (std::abs(measured - proxy_cosine) <= tolerance) continue;
+    const Eigen::Vector3d n = n_f.cast<double>().normalized();
+    Eigen::Vector3d t = n - n.dot(omega) * omega;  // n's part across the sun direction
+    const double t_norm = t.norm();
+    t = t_norm > 1e-6 ? Eigen::Vector3d(t / t_norm) : omega.unitOrthogonal();  // n ∥ ±ω: any perpendicular
+    const Eigen::Vector3d effective = measured * omega + std::sqrt(std::max(0.0, 1.0 - measured * measured)) * t;
+    n_f = effective.cast<float>();
+    out.changed.push_back(p);
+  }
+  return out;
+}
+
 NewSunShading NewSunShading::FromNormals(const Image& normal_world, const Eigen::Vector3d& sun_direction,
                                          const Eigen::Vector3d& sun_color) {
   NewSunShading s;

@@ -1,5 +1,6 @@
 // Stage 9's shading (DESIGN.md, thesis 4.1.3 and Algorithm 1):
 //   out = R ⊙ (w_ind ⊙ S_ind + w_sky ⊙ S_sky + w_sun ⊙ v' · S_sun'),   S_sun' = L_sun · max(0, n·ω')
+// with n the layers' effective normal (MeasuredSunNormals: the proxy's unless stage 6 measured S_sun)
 // and the weights for a new sun ω', derived from the atmosphere instead of Algorithm 1's clock
 // arithmetic (whose time differences do not even have consistent units). All weights are per
 // channel and equal 1 for ω' = ω, so relighting with the photographed sun returns the photo.
@@ -84,6 +85,24 @@ RelightWeights DeriveRelightWeights(const LightingModel& model, const Eigen::Vec
 
 // Elevation of a direction above the model's horizon, radians (negative below it).
 double SunElevation(const LightingModel& model, const Eigen::Vector3d& direction);
+
+// Delta cosine: the normals S_sun' is taken from. Stage 6 may measure a pixel's sun shading where
+// the proxy's normal is wrong (PixelLayersOptions::estimate_facing_away_sun: labelled-lit pixels
+// the proxy turns away from the sun), so S_sun = L_sun · c with c ≠ max(0, n·ω). Recomputing
+// S_sun' = L_sun · max(0, n·ω') from the proxy normal would throw c away (and mismatch R = I / S).
+// Instead such a pixel gets the effective normal n_e nearest to n with n_e · ω = c: n turned about
+// n × ω, in the plane of n and ω, n_e = c ω + sqrt(1 − c²) t / |t|, t = n − (n·ω) ω. S_sun' =
+// L_sun · max(0, n_e · ω') then equals S_sun at ω' = ω and moves with the sun as a surface of that
+// orientation would. c = (S_sun · L_sun) / |L_sun|² clamped to [0, 1] (stage 6 writes S_sun ∝
+// L_sun). Pixels whose c is within `tolerance` of max(0, n·ω) keep n bit for bit (the proxy-only
+// layers, every sun-facing pixel of the default decomposition).
+struct EffectiveSunNormals {
+  Image normal_world;        // 3 ch, unit where covered: n, or n_e where the layers measured another cosine
+  std::vector<int> changed;  // pixel indices (y · width + x) that took n_e, ascending
+};
+EffectiveSunNormals MeasuredSunNormals(const Image& proxy_normal_world, const Mask& covered, const Image& sun_shading,
+                                       const Eigen::Vector3d& sun_color, const Eigen::Vector3d& sun_direction,
+                                       float tolerance = 1e-4f);
 
 // S_sun' of the new sun per pixel, as Recombine takes it.
 struct NewSunShading {

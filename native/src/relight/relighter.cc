@@ -51,6 +51,14 @@ ViewRelighter::ViewRelighter(RelightViewInputs inputs, LightingModel model, Visi
       photo.channels() != 3 || inputs_.covered.width() != w || inputs_.covered.height() != h)
     throw InternalError("ViewRelighter: inputs of " + inputs_.name + " differ in size");
   if (!visibility_) throw InternalError("ViewRelighter: no visibility function");
+  // Delta cosine: S_sun' from the normals that reproduce the layers' S_sun (MeasuredSunNormals).
+  EffectiveSunNormals effective = MeasuredSunNormals(inputs_.normal_world, inputs_.covered, inputs_.layers.sun_shading,
+                                                     model_.sun_color, model_.sun_direction);
+  measured_.reserve(effective.changed.size());
+  for (const int p : effective.changed)
+    measured_.push_back({p, Eigen::Map<const Eigen::Vector3f>(inputs_.normal_world.data() + 3 * static_cast<size_t>(p)),
+                         inputs_.layers.visibility.values()[static_cast<size_t>(p)]});
+  inputs_.normal_world = std::move(effective.normal_world);
   // Sky pixels: not covered by the proxy, above the horizon, and blue by the environment stage's
   // detector (b >= r, b >= g, b / (r + g + b) >= threshold).
   const SkyFrame frame(model_.up);
@@ -107,6 +115,14 @@ void ViewRelighter::ComputeVisibility(const Eigen::Vector3d& sun, Image* visibil
   visibility_(sun, visibility, stats);
   if (!visibility->SameSize(inputs_.covered) || visibility->channels() != 1)
     throw InternalError("ViewRelighter: visibility has the wrong size");
+  // Attached by the proxy, not by the measured surface: the layers' v (see MeasuredPixel).
+  const Eigen::Vector3f omega = sun.cast<float>();
+  for (const MeasuredPixel& m : measured_) {
+    const float* n = inputs_.normal_world.data() + 3 * static_cast<size_t>(m.pixel);
+    if (m.proxy_normal.dot(omega) > 0.0f) continue;  // the visibility function traced it
+    visibility->values()[static_cast<size_t>(m.pixel)] =
+        n[0] * omega.x() + n[1] * omega.y() + n[2] * omega.z() > 0.0f ? m.visibility : 0.0f;
+  }
 }
 
 void ViewRelighter::RecolourSky(const Eigen::Vector3d& sun, Image* radiance) const {

@@ -27,7 +27,8 @@ struct RelightViewInputs {
   Image photo;              // linear RGB: uncovered pixels are taken from it
   IntrinsicLayers layers;   // out/layers/<name>.exr
   Mask covered;             // 1 where the proxy is seen
-  Image normal_world;       // 3 ch, unit, the normals the layers' S_sun was computed with
+  Image normal_world;       // 3 ch, unit: the proxy's normals the layers were decomposed with (ViewRelighter
+                            // keeps the effective normals of MeasuredSunNormals in its copy)
 };
 
 // Wall and process-CPU milliseconds of one Relight() (reported by the bench, never asserted).
@@ -65,14 +66,28 @@ class ViewRelighter {
   int width() const { return inputs_.photo.width(); }
   int height() const { return inputs_.photo.height(); }
   const LightingModel& model() const { return model_; }
+  // inputs().normal_world: the effective normals S_sun' = L_sun · max(0, n·ω') is taken from.
   const RelightViewInputs& inputs() const { return inputs_; }
+  // Pixels whose layers measured a sun cosine the proxy's normal does not give (MeasuredSunNormals).
+  size_t measured_cosine_pixels() const { return measured_.size(); }
 
  private:
   Eigen::Vector3d CheckedSun(const Eigen::Vector3d& sun_direction) const;
   void ComputeVisibility(const Eigen::Vector3d& sun, Image* visibility, NewSunStats* stats) const;
   void RecolourSky(const Eigen::Vector3d& sun, Image* radiance) const;
 
+  // A pixel that took an effective normal: where the proxy's normal faces away from ω' the
+  // visibility function returns v' = 0 by the attached-shadow convention, which says nothing about
+  // the measured surface; v' is then the layers' v while n_e still faces the sun (like the delta
+  // visibility, a shadow no geometry explains stays as photographed).
+  struct MeasuredPixel {
+    int pixel;
+    Eigen::Vector3f proxy_normal;
+    float visibility;  // the layers' v
+  };
+
   RelightViewInputs inputs_;
+  std::vector<MeasuredPixel> measured_;
   LightingModel model_;
   RelightWeightModel weight_model_;
   std::vector<Eigen::Vector3f> sky_before_;      // the sky table's model radiance for the photographed sun

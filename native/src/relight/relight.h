@@ -28,6 +28,7 @@
 
 #include <Eigen/Core>
 #include <string>
+#include <vector>
 
 #include "core/image.h"
 #include "intrinsic/layers.h"

@@ -237,7 +237,9 @@ TEST(MeasuredSunNormals, RelitSunShadingFollowsTheMeasuredSurface) {
     for (int c = 0; c < 3; ++c) {
       const double s_new = color[c] * std::max(0.0, truth.dot(sun));
       EXPECT_NEAR(out.at(0, 0, c), r.at(0, 0, c) * (sky.at(0, 0, c) + ind.at(0, 0, c) + s_new), 1e-5);
-      if (sun == omega) EXPECT_NEAR(out.at(0, 0, c), photo.at(0, 0, c), 1e-6 * photo.at(0, 0, c));
+      if (sun == omega) {
+        EXPECT_NEAR(out.at(0, 0, c), photo.at(0, 0, c), 1e-6 * photo.at(0, 0, c));
+      }
     }
   }
 }

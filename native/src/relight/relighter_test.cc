@@ -96,7 +96,9 @@ TEST(ViewRelighter, MeasuredCosineMovesWithTheSun) {
     const double cosine = effective.dot(sun);
     const bool proxy_attached = s.normals[1].dot(sun) <= 0.0;
     // v' there: the layers' v (1) while the measured surface faces the sun, 0 once it turns away.
-    if (proxy_attached) EXPECT_EQ(relit.visibility.at(1, 0), cosine > 0.0 ? 1.0f : 0.0f);
+    if (proxy_attached) {
+      EXPECT_EQ(relit.visibility.at(1, 0), cosine > 0.0 ? 1.0f : 0.0f);
+    }
     EXPECT_EQ(s.relighter.Visibility(sun).at(1, 0), relit.visibility.at(1, 0));  // the compositor's v'
     for (int c = 0; c < 3; ++c) {
       const double expected = l.reflectance.at(1, 0, c) * (l.sky_shading.at(1, 0, c) + l.indirect_shading.at(1, 0, c) +

@@ -13,17 +13,22 @@
 //    at λ = 0.610, 0.550, 0.465 µm for R, G, B:  w_sun,c = exp(−τ_c (m(h') − m(h))).
 //    The sun dims and reddens towards the horizon — Algorithm 1's intent, from physics. The per-pixel
 //    cosine max(0, n·ω') is in S_sun', not in w_sun (Algorithm 1 had no normals; we do).
-//  - w_sky: horizontal sky irradiance of the fitted Perez/Preetham sky (turbidity T from stage 2)
-//    for ω' over that for ω, per channel: E_c(ω) = ∫ f_c(d; ω) max(0, up·d) dω_d. The fitted scale k
-//    cancels. This replaces Algorithm 1's "(1, α, 0.8α)" reddening with the model the decomposition
-//    fitted; it reddens and darkens the sky as the sun sets.
+//  - w_sky: horizontal sky irradiance of the fitted sky model for ω' over that for ω, per channel:
+//      E_c(ω) = ∫ f_c(d; ω) max(0, up·d) dω_d,   w_sky,c = E_c(ω') / E_c(ω).
+//    f is the single-scattering atmosphere that decompose fitted to the observed sky (aerosol density
+//    a, lighting.json sky.unseen_sky; lighting/atmosphere.h) when there is one, else the Perez/Preetham
+//    sky of turbidity T (sky.turbidity). The fitted scale k cancels. This replaces Algorithm 1's
+//    "(1, α, 0.8α)" reddening with the model the decomposition fitted: the sky darkens and reddens
+//    as the sun sets (both models; the atmosphere's is the one that matched Blender's Nishita sky).
+//    E_c uses 32 × 64 cells for Preetham, 16 × 32 and a half-step ray march for the atmosphere
+//    (≤ 1 % from a fine reference, about 10 ms per new sun).
 //  - w_ind: indirect light is sun and sky light bounced once by the surroundings, so it follows the
 //    horizontal global irradiance: w_ind,c = G_c(ω') / G_c(ω), G_c = w_sun,c L_sun,c max(0, up·ω)
-//    + k_c E_c(ω) / π (shading units: irradiance / π).
+//    + k_c E_c(ω) / π (shading units: irradiance / π), with the same sky model f and its scale k.
 //  - Sky pixels of the photo are recoloured by the model's radiance ratio f(d; ω') / f(d; ω) in
 //    their own direction d (thesis: "change their colour near the horizon").
 // Without a fitted sky (stage 2 fell back to a constant sky) w_sky = w_ind = 1 and sky pixels keep
-// their colour; the report says so.
+// their colour; the report says so. Sky pixels are recoloured by the Preetham ratio in either case.
 #pragma once
 
 #include <Eigen/Core>
@@ -49,6 +54,11 @@ struct LightingModel {
   bool sky_fitted = false;                                   // false: constant-sky fallback
   double turbidity = 3.5;
   Eigen::Vector3d sky_scale = Eigen::Vector3d::Zero();       // k: sky radiance = k ⊙ PreethamSkyRgb
+  // The single-scattering atmosphere decompose fitted for the unseen sky (lighting/atmosphere.h);
+  // when present, w_sky and w_ind use it instead of Preetham.
+  bool atmosphere_fitted = false;
+  double aerosol_density = 1.0;                              // a
+  Eigen::Vector3d atmosphere_scale = Eigen::Vector3d::Zero();  // k: sky radiance = k ⊙ AtmosphereSkyRgb(a)
 };
 
 // How the sun's own radiance follows its elevation.
@@ -64,6 +74,12 @@ double RelativeAirMass(double elevation_rad);
 // τ_c for turbidity T (clamped to Preetham's [1.7, 10]).
 Eigen::Vector3d AtmosphericOpticalDepth(double turbidity);
 
+// E_c(ω) of the model's sky (the atmosphere if fitted, else Preetham; zero without a fitted sky),
+// by the midpoint rule on theta_cells × 2·theta_cells (θ, φ) cells of the upper hemisphere (0: the
+// default, 16 for the atmosphere, 32 for Preetham). Throws Error for a sun below the horizon.
+Eigen::Vector3d HorizontalSkyIrradiance(const LightingModel& model, const Eigen::Vector3d& sun_direction,
+                                        int theta_cells = 0);
+
 // Weights for new suns, with what depends only on the photographed sun (its sky irradiance)
 // computed once: an interactive relight derives weights on every turn of the lamp.
 class RelightWeightModel {
@@ -78,6 +94,7 @@ class RelightWeightModel {
   LightingModel model_;
   double elevation_ = 0;
   Eigen::Vector3d sky_irradiance_ = Eigen::Vector3d::Zero();  // E_c(ω) of the photographed sun
+  Eigen::Vector3d sky_scale_ = Eigen::Vector3d::Zero();       // k of the model E_c is taken from
 };
 
 // RelightWeightModel(model).Derive(new_sun, ...).

@@ -24,9 +24,10 @@ struct HemisphereGrid {
   std::vector<double> weights;
 };
 
-HemisphereGrid MakeHemisphereGrid(const Eigen::Vector3d& up, int n_theta, int n_phi) {
+// φ covers [0, 2π·phi_fraction) from the tangent up.unitOrthogonal().
+HemisphereGrid MakeHemisphereGrid(const Eigen::Vector3d& up, int n_theta, int n_phi, double phi_fraction = 1.0) {
   const Eigen::Vector3d tangent = up.unitOrthogonal(), bitangent = up.cross(tangent);
-  const double d_theta = 0.5 * kPi / n_theta, d_phi = 2.0 * kPi / n_phi;
+  const double d_theta = 0.5 * kPi / n_theta, d_phi = 2.0 * kPi * phi_fraction / n_phi;
   HemisphereGrid grid;
   for (int i = 0; i < n_theta; ++i) {
     const double theta = (i + 0.5) * d_theta;
@@ -56,9 +57,10 @@ std::string Vec3(const Eigen::Vector3d& v) {
 
 // The Perez distribution is smooth apart from the circumsolar peak, which 32 × 64 cells resolve to
 // well under 1 % (RelightWeights.SkyWeightIgnoresAzimuth checks the grid against rotations). The
-// atmosphere costs far more per direction (a ray march with a sun ray per step), so it gets 16 × 32
-// cells and a coarser march: RelightWeights.AtmosphereIrradianceConverges bounds the error against
-// 64 × 128 cells with the sky fit's own quadrature.
+// atmosphere costs far more per direction (a ray march with a sun ray per step), so it gets 16 × 16
+// cells of the half dome on the sun's side of its symmetry plane and a coarser march:
+// RelightWeights.AtmosphereIrradianceConverges bounds the error against 64 × 128 cells of the whole
+// dome with the sky fit's own quadrature, for a sun at an arbitrary azimuth.
 Eigen::Vector3d HorizontalSkyIrradiance(const LightingModel& model, const Eigen::Vector3d& sun_direction,
                                         int theta_cells) {
   if (!model.sky_fitted && !model.atmosphere_fitted) return Eigen::Vector3d::Zero();
@@ -67,11 +69,16 @@ Eigen::Vector3d HorizontalSkyIrradiance(const LightingModel& model, const Eigen:
   const Eigen::Vector3d up = model.up.normalized();
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
   if (model.atmosphere_fitted) {
+    // E depends on the sun's elevation only, and the sky is symmetric about the sun's vertical
+    // plane: put the sun at φ = 0 and integrate φ over [0, π] twice.
+    const Eigen::Vector3d tangent = up.unitOrthogonal();
+    const double sin_h = std::clamp(sun_direction.normalized().dot(up), -1.0, 1.0);
+    const Eigen::Vector3d sun = std::sqrt(std::max(0.0, 1.0 - sin_h * sin_h)) * tangent + sin_h * up;
     const int n = theta_cells ? theta_cells : 16;
-    const HemisphereGrid grid = MakeHemisphereGrid(up, n, 2 * n);
+    const HemisphereGrid grid = MakeHemisphereGrid(up, n, n, 0.5);
     // Half the sky fit's steps along the view and the sun rays: 4× cheaper, within the test's 1 %.
-    const AtmospherePaths paths(grid.directions, sun_direction, up, AtmosphereQuadrature{24, 8});
-    for (size_t i = 0; i < paths.size(); ++i) sum += grid.weights[i] * paths.Radiance(i, model.aerosol_density);
+    const AtmospherePaths paths(grid.directions, sun, up, AtmosphereQuadrature{24, 8});
+    for (size_t i = 0; i < paths.size(); ++i) sum += 2.0 * grid.weights[i] * paths.Radiance(i, model.aerosol_density);
   } else {
     const int n = theta_cells ? theta_cells : 32;
     const HemisphereGrid grid = MakeHemisphereGrid(up, n, 2 * n);

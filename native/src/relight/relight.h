@@ -20,8 +20,9 @@
 //    sky of turbidity T (sky.turbidity). The fitted scale k cancels. This replaces Algorithm 1's
 //    "(1, α, 0.8α)" reddening with the model the decomposition fitted: the sky darkens and reddens
 //    as the sun sets (both models; the atmosphere's is the one that matched Blender's Nishita sky).
-//    E_c uses 32 × 64 cells for Preetham, 16 × 32 and a half-step ray march for the atmosphere
-//    (≤ 1 % from a fine reference, about 10 ms per new sun).
+//    E_c uses 32 × 64 (θ, φ) cells for Preetham; for the atmosphere, whose E_c depends on the sun's
+//    elevation only, 16 × 16 cells of the half dome and a half-step ray march (≤ 1 % from a fine
+//    reference).
 //  - w_ind: indirect light is sun and sky light bounced once by the surroundings, so it follows the
 //    horizontal global irradiance: w_ind,c = G_c(ω') / G_c(ω), G_c = w_sun,c L_sun,c max(0, up·ω)
 //    + k_c E_c(ω) / π (shading units: irradiance / π), with the same sky model f and its scale k.
@@ -75,8 +76,9 @@ double RelativeAirMass(double elevation_rad);
 Eigen::Vector3d AtmosphericOpticalDepth(double turbidity);
 
 // E_c(ω) of the model's sky (the atmosphere if fitted, else Preetham; zero without a fitted sky),
-// by the midpoint rule on theta_cells × 2·theta_cells (θ, φ) cells of the upper hemisphere (0: the
-// default, 16 for the atmosphere, 32 for Preetham). Throws Error for a sun below the horizon.
+// by the midpoint rule on theta_cells × 2·theta_cells (θ, φ) cells of the upper hemisphere
+// (Preetham; 0: 32) or theta_cells² cells of the half dome, doubled, with the sun moved to its
+// symmetry plane (atmosphere; 0: 16). Throws Error for a sun below the horizon.
 Eigen::Vector3d HorizontalSkyIrradiance(const LightingModel& model, const Eigen::Vector3d& sun_direction,
                                         int theta_cells = 0);
 

@@ -43,6 +43,10 @@ def test_perfect_estimate_scores_perfectly(native, tmp_path):
     relit = s["relit"]["alt"]["psnr_linear"]
     assert relit["sunshift"] > relit["identity"] + 3, relit
     assert report["relit_sun_radiance"] == {"alt": "fixed (the GT lamp keeps its colour)"}
+    # This lighting.json has a constant sky: the bound and the method were relit with unit weights.
+    weights = report["relit_weights"]["alt"]
+    assert weights["sun"] == weights["sky"] == weights["indirect"] == [1.0, 1.0, 1.0]
+    assert "no sky model was fitted" in weights["why"]
     assert report["sun_color"]["relative_error"]["sunshift"] == pytest.approx(0, abs=1e-12)
     assert s["reflectance"]["lmse"]["proxy_only"].startswith("pending")
 

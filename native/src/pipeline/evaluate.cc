@@ -236,6 +236,21 @@ json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress
     tag_radiance[tag] = c && gt_capture_color && (*c - *gt_capture_color).norm() <= 1e-6 * gt_capture_color->norm()
                             ? SunRadiance::kFixed : SunRadiance::kAtmosphere;
   }
+  // The weights each GT sun is relit with: the method, the proxy-only baseline and the GT-layer bound
+  // share them (bench/relight_weights.py fits the ones the GT renders call for).
+  std::map<std::string, RelightWeights> tag_weights;
+  json relit_weights = json::object();
+  if (model) {
+    const RelightWeightModel weight_model(*model);
+    for (const auto& [tag, sun] : tag_sun) {
+      std::string why;
+      const RelightWeights& w = tag_weights[tag] = weight_model.Derive(sun, tag_radiance[tag], &why);
+      relit_weights[tag] = {{"sun", {w.sun.x(), w.sun.y(), w.sun.z()}},
+                            {"sky", {w.sky.x(), w.sky.y(), w.sky.z()}},
+                            {"indirect", {w.indirect.x(), w.indirect.y(), w.indirect.z()}},
+                            {"why", why}};
+    }
+  }
   const json pending_proxy = fs::exists(out_dir / "baselines" / "proxy_only") ? json(kMissing) : json(kPendingProxyOnly);
   std::shared_ptr<const Mesh> fused_caster;
   FusionCounts fusion_counts;
@@ -323,8 +338,7 @@ json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress
       if (fs::exists(gt_new / "visibility.exr") && fs::exists(gt_new / "sun_shading.exr")) {
         const Image v_new = ReadFirstChannel((gt_new / "visibility.exr").string(), w, h);
         const Image s_new = ReadRgb((gt_new / "sun_shading.exr").string(), w, h);
-        const RelightWeights weights =
-            model ? RelightWeightModel(*model).Derive(tag_sun[tag], tag_radiance[tag]) : RelightWeights();
+        const RelightWeights weights = model ? tag_weights[tag] : RelightWeights();
         Image out;
         Recombine({view.image.rgb, valid, gt.reflectance, gt.sky_shading, gt.indirect_shading, v_new,
                    NewSunShading::Given(s_new), weights},
@@ -366,6 +380,7 @@ json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress
   report["relit_sun_radiance"] = json::object();
   for (const auto& [tag, radiance] : tag_radiance)
     report["relit_sun_radiance"][tag] = radiance == SunRadiance::kFixed ? "fixed (the GT lamp keeps its colour)" : "atmosphere";
+  report["relit_weights"] = relit_weights;
   const std::optional<Eigen::Vector3d> gt_color = ReadColor(gt_dir / "lighting.json", {"sun_color"});
   if (gt_color) {
     // Stage 4 has one estimate of L_sun: the method's is the proxy-only baseline's too.

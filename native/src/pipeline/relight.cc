@@ -12,7 +12,6 @@
 #include "geometry/view_maps.h"
 #include "io/atomic_file.h"
 #include "io/image_io.h"
-#include "lighting/atmosphere.h"
 #include "lighting/gather.h"
 #include "pipeline/casters.h"
 #include "relight/caster.h"
@@ -88,20 +87,6 @@ LightingModel ReadLightingModel(const std::string& path, std::string* scene_root
     model.sky_scale = Vector(doc, {"sky", "scale"}, path);
     if (!(std::isfinite(model.turbidity) && model.turbidity >= 1.7 && model.turbidity <= 10.0))
       throw Error(Format(path, ": 'sky.turbidity' ", model.turbidity, " is outside [1.7, 10]"));
-  }
-  // The fitted single-scattering atmosphere (decompose's default unseen sky): the weights' sky model.
-  const json unseen = sky.value("unseen_sky", json(nullptr));
-  if (model.sky_fitted && unseen.is_object() && unseen.value("model", std::string()) == "single-scattering atmosphere") {
-    const json a = unseen.value("aerosol_density", json(nullptr));
-    if (!a.is_number()) throw Error(Format(path, ": 'sky.unseen_sky.aerosol_density' must be a number"));
-    model.aerosol_density = a.get<double>();
-    if (!(model.aerosol_density >= kMinAerosolDensity && model.aerosol_density <= kMaxAerosolDensity))
-      throw Error(Format(path, ": 'sky.unseen_sky.aerosol_density' ", model.aerosol_density, " is outside [",
-                         kMinAerosolDensity, ", ", kMaxAerosolDensity, "]"));
-    model.atmosphere_scale = Vector(doc, {"sky", "unseen_sky", "scale"}, path);
-    if ((model.atmosphere_scale.array() < 0).any())
-      throw Error(Format(path, ": 'sky.unseen_sky.scale' has a negative channel"));
-    model.atmosphere_fitted = true;
   }
   if (scene_root) *scene_root = Field(doc, {"scene"}, path).get<std::string>();
   return model;

@@ -7,10 +7,8 @@
 #include <atomic>
 #include <cmath>
 #include <sstream>
-#include <vector>
 
 #include "core/error.h"
-#include "lighting/atmosphere.h"
 #include "lighting/sky_model.h"
 
 namespace sunshift {
@@ -18,28 +16,26 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-// The midpoint rule's (θ, φ) cells over the upper hemisphere, each with its weight cos θ sin θ dθ dφ.
-struct HemisphereGrid {
-  std::vector<Eigen::Vector3d> directions;
-  std::vector<double> weights;
-};
-
-// φ covers [0, 2π·phi_fraction) from the tangent up.unitOrthogonal().
-HemisphereGrid MakeHemisphereGrid(const Eigen::Vector3d& up, int n_theta, int n_phi, double phi_fraction = 1.0) {
-  const Eigen::Vector3d tangent = up.unitOrthogonal(), bitangent = up.cross(tangent);
-  const double d_theta = 0.5 * kPi / n_theta, d_phi = 2.0 * kPi * phi_fraction / n_phi;
-  HemisphereGrid grid;
-  for (int i = 0; i < n_theta; ++i) {
+// ∫ f_c(d; ω) max(0, up·d) dω_d over the upper hemisphere: midpoint rule on a (θ, φ) grid. The
+// Perez distribution is smooth apart from the circumsolar peak, which 32 × 64 cells resolve to
+// well under 1 % (RelightWeights.SkyWeightIgnoresAzimuth checks the grid against rotations).
+Eigen::Vector3d HorizontalSkyIrradiance(const LightingModel& model, const Eigen::Vector3d& sun) {
+  constexpr int kTheta = 32, kPhi = 64;
+  const Eigen::Vector3d up = model.up.normalized();
+  Eigen::Vector3d tangent = up.unitOrthogonal(), bitangent = up.cross(tangent);
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  const double d_theta = 0.5 * kPi / kTheta, d_phi = 2.0 * kPi / kPhi;
+  for (int i = 0; i < kTheta; ++i) {
     const double theta = (i + 0.5) * d_theta;
     const double weight = std::cos(theta) * std::sin(theta) * d_theta * d_phi;
-    for (int j = 0; j < n_phi; ++j) {
+    for (int j = 0; j < kPhi; ++j) {
       const double phi = (j + 0.5) * d_phi;
-      grid.directions.push_back(std::sin(theta) * (std::cos(phi) * tangent + std::sin(phi) * bitangent) +
-                                std::cos(theta) * up);
-      grid.weights.push_back(weight);
+      const Eigen::Vector3d d = std::sin(theta) * (std::cos(phi) * tangent + std::sin(phi) * bitangent) +
+                                std::cos(theta) * up;
+      sum += weight * PreethamSkyRgb(d, sun, up, model.turbidity);
     }
   }
-  return grid;
+  return sum;
 }
 
 double Ratio(double numerator, double denominator) {
@@ -54,39 +50,6 @@ std::string Vec3(const Eigen::Vector3d& v) {
 }
 
 }  // namespace
-
-// The Perez distribution is smooth apart from the circumsolar peak, which 32 × 64 cells resolve to
-// well under 1 % (RelightWeights.SkyWeightIgnoresAzimuth checks the grid against rotations). The
-// atmosphere costs far more per direction (a ray march with a sun ray per step), so it gets 16 × 16
-// cells of the half dome on the sun's side of its symmetry plane and a coarser march:
-// RelightWeights.AtmosphereIrradianceConverges bounds the error against 64 × 128 cells of the whole
-// dome with the sky fit's own quadrature, for a sun at an arbitrary azimuth.
-Eigen::Vector3d HorizontalSkyIrradiance(const LightingModel& model, const Eigen::Vector3d& sun_direction,
-                                        int theta_cells) {
-  if (!model.sky_fitted && !model.atmosphere_fitted) return Eigen::Vector3d::Zero();
-  if (theta_cells < 0 || theta_cells > 1024)
-    throw Error(Format("HorizontalSkyIrradiance: theta_cells must be in [0, 1024], got ", theta_cells));
-  const Eigen::Vector3d up = model.up.normalized();
-  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-  if (model.atmosphere_fitted) {
-    // E depends on the sun's elevation only, and the sky is symmetric about the sun's vertical
-    // plane: put the sun at φ = 0 and integrate φ over [0, π] twice.
-    const Eigen::Vector3d tangent = up.unitOrthogonal();
-    const double sin_h = std::clamp(sun_direction.normalized().dot(up), -1.0, 1.0);
-    const Eigen::Vector3d sun = std::sqrt(std::max(0.0, 1.0 - sin_h * sin_h)) * tangent + sin_h * up;
-    const int n = theta_cells ? theta_cells : 16;
-    const HemisphereGrid grid = MakeHemisphereGrid(up, n, n, 0.5);
-    // Half the sky fit's steps along the view and the sun rays: 4× cheaper, within the test's 1 %.
-    const AtmospherePaths paths(grid.directions, sun, up, AtmosphereQuadrature{24, 8});
-    for (size_t i = 0; i < paths.size(); ++i) sum += 2.0 * grid.weights[i] * paths.Radiance(i, model.aerosol_density);
-  } else {
-    const int n = theta_cells ? theta_cells : 32;
-    const HemisphereGrid grid = MakeHemisphereGrid(up, n, 2 * n);
-    for (size_t i = 0; i < grid.directions.size(); ++i)
-      sum += grid.weights[i] * PreethamSkyRgb(grid.directions[i], sun_direction, up, model.turbidity);
-  }
-  return sum;
-}
 
 double RelativeAirMass(double elevation_rad) {
   if (!(elevation_rad > 0.0))
@@ -119,10 +82,7 @@ RelightWeightModel::RelightWeightModel(const LightingModel& model) : model_(mode
   if (!(elevation_ > 0.0)) throw Error("relight: the photographed sun is below the horizon in out/lighting.json");
   model_.sun_direction.normalize();
   model_.up.normalize();
-  if (model_.sky_fitted || model_.atmosphere_fitted) {
-    sky_irradiance_ = HorizontalSkyIrradiance(model_, model_.sun_direction);
-    sky_scale_ = model_.atmosphere_fitted ? model_.atmosphere_scale : model_.sky_scale;
-  }
+  if (model_.sky_fitted) sky_irradiance_ = HorizontalSkyIrradiance(model_, model_.sun_direction);
 }
 
 RelightWeights RelightWeightModel::Derive(const Eigen::Vector3d& new_sun, SunRadiance sun_radiance,
@@ -142,23 +102,19 @@ RelightWeights RelightWeightModel::Derive(const Eigen::Vector3d& new_sun, SunRad
   } else {
     why << "w_sun 1: fixed sun radiance; ";
   }
-  if (model_.sky_fitted || model_.atmosphere_fitted) {
+  if (model_.sky_fitted) {
     const Eigen::Vector3d& e_old = sky_irradiance_;
     const Eigen::Vector3d e_new = HorizontalSkyIrradiance(model_, omega_new);
     const Eigen::Vector3d& up = model_.up;
     for (int c = 0; c < 3; ++c) {
       w.sky[c] = Ratio(e_new[c], e_old[c]);
-      const double g_old = model_.sun_color[c] * std::max(0.0, up.dot(omega_old)) + sky_scale_[c] * e_old[c] / kPi;
+      const double g_old = model_.sun_color[c] * std::max(0.0, up.dot(omega_old)) + model_.sky_scale[c] * e_old[c] / kPi;
       const double g_new =
-          w.sun[c] * model_.sun_color[c] * std::max(0.0, up.dot(omega_new)) + sky_scale_[c] * e_new[c] / kPi;
+          w.sun[c] * model_.sun_color[c] * std::max(0.0, up.dot(omega_new)) + model_.sky_scale[c] * e_new[c] / kPi;
       w.indirect[c] = Ratio(g_new, g_old);
     }
-    if (model_.atmosphere_fitted)
-      why << "w_sky " << Vec3(w.sky) << ": single-scattering atmosphere (aerosol density " << model_.aerosol_density
-          << ")";
-    else
-      why << "w_sky " << Vec3(w.sky) << ": Preetham sky (T " << model_.turbidity << ")";
-    why << " horizontal irradiance ratio; w_ind " << Vec3(w.indirect) << ": horizontal global irradiance ratio";
+    why << "w_sky " << Vec3(w.sky) << ": Preetham sky (T " << model_.turbidity
+        << ") horizontal irradiance ratio; w_ind " << Vec3(w.indirect) << ": horizontal global irradiance ratio";
   } else {
     why << "w_sky 1, w_ind 1: no sky model was fitted (constant-sky fallback in stage 2)";
   }

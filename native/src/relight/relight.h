@@ -13,23 +13,26 @@
 //    at λ = 0.610, 0.550, 0.465 µm for R, G, B:  w_sun,c = exp(−τ_c (m(h') − m(h))).
 //    The sun dims and reddens towards the horizon — Algorithm 1's intent, from physics. The per-pixel
 //    cosine max(0, n·ω') is in S_sun', not in w_sun (Algorithm 1 had no normals; we do).
-//  - w_sky: horizontal sky irradiance of the fitted sky model for ω' over that for ω, per channel:
-//      E_c(ω) = ∫ f_c(d; ω) max(0, up·d) dω_d,   w_sky,c = E_c(ω') / E_c(ω).
-//    f is the single-scattering atmosphere that decompose fitted to the observed sky (aerosol density
-//    a, lighting.json sky.unseen_sky; lighting/atmosphere.h) when there is one, else the Perez/Preetham
-//    sky of turbidity T (sky.turbidity). The fitted scale k cancels. This replaces Algorithm 1's
-//    "(1, α, 0.8α)" reddening with the model the decomposition fitted: the sky darkens and reddens
-//    as the sun sets (both models; the atmosphere's is the one that matched Blender's Nishita sky).
-//    E_c uses 32 × 64 (θ, φ) cells for Preetham; for the atmosphere, whose E_c depends on the sun's
-//    elevation only, 16 × 16 cells of the half dome and a half-step ray march (≤ 1 % from a fine
-//    reference).
+//  - w_sky: horizontal sky irradiance of the fitted Perez/Preetham sky (turbidity T from stage 2)
+//    for ω' over that for ω, per channel: E_c(ω) = ∫ f_c(d; ω) max(0, up·d) dω_d. The fitted scale k
+//    cancels. This replaces Algorithm 1's "(1, α, 0.8α)" reddening with the model the decomposition
+//    fitted; it reddens and darkens the sky as the sun sets. (The single-scattering atmosphere that
+//    fills the unseen sky was measured here too: on the courtyard it lowered the GT-layer bound by
+//    0.5 / 0.2 dB at el−15 / el+15 and sunshift by 0.06 / 0.05 dB. The weight that is off is w_ind,
+//    below: bench/relight_weights.py fits the weights the GT renders call for.)
 //  - w_ind: indirect light is sun and sky light bounced once by the surroundings, so it follows the
 //    horizontal global irradiance: w_ind,c = G_c(ω') / G_c(ω), G_c = w_sun,c L_sun,c max(0, up·ω)
-//    + k_c E_c(ω) / π (shading units: irradiance / π), with the same sky model f and its scale k.
+//    + k_c E_c(ω) / π (shading units: irradiance / π). On the courtyard this is too sensitive: the
+//    w_ind that best explains the GT renders from GT layers is 0.89 at el−15 (this gives 0.71) and
+//    1.00 at el+15 (1.21). A horizontal receiver stands for the ground only; the walls the courtyard's
+//    indirect light comes from gain sun as it lowers. The mean over the proxy's area or the view's
+//    pixels of v·max(0, n·ω) moves like the horizontal one (0.66–0.72 at el−15), so no global
+//    exposure fixes it; and the GT-optimal w_ind lowers sunshift's relit PSNR there (31.03 → 30.88 dB
+//    at c6822af): its layers' errors, not the weights, limit it.
 //  - Sky pixels of the photo are recoloured by the model's radiance ratio f(d; ω') / f(d; ω) in
 //    their own direction d (thesis: "change their colour near the horizon").
 // Without a fitted sky (stage 2 fell back to a constant sky) w_sky = w_ind = 1 and sky pixels keep
-// their colour; the report says so. Sky pixels are recoloured by the Preetham ratio in either case.
+// their colour; the report says so.
 #pragma once
 
 #include <Eigen/Core>
@@ -55,11 +58,6 @@ struct LightingModel {
   bool sky_fitted = false;                                   // false: constant-sky fallback
   double turbidity = 3.5;
   Eigen::Vector3d sky_scale = Eigen::Vector3d::Zero();       // k: sky radiance = k ⊙ PreethamSkyRgb
-  // The single-scattering atmosphere decompose fitted for the unseen sky (lighting/atmosphere.h);
-  // when present, w_sky and w_ind use it instead of Preetham.
-  bool atmosphere_fitted = false;
-  double aerosol_density = 1.0;                              // a
-  Eigen::Vector3d atmosphere_scale = Eigen::Vector3d::Zero();  // k: sky radiance = k ⊙ AtmosphereSkyRgb(a)
 };
 
 // How the sun's own radiance follows its elevation.
@@ -75,13 +73,6 @@ double RelativeAirMass(double elevation_rad);
 // τ_c for turbidity T (clamped to Preetham's [1.7, 10]).
 Eigen::Vector3d AtmosphericOpticalDepth(double turbidity);
 
-// E_c(ω) of the model's sky (the atmosphere if fitted, else Preetham; zero without a fitted sky),
-// by the midpoint rule on theta_cells × 2·theta_cells (θ, φ) cells of the upper hemisphere
-// (Preetham; 0: 32) or theta_cells² cells of the half dome, doubled, with the sun moved to its
-// symmetry plane (atmosphere; 0: 16). Throws Error for a sun below the horizon.
-Eigen::Vector3d HorizontalSkyIrradiance(const LightingModel& model, const Eigen::Vector3d& sun_direction,
-                                        int theta_cells = 0);
-
 // Weights for new suns, with what depends only on the photographed sun (its sky irradiance)
 // computed once: an interactive relight derives weights on every turn of the lamp.
 class RelightWeightModel {
@@ -96,7 +87,6 @@ class RelightWeightModel {
   LightingModel model_;
   double elevation_ = 0;
   Eigen::Vector3d sky_irradiance_ = Eigen::Vector3d::Zero();  // E_c(ω) of the photographed sun
-  Eigen::Vector3d sky_scale_ = Eigen::Vector3d::Zero();       // k of the model E_c is taken from
 };
 
 // RelightWeightModel(model).Derive(new_sun, ...).

@@ -7,7 +7,6 @@
 #include <vector>
 
 #include "core/error.h"
-#include "lighting/atmosphere.h"
 
 namespace sunshift {
 namespace {
@@ -21,7 +20,6 @@ Eigen::Vector3d Sun(double elevation_deg, double azimuth_deg) {
 
 LightingModel Model(bool sky_fitted = true) {
   LightingModel m;
-  m.atmosphere_fitted = false;
   m.sun_direction = Sun(40, 135);
   m.sun_color = {1.4, 1.35, 1.25};
   m.up = Eigen::Vector3d::UnitZ();
@@ -107,73 +105,30 @@ TEST(RelightWeights, GrazingSunIsFinite) {
   EXPECT_LT(w.sun.maxCoeff(), 0.2);
 }
 
-// Decompose's default: the atmosphere it fitted to the observed sky (the courtyard's values).
-LightingModel AtmosphereModel() {
-  LightingModel m = Model();
-  m.atmosphere_fitted = true;
-  m.aerosol_density = 1.15;
-  m.atmosphere_scale = {13.5, 15.9, 16.0};
-  return m;
-}
-
-TEST(RelightWeights, AtmospherePhotographedSunGivesUnitWeights) {
-  const LightingModel m = AtmosphereModel();
-  for (const SunRadiance radiance : {SunRadiance::kAtmosphere, SunRadiance::kFixed}) {
-    std::string why;
-    const RelightWeights w = DeriveRelightWeights(m, m.sun_direction, radiance, &why);
-    EXPECT_TRUE(w.sun.isApprox(Eigen::Vector3d::Ones(), 1e-12));
-    EXPECT_TRUE(w.sky.isApprox(Eigen::Vector3d::Ones(), 1e-12));
-    EXPECT_TRUE(w.indirect.isApprox(Eigen::Vector3d::Ones(), 1e-12));
-    EXPECT_NE(why.find("single-scattering atmosphere"), std::string::npos) << why;
-  }
-}
-
 TEST(RelightWeights, SkyWeightFallsAndReddensAsTheSunLowers) {
-  for (const LightingModel& m : {Model(), AtmosphereModel()}) {
-    Eigen::Vector3d previous = Eigen::Vector3d::Constant(2.0);
-    for (const double elevation : {60.0, 40.0, 25.0, 10.0, 3.0}) {
-      const RelightWeights w = DeriveRelightWeights(m, Sun(elevation, 135), SunRadiance::kFixed);
-      if (elevation < 40.0) {  // below the photographed sun: less sky light, and redder
-        EXPECT_LT(w.sky.maxCoeff(), 1.0) << elevation;
-        EXPECT_GT(w.sky.x(), w.sky.z()) << elevation;
-      }
-      EXPECT_TRUE((w.sky.array() < previous.array()).all()) << elevation;
-      previous = w.sky;
+  const LightingModel m = Model();
+  Eigen::Vector3d previous = Eigen::Vector3d::Constant(2.0);
+  for (const double elevation : {60.0, 40.0, 25.0, 10.0, 3.0}) {
+    const RelightWeights w = DeriveRelightWeights(m, Sun(elevation, 135), SunRadiance::kFixed);
+    if (elevation < 40.0) {  // below the photographed sun: less sky light, and redder
+      EXPECT_LT(w.sky.maxCoeff(), 1.0) << elevation;
+      EXPECT_GT(w.sky.x(), w.sky.z()) << elevation;
     }
+    EXPECT_TRUE((w.sky.array() < previous.array()).all()) << elevation;
+    previous = w.sky;
   }
 }
 
-TEST(RelightWeights, AtmosphereIrradianceConverges) {
-  // Reference: 64 × 128 cells with the sky fit's default quadrature (48 view, 16 sun steps).
-  const LightingModel m = AtmosphereModel();
-  constexpr int kTheta = 64, kPhi = 128;
-  std::vector<Eigen::Vector3d> directions;
-  std::vector<double> weights;
-  for (int i = 0; i < kTheta; ++i)
-    for (int j = 0; j < kPhi; ++j) {
-      const double theta = (i + 0.5) * 0.5 * kPi / kTheta, phi = (j + 0.5) * 2.0 * kPi / kPhi;
-      directions.emplace_back(std::sin(theta) * std::cos(phi), std::sin(theta) * std::sin(phi), std::cos(theta));
-      weights.push_back(std::cos(theta) * std::sin(theta) * (0.5 * kPi / kTheta) * (2.0 * kPi / kPhi));
-    }
-  for (const double elevation : {0.5, 3.0, 25.0, 40.0, 70.0}) {
-    const AtmospherePaths paths(directions, Sun(elevation, 135), m.up);
-    Eigen::Vector3d reference = Eigen::Vector3d::Zero();
-    for (size_t k = 0; k < paths.size(); ++k) reference += weights[k] * paths.Radiance(k, m.aerosol_density);
-    const Eigen::Vector3d e = HorizontalSkyIrradiance(m, Sun(elevation, 135));
-    for (int c = 0; c < 3; ++c) EXPECT_NEAR(e[c] / reference[c], 1.0, 0.01) << elevation << " " << c;
-  }
-}
-
-TEST(RelightWeights, GrazingSunIsFiniteForBothSkies) {
-  for (const LightingModel& m : {Model(), AtmosphereModel()}) {
-    const RelightWeights w = DeriveRelightWeights(m, Sun(0.5, 135), SunRadiance::kAtmosphere);
+TEST(RelightWeights, HalfDegreeSunIsFiniteAndBelowTheHorizonIsAnError) {
+  const LightingModel m = Model();
+  for (const SunRadiance radiance : {SunRadiance::kAtmosphere, SunRadiance::kFixed}) {
+    const RelightWeights w = DeriveRelightWeights(m, Sun(0.5, 135), radiance);
     EXPECT_TRUE(w.sun.allFinite() && w.sky.allFinite() && w.indirect.allFinite());
     EXPECT_GT(w.sky.minCoeff(), 0.0);
     EXPECT_LT(w.sky.maxCoeff(), 1.0);
     EXPECT_GT(w.indirect.minCoeff(), 0.0);
     EXPECT_LT(w.indirect.maxCoeff(), 1.0);
-    for (const Eigen::Vector3d& below : {Sun(-0.5, 135), Eigen::Vector3d(1, 0, 0)})
-      EXPECT_THROW(DeriveRelightWeights(m, below, SunRadiance::kFixed), Error);
+    EXPECT_THROW(DeriveRelightWeights(m, Sun(-0.5, 135), radiance), Error);
   }
 }
 

@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
+#include <vector>
 
 namespace sunshift {
 namespace {
@@ -82,6 +84,74 @@ TEST(PixelLayers, MattesThePenumbraAndRecoversTheAlbedo) {
   for (float v : out.layers.visibility.values()) EXPECT_TRUE(v >= 0.0f && v <= 1.0f);
 }
 
+// Hard cases (issue 5): finite outputs, the stated fallback, an assertion on the result.
+bool AllFinite(const IntrinsicLayers& l) {
+  for (const Image* im : {&l.reflectance, &l.sun_shading, &l.sky_shading, &l.indirect_shading, &l.visibility,
+                          &l.shadow_label})
+    for (float v : im->values())
+      if (!std::isfinite(v)) return false;
+  return true;
+}
+
+// The courtyard's GT penumbra is about 1 px wide: v is the lit fraction of the pixel, so the
+// boundary's position inside the pixel is in the photo's intensity (I = R (v S_sun + S_env) is
+// affine in v) and a 0.5 threshold of the matte can place it to sub-pixel accuracy. Every row has
+// its edge at another sub-pixel position x_e; the binary labels cut at the nearest pixel border
+// (off by up to 0.5 px), as the stage-5 labels do at best. With pixel centres at x + ½, the lit
+// fraction of pixel x is clamp(x + 1 − x_e, 0, 1), and its linear interpolation between centres
+// crosses 0.5 exactly at x_e.
+double WorstEdgeError(int coarse_factor, float noise, int label_shift_px, double* worst_finite) {
+  PenumbraCase scene;
+  constexpr int kW = PenumbraCase::kW, kH = PenumbraCase::kH;
+  std::vector<double> true_edge(kH);
+  uint32_t state = 12345u;  // fixed-seed LCG: the same image on every run
+  auto uniform = [&state] { state = state * 1664525u + 1013904223u; return (state >> 8) / 16777216.0f; };
+  for (int y = 0; y < kH; ++y) {
+    true_edge[y] = 30.0 + (y % 16) / 16.0 + 0.03125;  // 16 positions across a pixel
+    const int cut = static_cast<int>(std::lround(true_edge[y])) + label_shift_px;
+    for (int x = 0; x < kW; ++x) {
+      const float v = std::clamp(static_cast<float>(x + 1 - true_edge[y]), 0.0f, 1.0f);
+      scene.lighting.visibility.at(x, y) = x < cut ? 0.0f : 1.0f;
+      for (int c = 0; c < 3; ++c)
+        scene.view.image.rgb.at(x, y, c) = scene.albedo[c] * (v * static_cast<float>(scene.sun[c]) * 0.8f + scene.env[c]) *
+                                           (1.0f + noise * (2.0f * uniform() - 1.0f));
+    }
+  }
+  PixelLayersOptions options;
+  options.matting.coarse_factor = coarse_factor;
+  const PixelLayersResult out = ComputePixelLayers(scene.view, scene.lighting, Image(), {}, scene.irradiance, scene.sun,
+                                                   options);
+  EXPECT_TRUE(out.matte.converged) << out.matte.message;
+  *worst_finite = AllFinite(out.layers) ? 0.0 : 1.0;
+  double worst = 0;
+  for (int y = 0; y < kH; ++y) {
+    const Image& v = out.layers.visibility;
+    int x = 1;
+    while (x < kW && !(v.at(x - 1, y) < 0.5f && v.at(x, y) >= 0.5f)) ++x;
+    if (x == kW) return INFINITY;  // no crossing in the row
+    const double a = v.at(x - 1, y), b = v.at(x, y);
+    const double crossing = (x - 0.5) + (0.5 - a) / std::max(1e-9, b - a);  // between the centres x − ½ and x + ½
+    worst = std::max(worst, std::abs(crossing - true_edge[y]));
+  }
+  return worst;
+}
+
+TEST(PixelLayers, PlacesASubPixelShadowEdgeWithinAQuarterPixel) {
+  double not_finite = 0;
+  // Measured: worst 0.09–0.10 px at full resolution, 0.18–0.19 px at the default x2 coarse solve,
+  // clean and with ±2 % multiplicative noise.
+  for (int factor : {1, 2})
+    for (float noise : {0.0f, 0.02f}) {
+      EXPECT_LE(WorstEdgeError(factor, noise, 0, &not_finite), 0.25) << "coarse factor " << factor << ", noise " << noise;
+      EXPECT_EQ(not_finite, 0.0);
+    }
+  // The limit (why the courtyard's F1 stalls at its boundaries): the 2-px band keeps the labels'
+  // pixels beside the cut as the matte's hard constraints, so labels a whole pixel off leave the
+  // edge 0.63 px off (measured): the matte cannot move a boundary past its tri-map.
+  EXPECT_GT(WorstEdgeError(2, 0.0f, 1, &not_finite), 0.5);
+  EXPECT_EQ(not_finite, 0.0);
+}
+
 TEST(PixelLayers, LabelsOverrideTheProxyEvenWhereItsNormalFacesAway) {
   PenumbraCase scene;
   // The labels put the whole image in light; a column faces away from the sun by the proxy.
@@ -150,15 +220,6 @@ TEST(PixelLayers, NoBoundaryKeepsBinaryVisibilityAndBadBandThrows) {
   PixelLayersOptions bad;
   bad.matte_band_px = -1;
   EXPECT_THROW(ComputePixelLayers(scene.view, scene.lighting, Image(), {}, scene.irradiance, scene.sun, bad), Error);
-}
-
-// Hard cases (issue 5): finite outputs, the stated fallback, an assertion on the result.
-bool AllFinite(const IntrinsicLayers& l) {
-  for (const Image* im : {&l.reflectance, &l.sun_shading, &l.sky_shading, &l.indirect_shading, &l.visibility,
-                          &l.shadow_label})
-    for (float v : im->values())
-      if (!std::isfinite(v)) return false;
-  return true;
 }
 
 TEST(PixelLayersHardCases, AllShadowAndShadowFreeViewsKeepTheirBinaryVisibility) {

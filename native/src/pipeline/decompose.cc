@@ -184,6 +184,8 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
     entry["layers"] = {{"band_pixels", layers.band_pixels},
                        {"matte_iterations", layers.matte.iterations},
                        {"matte_residual", Number(layers.matte.relative_residual)},
+                       // null when no matte was solved (no boundary, or every pixel in the band)
+                       {"matte_converged", layers.matte.alpha.empty() ? json(nullptr) : json(layers.matte.converged)},
                        {"shading_constraints", layers.constrained_pixels},
                        {"message", layers.message}};
     entry["refinement"] = {{"ran", options.refine}, {"pairs", refined.pairs}, {"rejected", refined.rejected},

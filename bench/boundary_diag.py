@@ -6,7 +6,9 @@
 Per view and output folder: shadow F1 (v < 0.5, valid pixels as `sunshift eval` defines them),
 reflectance and shading LMSE (Grosse et al., 20x20 windows, stride 10, as core/metrics.cc), where
 the wrong shadow pixels lie (distance to the GT shadow boundary; false positives vs negatives),
-and how much of the reflectance LMSE sits in windows with wrong visibility. The numbers agree
+how much of the reflectance LMSE sits in windows with wrong visibility, how many false shadows face
+away from the sun by the proxy, and the F1 ceilings of fixing only our boundary band or only the
+facing-away pixels (GT v put in there). The numbers agree
 with `sunshift eval` (same definitions); this script exists for the breakdowns eval does not print.
 """
 import argparse
@@ -84,6 +86,29 @@ def boundary_distance(shadow, max_d=6):
     return dist
 
 
+def boundary_distance_masked(shadow, mask, max_d=6):
+    """As boundary_distance, from the class changes between 4-neighbours that are both in mask."""
+    edge = np.zeros_like(shadow)
+    h_pair = (shadow[:, :-1] != shadow[:, 1:]) & mask[:, :-1] & mask[:, 1:]
+    v_pair = (shadow[:-1, :] != shadow[1:, :]) & mask[:-1, :] & mask[1:, :]
+    edge[:, :-1] |= h_pair
+    edge[:, 1:] |= h_pair
+    edge[:-1, :] |= v_pair
+    edge[1:, :] |= v_pair
+    dist = np.full(shadow.shape, max_d, dtype=np.int32)
+    cur = edge.copy()
+    dist[cur] = 0
+    for d in range(1, max_d):
+        grown = cur.copy()
+        grown[1:, :] |= cur[:-1, :]
+        grown[:-1, :] |= cur[1:, :]
+        grown[:, 1:] |= grown[:, :-1].copy()
+        grown[:, :-1] |= grown[:, 1:].copy()
+        dist[grown & ~cur] = d
+        cur = grown
+    return dist
+
+
 def view_report(scene, tracer, view, out):
     name = view.name
     gt_dir = os.path.join(scene_root, "gt", name)
@@ -105,6 +130,16 @@ def view_report(scene, tracer, view, out):
     f1 = 2 * tp / max(1, 2 * tp + fp + fn)
     dist = boundary_distance(gt_shadow)
     wrong = (est_shadow != gt_shadow) & valid
+    # Facing away by the proxy: the layers' S_sun is 0 there (v forced to 0 unless labelled light).
+    sunward = rgb(lay, "sun_shading").sum(-1) > 0
+    # Ceilings: F1 if v were the GT's on the sun-facing pixels within k px (Chebyshev) of our own
+    # v < 0.5 boundary (k = 0: the 2-px band stage 6 mattes), or on the facing-away pixels.
+    our_dist = boundary_distance_masked(est_shadow, sunward)
+
+    def f1_of(v):
+        s = v < 0.5
+        t, p_, n_ = np.sum(s & gt_shadow & valid), np.sum(s & ~gt_shadow & valid), np.sum(~s & gt_shadow & valid)
+        return float(2 * t / max(1, 2 * t + p_ + n_))
     refl = rgb(lay, "reflectance")
     shading = (vis[..., None] * rgb(lay, "sun_shading") + rgb(lay, "sky_shading") + rgb(lay, "indirect_shading"))
     e, z, boxes = window_errors(refl.astype(np.float64), gt_r.astype(np.float64), valid)
@@ -122,6 +157,12 @@ def view_report(scene, tracer, view, out):
         "lmse_share_in_wrong_windows": float(e[wrong_window].sum() / max(1e-30, total)),
         "window_fraction_wrong": float(wrong_window.mean()),
         "lmse_top10pct_windows_share": float(np.sort(e)[::-1][: max(1, len(e) // 10)].sum() / max(1e-30, total)),
+        "fp_facing_away": int(np.sum(est_shadow & ~gt_shadow & valid & ~sunward)),
+        "fn_facing_away": int(np.sum(~est_shadow & gt_shadow & valid & ~sunward)),
+        "wrong_on_our_band": int(np.sum(wrong & sunward & (our_dist == 0))),
+        "f1_if_band0_exact": f1_of(np.where(sunward & (our_dist <= 0), gt_vis, vis)),
+        "f1_if_band1_exact": f1_of(np.where(sunward & (our_dist <= 1), gt_vis, vis)),
+        "f1_if_facing_away_exact": f1_of(np.where(~sunward, gt_vis, vis)),
         "_lmse_num": float(total), "_lmse_den": float(z.sum()),
     }
 
@@ -148,6 +189,12 @@ if __name__ == "__main__":
         mean = lambda k: np.mean([r[k] for r in rows])  # noqa: E731
         print(f"{'mean':10s} {mean('f1'):.4f} {int(mean('fp')):6d} {int(mean('fn')):6d}   {mean('wrong_within_1px'):.2f}      "
               f"{mean('lmse'):.4f}  {mean('shading_lmse'):.4f}  {mean('lmse_share_in_wrong_windows'):.2f}")
+        total = lambda k: int(sum(r[k] for r in rows))  # noqa: E731
+        print(f"wrong px: {total('fp')} false shadow ({total('fp_facing_away')} facing away by the proxy), "
+              f"{total('fn')} false light ({total('fn_facing_away')} facing away); "
+              f"{total('wrong_on_our_band')} sun-facing wrong px on our 2-px boundary band")
+        print(f"F1 ceilings (GT v put in): our 2-px band {mean('f1_if_band0_exact'):.4f}, our 4-px band "
+              f"{mean('f1_if_band1_exact'):.4f}, facing-away px {mean('f1_if_facing_away_exact'):.4f}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(report, f, indent=1)

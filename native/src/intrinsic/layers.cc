@@ -64,7 +64,9 @@ void ProxySunVisibility(const RayTracer& tracer, const PixelLighting& lighting, 
     for (int x = 0; x < w; ++x) {
       if (!lighting.covered.at(x, y)) continue;
       const Eigen::RowVector3f n = Eigen::Map<const Eigen::RowVector3f>(lighting.normal_world.pixel(x, y));
-      const float c = std::max(0.0f, n.dot(omega));
+      // A grazing sun (cos below kGrazingSunCosine) counts as facing away: it adds too little light
+      // for any photo to tell lit from shadow (an edge-on wall), and DESIGN.md calls it attached shadow.
+      const float dot = n.dot(omega), c = dot > kGrazingSunCosine ? dot : 0.0f;
       cosine->at(x, y) = c;
       if (c <= 0.0f) {
         visibility->at(x, y) = 0.0f;  // attached shadow (DESIGN.md convention)

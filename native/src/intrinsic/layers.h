@@ -19,6 +19,12 @@ namespace sunshift {
 // appears where shading is underestimated (unreconstructed occluders, wrong normals).
 constexpr float kMaxReflectance = 1.0f;
 
+// n·ω at or below this is attached shadow (v = 0, S_sun = 0), as n·ω <= 0 is: the sun then adds
+// under 0.1 % of L_sun, which no photo resolves; the GT generator uses the same bound (COS_MIN in
+// samples/generate/gt_layers.py). Without it an edge-on wall splits into lit and shadow by the sign
+// of the round-off in its normal and the labels, which have no evidence there, follow the lit half.
+constexpr float kGrazingSunCosine = 1e-3f;
+
 // What the proxy says about the light at each pixel of a view.
 struct PixelLighting {
   Mask covered;            // 1 where the proxy is seen

@@ -149,7 +149,7 @@ ViewCaster BuildViewCaster(const CasterInput& in, const CasterOptions& options) 
         throw Error(Format("caster: non-finite position or normal at covered pixel (", x, ", ", y, ")"));
       origin[at(x, y)] = p + offset * n;
       depth[at(x, y)] = (rotation * p + translation).z();
-      if (n.dot(omega) <= 0.0f) {
+      if (n.dot(omega) <= kGrazingSunCosine) {
         ++counts.attached_pixels;  // attached shadow: the relight's n · ω' test handles it
         continue;
       }

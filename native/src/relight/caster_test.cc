@@ -332,6 +332,20 @@ TEST(Caster, GrazingSunStaysFiniteAndReproducesTheShadow) {
   ASSERT_TRUE(AllFiniteIn01(relight.Compute(lower)));
 }
 
+// A sun grazing the ground (n·ω = sin 0.02° ≈ 3.5e-4 < kGrazingSunCosine) is attached shadow, as
+// the layers have it: the labels' shadow there says nothing about a caster, so no sheet is built.
+TEST(Caster, AGrazingSunBuildsNoSheetFromAttachedShadow) {
+  const Eigen::Vector3d sun = SunFrom(225.0, 0.02);
+  const Scene scene(ObliqueCamera(), Plane(20.0f), sun);
+  const Image visibility(scene.camera.width(), scene.camera.height(), 1, 0.0f);
+  const ViewCaster caster =
+      BuildViewCaster({scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, sun});
+  EXPECT_GT(caster.counts.covered_pixels, 10000u);
+  EXPECT_EQ(caster.counts.attached_pixels, caster.counts.covered_pixels);
+  EXPECT_EQ(caster.counts.shadow_pixels, 0u);
+  EXPECT_EQ(caster.mesh.triangle_count(), 0u);
+}
+
 TEST(Caster, AllShadowViewStaysInShadow) {
   const Scene scene(ObliqueCamera(), Plane(20.0f), kSun);
   const Image visibility(scene.camera.width(), scene.camera.height(), 1, 0.0f);

@@ -1,10 +1,17 @@
 #include "pipeline/casters.h"
 
+#include <OpenImageIO/hash.h>
+
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <sstream>
 
 #include "core/error.h"
+#include "io/atomic_file.h"
 #include "io/mesh_io.h"
 #include "pipeline/relight.h"
 
@@ -15,6 +22,42 @@ using nlohmann::json;
 
 namespace {
 constexpr double kMinClusterFraction = 1e-3;  // of the image's pixels: the cap on min_cluster_pixels
+constexpr const char* kFusedFormat = "sunshift-fused-caster/1";
+
+// 64-bit fingerprints of byte ranges (farmhash's Fingerprint64: stable across platforms and
+// releases, unlike std::hash), chained: each piece's fingerprint is appended to a key that is
+// fingerprinted at the end.
+class Fingerprinter {
+ public:
+  void Bytes(const void* data, size_t size) {
+    const uint64_t h = OIIO::farmhash::Fingerprint64(static_cast<const char*>(data), size);
+    key_.append(reinterpret_cast<const char*>(&h), sizeof h);
+  }
+  void Text(const std::string& text) { Bytes(text.data(), text.size()); }
+  void Number(double x) { Bytes(&x, sizeof x); }
+  void Vector(const Eigen::Vector3d& v) {
+    for (int k = 0; k < 3; ++k) Number(v[k]);
+  }
+  std::string Hex() const {
+    std::ostringstream out;
+    out << std::hex << std::setw(16) << std::setfill('0') << OIIO::farmhash::Fingerprint64(key_.data(), key_.size());
+    return out.str();
+  }
+
+ private:
+  std::string key_;
+};
+
+std::string MeshFingerprint(const Mesh& mesh) {
+  Fingerprinter f;
+  f.Bytes(mesh.vertices.data(), sizeof(float) * static_cast<size_t>(mesh.vertices.size()));
+  f.Bytes(mesh.triangles.data(), sizeof(int32_t) * static_cast<size_t>(mesh.triangles.size()));
+  return f.Hex();
+}
+
+json FusionCountsJson(const FusionCounts& c) {
+  return {{"triangles_in", c.triangles_in}, {"triangles_removed", c.triangles_removed}, {"lit_rays", c.lit_rays}};
+}
 }  // namespace
 
 ViewCaster BuildCasterFromLayers(const View& view, const PixelLighting& geometry, const IntrinsicLayers& layers,
@@ -48,12 +91,22 @@ json CasterCountsJson(const CasterCounts& c) {
           {"triangles_removed_lit", c.triangles_removed_lit}};
 }
 
+ViewCaster RelightSheet(const ViewCaster& caster, const PixelLighting& geometry, const RayTracer& proxy,
+                        const Eigen::Vector3d& sun_direction) {
+  const NewSunOptions defaults;
+  return CasterWhereProxyDisagrees(
+      caster, ProxyLitCrossings(geometry, caster.shadow_mask, proxy, sun_direction, defaults.ray_offset),
+      defaults.max_lit_hits);
+}
+
 json BuildAndWriteCasters(const Scene& scene, const RayTracer& proxy, const std::vector<PixelLighting>& pixels,
-                          const Eigen::Vector3d& up, const std::string& out_dir, const CasterOptions& options,
-                          const Progress& progress) {
+                          const Eigen::Vector3d& sun_direction, const Eigen::Vector3d& up, const std::string& out_dir,
+                          const CasterOptions& options, const Progress& progress) {
   if (pixels.size() != scene.views.size()) throw InternalError("BuildAndWriteCasters: one PixelLighting per view");
   json report = json::array();
   const fs::path out(out_dir);
+  std::vector<ViewCaster> sheets;  // per view, the relight sheet (RelightSheet) for the fusion
+  sheets.reserve(scene.views.size());
   for (size_t k = 0; k < scene.views.size(); ++k) {
     progress.Report("casters", static_cast<double>(k) / scene.views.size());
     const View& view = scene.views[k];
@@ -61,7 +114,8 @@ json BuildAndWriteCasters(const Scene& scene, const RayTracer& proxy, const std:
     const std::optional<IntrinsicLayers> layers =
         ReadLayersFile(layers_path, view.camera.width(), view.camera.height());
     if (!layers) throw InternalError("stage 8 runs after the layers are written: " + layers_path);
-    const ViewCaster caster = BuildCasterFromLayers(view, pixels[k], *layers, proxy, scene.sun_direction, up, options);
+    const ViewCaster caster = BuildCasterFromLayers(view, pixels[k], *layers, proxy, sun_direction, up, options);
+    sheets.push_back(RelightSheet(caster, pixels[k], proxy, sun_direction));
     const fs::path path = out / "casters" / (view.name + ".ply");
     json entry = CasterCountsJson(caster.counts);
     entry["name"] = view.name;
@@ -79,8 +133,127 @@ json BuildAndWriteCasters(const Scene& scene, const RayTracer& proxy, const std:
     entry["triangles"] = static_cast<size_t>(caster.mesh.triangles.rows());
     report.push_back(entry);
   }
+  // One caster for all views, as RelightSession would fuse it (BuildFusedCaster).
+  std::vector<const ViewCaster*> pointers;
+  std::vector<FusionView> views;
+  for (size_t k = 0; k < sheets.size(); ++k) {
+    pointers.push_back(&sheets[k]);
+    views.push_back({pixels[k], sheets[k].shadow_mask});
+  }
+  FusionCounts counts;
+  const Mesh fused = FuseCasters(pointers, views, proxy, sun_direction, up, {}, &counts);
+  WriteFusedCaster(out_dir, fused, counts,
+                   FusedCasterFingerprint(scene, sun_direction, up, (out / "layers").string()));
+  json fused_report = FusionCountsJson(counts);
+  fused_report["file"] = fused.triangle_count() > 0 ? json("casters/fused.ply") : json(nullptr);
+  fused_report["stamp"] = "casters/fused.json";
+  fused_report["vertices"] = fused.vertex_count();
+  fused_report["triangles"] = fused.triangle_count();
   progress.Report("casters", 1.0);
-  return report;
+  return {{"views", report}, {"fused", fused_report}};
+}
+
+std::string FusedCasterFingerprint(const Scene& scene, const Eigen::Vector3d& sun_direction, const Eigen::Vector3d& up,
+                                   const std::string& layers_dir) {
+  Fingerprinter f;
+  f.Text(kFusedFormat);
+  f.Vector(sun_direction);
+  f.Vector(up);
+  // The options the relight caster and the fusion are built with (their defaults, as relight uses).
+  const CasterOptions c;
+  for (const double x : {c.shadow_visibility, double(c.max_lit_hits), double(c.min_cluster_pixels),
+                         c.min_cluster_proxy_hits, c.standing_run_percentile, double(int(c.unsupported_clusters)),
+                         c.max_depth_jump, c.max_caster_distance_jump, c.caster_distance_jump_floor_px, c.ray_offset})
+    f.Number(x);
+  const FusionOptions u;
+  for (const double x : {double(u.window_radius), double(u.max_lit_hits), u.ray_offset}) f.Number(x);
+  const NewSunOptions n;
+  for (const double x : {double(n.max_lit_hits), n.ray_offset}) f.Number(x);
+  f.Bytes(scene.proxy.vertices.data(), sizeof(float) * static_cast<size_t>(scene.proxy.vertices.size()));
+  f.Bytes(scene.proxy.triangles.data(), sizeof(int32_t) * static_cast<size_t>(scene.proxy.triangles.size()));
+  for (const View& view : scene.views) {
+    const Camera& camera = view.camera;
+    f.Text(view.name);
+    f.Number(static_cast<double>(camera.model()));
+    f.Number(camera.width());
+    f.Number(camera.height());
+    for (const double p : camera.params()) f.Number(p);
+    const Eigen::Matrix3d r = camera.camera_from_world_rotation();
+    f.Bytes(r.data(), sizeof(double) * 9);
+    f.Vector(camera.camera_from_world_translation());
+    // The layers file's bytes (a missing file fingerprints as empty: the fusion then fails anyway).
+    const std::string path = (fs::path(layers_dir) / (view.name + ".exr")).string();
+    std::ifstream file(path, std::ios::binary);
+    const std::string bytes((std::istreambuf_iterator<char>(file)), std::istreambuf_iterator<char>());
+    f.Bytes(bytes.data(), bytes.size());
+  }
+  return f.Hex();
+}
+
+void WriteFusedCaster(const std::string& out_dir, const Mesh& fused, const FusionCounts& counts,
+                      const std::string& fingerprint) {
+  const fs::path dir = fs::path(out_dir) / "casters";
+  fs::create_directories(dir);
+  // The stamp goes first: a run killed between the two files leaves a stamp whose mesh
+  // fingerprint the old PLY does not match, so it is never loaded.
+  json stamp = {{"format", kFusedFormat},
+                {"what", "one shadow caster fused from every view's (relight loads it instead of fusing again "
+                         "when 'inputs' matches the fingerprint of the layers, cameras, proxy, sun and options)"},
+                {"inputs", fingerprint},
+                {"mesh", fused.triangle_count() > 0 ? json(MeshFingerprint(fused)) : json(nullptr)},
+                {"vertices", fused.vertex_count()},
+                {"triangles", fused.triangle_count()},
+                {"fusion", FusionCountsJson(counts)}};
+  WriteTextAtomically((dir / "fused.json").string(), stamp.dump(2) + "\n");
+  const fs::path ply = dir / "fused.ply";
+  if (fused.triangle_count() > 0) {
+    WritePly(ply.string(), fused);
+  } else {
+    std::error_code ec;
+    fs::remove(ply, ec);
+  }
+}
+
+std::shared_ptr<const Mesh> ReadFusedCaster(const std::string& out_dir, const std::string& fingerprint,
+                                            FusionCounts* counts, std::string* why_not) {
+  const fs::path dir = fs::path(out_dir) / "casters";
+  const std::string stamp_path = (dir / "fused.json").string(), ply = (dir / "fused.ply").string();
+  auto no = [&](const std::string& why) {
+    if (why_not) *why_not = why;
+    return std::shared_ptr<const Mesh>();
+  };
+  std::ifstream file(stamp_path);
+  if (!file) return no(stamp_path + " not found");
+  json stamp;
+  try {
+    stamp = json::parse(file);
+  } catch (const json::parse_error&) {
+    return no(stamp_path + " is not valid JSON");
+  }
+  if (!stamp.is_object() || stamp.value("format", "") != kFusedFormat) return no(stamp_path + " has another format");
+  if (stamp.value("inputs", "") != fingerprint)
+    return no(stamp_path + " is stale (the layers, cameras, proxy, sun or options changed since it was written)");
+  const json fusion = stamp.value("fusion", json::object());
+  FusionCounts c;
+  try {
+    c.triangles_in = fusion.at("triangles_in").get<size_t>();
+    c.triangles_removed = fusion.at("triangles_removed").get<size_t>();
+    c.lit_rays = fusion.at("lit_rays").get<size_t>();
+  } catch (const json::exception&) {
+    return no(stamp_path + " lacks the fusion counts");
+  }
+  auto mesh = std::make_shared<Mesh>();
+  if (stamp.value("triangles", json(-1)) != json(0)) {
+    try {
+      *mesh = ReadMesh(ply);
+    } catch (const Error& e) {
+      return no(e.what());
+    }
+    if (!stamp.contains("mesh") || stamp["mesh"] != json(MeshFingerprint(*mesh)))
+      return no(ply + " does not match its stamp " + stamp_path);
+  }
+  if (counts) *counts = c;
+  return mesh;
 }
 
 }  // namespace sunshift

@@ -7,6 +7,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -26,11 +27,38 @@ ViewCaster BuildCasterFromLayers(const View& view, const PixelLighting& geometry
 
 nlohmann::json CasterCountsJson(const CasterCounts& counts);
 
+// The caster relight uses for a view: stage 8's sheet less the triangles whose shadow the proxy
+// itself casts as photographed (CasterWhereProxyDisagrees with the view's lit-ray crossings).
+ViewCaster RelightSheet(const ViewCaster& caster, const PixelLighting& geometry, const RayTracer& proxy,
+                        const Eigen::Vector3d& sun_direction);
+
 // Decompose's stage 8: reads each view's out/layers/<view>.exr back, builds its caster and writes
-// out/casters/<view>.ply (none for a view without cast shadows); returns the per-view counts for
-// lighting.json.
+// out/casters/<view>.ply (none for a view without cast shadows), then fuses the views' relight
+// sheets into one caster (FuseCasters) and writes it with its stamp (WriteFusedCaster), so that a
+// relight session loads it instead of fusing again. sun_direction and up must be what relight
+// reads back from lighting.json (unit vectors). Returns {"views": per-view counts, "fused": ...}
+// for lighting.json.
 nlohmann::json BuildAndWriteCasters(const Scene& scene, const RayTracer& proxy, const std::vector<PixelLighting>& pixels,
-                                    const Eigen::Vector3d& up, const std::string& out_dir, const CasterOptions& options,
-                                    const Progress& progress);
+                                    const Eigen::Vector3d& sun_direction, const Eigen::Vector3d& up,
+                                    const std::string& out_dir, const CasterOptions& options, const Progress& progress);
+
+// --- The fused caster on disk: out/casters/fused.ply and its stamp out/casters/fused.json ---------
+// The stamp holds a fingerprint (farmhash Fingerprint64) of everything the fusion reads: the
+// bytes of every view's out/layers/<view>.exr, the views' names and cameras, the proxy's vertices
+// and triangles, the photographed sun and up, the caster, fusion and relight-sheet options and a
+// format version; and a fingerprint of the fused mesh itself. A relight session uses the file only
+// when both match (the inputs are the ones it would fuse, and the PLY is the one written);
+// anything else — no stamp, another decompose's layers, another proxy or scene (--scene), an
+// edited or truncated PLY — and it fuses again from the layers.
+std::string FusedCasterFingerprint(const Scene& scene, const Eigen::Vector3d& sun_direction, const Eigen::Vector3d& up,
+                                   const std::string& layers_dir);
+// Writes fused.ply (none when the mesh is empty: a PLY cannot be) and fused.json, atomically.
+void WriteFusedCaster(const std::string& out_dir, const Mesh& fused, const FusionCounts& counts,
+                      const std::string& fingerprint);
+// The stored fused caster if its stamp matches `fingerprint` and the PLY its own; nullptr
+// otherwise (missing, stale, unreadable), with the reason in *why_not. Never throws for a bad
+// cache: the caller fuses again.
+std::shared_ptr<const Mesh> ReadFusedCaster(const std::string& out_dir, const std::string& fingerprint,
+                                            FusionCounts* counts, std::string* why_not);
 
 }  // namespace sunshift

@@ -202,7 +202,9 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   timings["write_s"] = timer.Lap();
 
   // Stage 8: a shadow caster per view from its layers (out/casters/<view>.ply).
-  const json casters = BuildAndWriteCasters(scene, tracer, pixels, plane.normal, options.out_dir, options.caster, progress);
+  // The sun and up as relight reads them back from lighting.json (normalised there).
+  const json casters = BuildAndWriteCasters(scene, tracer, pixels, scene.sun_direction.normalized(),
+                                            plane.normal.normalized(), options.out_dir, options.caster, progress);
   timings["casters_s"] = timer.Lap();
 
   json report;
@@ -253,7 +255,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   report["views"] = views_report;
   report["casters"] = {{"why", "thesis 4.1.2: shadow = label shadow or v_sun < 0.8, lifted along the sun by the "
                                 "proxy distance; clusters without proxy support kept as standing occluders"},
-                       {"views", casters}};
+                       {"views", casters["views"]}, {"fused", casters["fused"]}};
   report["timings"] = timings;
   WriteTextAtomically((out / "lighting.json").string(), report.dump(2) + "\n");
   return report;

@@ -205,6 +205,56 @@ ViewAgreement RelitViewAgreement(const std::vector<std::vector<int32_t>>& seen, 
   return out;
 }
 
+// Where the relit shadow is wrong (issue 6): per valid pixel, a false shadow (predicted, not in the
+// GT new shadow) is attached by the proxy's normals (n · ω' <= 0), photographed (in the GT capture
+// shadow: a shadow that should have left and stayed) or arrived (neither: a shadow moved or cast
+// where there is none); a missed shadow (in the GT new shadow, predicted lit) was photographed (a
+// shadow that should have stayed and left) or unarrived. Each also counted when it lies within
+// 2 px of the GT new shadow's boundary (a misplaced edge rather than a wrong shadow). Fractions of
+// the valid pixels.
+json RelitShadowErrors(const Mask& predicted, const Mask& truth_new, const Mask& truth_photo, const Image& normals,
+                       const Eigen::Vector3d& sun, const Mask& valid) {
+  const int w = valid.width(), h = valid.height();
+  const Eigen::Vector3f omega = sun.normalized().cast<float>();
+  // Pixels within 2 px (Chebyshev) of both a shadow and a lit valid pixel of the GT new shadow.
+  constexpr int kBand = 2;
+  std::vector<uint8_t> near_edge(valid.pixel_count(), 0);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      bool shadow = false, lit = false;
+      for (int dy = -kBand; dy <= kBand; ++dy)
+        for (int dx = -kBand; dx <= kBand; ++dx) {
+          const int qx = x + dx, qy = y + dy;
+          if (qx < 0 || qy < 0 || qx >= w || qy >= h || !valid.at(qx, qy)) continue;
+          (truth_new.at(qx, qy) ? shadow : lit) = true;
+        }
+      near_edge[static_cast<size_t>(y) * w + x] = shadow && lit;
+    }
+  size_t n = 0, false_attached = 0, false_photographed = 0, false_arrived = 0, false_near = 0;
+  size_t missed_photographed = 0, missed_unarrived = 0, missed_near = 0;
+  for (size_t p = 0; p < valid.pixel_count(); ++p) {
+    if (!valid.values()[p]) continue;
+    ++n;
+    const bool shadow = predicted.values()[p], truth = truth_new.values()[p], photo = truth_photo.values()[p];
+    if (shadow && !truth) {
+      const bool attached = Eigen::Map<const Eigen::Vector3f>(normals.data() + 3 * p).dot(omega) <= 0.0f;
+      ++(attached ? false_attached : photo ? false_photographed : false_arrived);
+      false_near += near_edge[p];
+    } else if (!shadow && truth) {
+      ++(photo ? missed_photographed : missed_unarrived);
+      missed_near += near_edge[p];
+    }
+  }
+  const double scale = n ? 1.0 / static_cast<double>(n) : 0.0;
+  return {{"false_attached", false_attached * scale},
+          {"false_photographed", false_photographed * scale},
+          {"false_arrived", false_arrived * scale},
+          {"false_near_edge", false_near * scale},
+          {"missed_photographed", missed_photographed * scale},
+          {"missed_unarrived", missed_unarrived * scale},
+          {"missed_near_edge", missed_near * scale}};
+}
+
 }  // namespace
 
 json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress& progress) {
@@ -254,8 +304,9 @@ json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress
   const json pending_proxy = fs::exists(out_dir / "baselines" / "proxy_only") ? json(kMissing) : json(kPendingProxyOnly);
   std::shared_ptr<const Mesh> fused_caster;
   FusionCounts fusion_counts;
+  std::string fusion_source;
   if (options.fused_casters && model)
-    fused_caster = BuildFusedCaster(scene, tracer_ptr, *model, (out_dir / "layers").string(), &fusion_counts);
+    fused_caster = LoadOrBuildFusedCaster(scene, tracer_ptr, *model, out_dir.string(), &fusion_counts, &fusion_source);
   // For the agreement between views: per view, the vertices it sees, its normals and relit v' per tag.
   enum Relit { kMethod, kProxyOnly, kGtNew, kRelitKinds };
   std::vector<std::vector<int32_t>> seen_vertices(scene.views.size());
@@ -364,6 +415,13 @@ json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress
                                               proxy_relit ? json(f1(proxy_relit->visibility).f1) : pending_proxy);
         v["relit"][tag]["shadow_iou"] = Figure(relit ? json(f1(relit->visibility).iou) : json(kMissing), unmoved.iou,
                                                proxy_relit ? json(f1(proxy_relit->visibility).iou) : pending_proxy);
+        json& errors = v["relit"][tag]["shadow_errors"];
+        if (relit)
+          errors["sunshift"] = RelitShadowErrors(ShadowMask(relit->visibility), *gt_new_shadow, gt_shadow,
+                                                 maps.normal_world, tag_sun[tag], valid);
+        if (proxy_relit)
+          errors["proxy_only"] = RelitShadowErrors(ShadowMask(proxy_relit->visibility), *gt_new_shadow, gt_shadow,
+                                                   maps.normal_world, tag_sun[tag], valid);
       }
     }
     views.push_back(std::move(v));
@@ -398,7 +456,8 @@ json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress
   if (fused_caster)
     report["caster_fusion"] = {{"triangles_in", fusion_counts.triangles_in},
                                {"triangles_removed", fusion_counts.triangles_removed},
-                               {"lit_rays", fusion_counts.lit_rays}};
+                               {"lit_rays", fusion_counts.lit_rays},
+                               {"source", fusion_source}};
   // Disagreement of the relit shadows between overlapping views (RelitViewAgreement); the GT new
   // visibility's own figure is the floor the measure reaches with perfect shadows (sampling noise,
   // penumbrae, the proxy's depth errors in the vertex-to-pixel match).

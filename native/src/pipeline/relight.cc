@@ -134,7 +134,7 @@ RelightSession::RelightSession(const std::string& out_dir, const std::string& sc
   const std::string root = scene_dir.empty() ? ResolveScene(recorded, fs::path(out_dir)) : scene_dir;
   scene_ = LoadScene(root, {}, progress);
   proxy_ = std::make_shared<const RayTracer>(scene_.proxy);
-  if (fused_casters) fused_caster_ = BuildFusedCaster(scene_, proxy_, model_, (fs::path(out_dir) / "layers").string());
+  if (fused_casters) fused_caster_ = LoadOrBuildFusedCaster(scene_, proxy_, model_, out_dir, nullptr, &fused_source_);
 }
 
 namespace {
@@ -151,13 +151,11 @@ std::shared_ptr<PixelLighting> ViewGeometry(const View& view, const Mesh& proxy_
 }
 
 // Stage 8's caster, rebuilt from the layers exactly as decompose built out/casters/<view>.ply,
-// less the sheet triangles the proxy replaces (CasterWhereProxyDisagrees).
+// less the sheet triangles the proxy replaces (RelightSheet).
 ViewCaster RelightCaster(const View& view, const PixelLighting& geometry, const IntrinsicLayers& layers,
                          const RayTracer& proxy, const LightingModel& model) {
-  const ViewCaster caster = BuildCasterFromLayers(view, geometry, layers, proxy, model.sun_direction, model.up);
-  return CasterWhereProxyDisagrees(
-      caster, ProxyLitCrossings(geometry, caster.shadow_mask, proxy, model.sun_direction, NewSunOptions().ray_offset),
-      NewSunOptions().max_lit_hits);
+  return RelightSheet(BuildCasterFromLayers(view, geometry, layers, proxy, model.sun_direction, model.up), geometry,
+                      proxy, model.sun_direction);
 }
 
 }  // namespace
@@ -186,7 +184,20 @@ ViewRelighter MakeViewRelighter(const View& view, const Mesh& proxy_mesh, std::s
     // moves, v' follows it; at ω' = ω, v' = v and the photo comes back exactly.
     shadow->SetPhotographedVisibility(layers->visibility, model.sun_direction);
     std::shared_ptr<const NewSunVisibility> fixed = shadow;
-    visibility = [fixed](const Eigen::Vector3d& sun, Image* v, NewSunStats* stats) { fixed->Compute(sun, v, stats); };
+    // Blended with the proxy's own shadow as the sun turns in azimuth (CasterWeight): the sheet
+    // is exact near ω and for elevation moves; the proxy's 3-D shape extrapolates better.
+    const Eigen::Vector3d photographed = model.sun_direction, up = model.up;
+    visibility = [fixed, proxy, geometry, photographed, up](const Eigen::Vector3d& sun, Image* v, NewSunStats* stats) {
+      fixed->Compute(sun, v, stats);
+      const float alpha = static_cast<float>(CasterWeight(photographed, sun, up));
+      // A proxy weight under 1e-3 moves v' by less than an 8-bit step: not worth its rays.
+      if (alpha >= 1.0f - 1e-3f) return;
+      Image proxy_v, cosine;
+      ProxySunVisibility(*proxy, *geometry, sun, PixelLightingOptions().ray_offset, &proxy_v, &cosine);
+      float* out = v->data();
+      const float* q = proxy_v.data();
+      for (size_t p = 0; p < proxy_v.pixel_count(); ++p) out[p] = alpha * out[p] + (1.0f - alpha) * q[p];
+    };
   } else {
     visibility = [proxy, geometry](const Eigen::Vector3d& sun, Image* v, NewSunStats*) {
       Image cosine;
@@ -217,6 +228,21 @@ std::shared_ptr<const Mesh> BuildFusedCaster(const Scene& scene, std::shared_ptr
     views.push_back({*geometry[k], casters[k].shadow_mask});
   }
   return std::make_shared<const Mesh>(FuseCasters(pointers, views, *proxy, model.sun_direction, model.up, {}, counts));
+}
+
+std::shared_ptr<const Mesh> LoadOrBuildFusedCaster(const Scene& scene, std::shared_ptr<const RayTracer> proxy,
+                                                   const LightingModel& model, const std::string& out_dir,
+                                                   FusionCounts* counts, std::string* source) {
+  const std::string layers_dir = (fs::path(out_dir) / "layers").string();
+  std::string why_not;
+  std::shared_ptr<const Mesh> stored = ReadFusedCaster(
+      out_dir, FusedCasterFingerprint(scene, model.sun_direction, model.up, layers_dir), counts, &why_not);
+  if (stored) {
+    if (source) *source = "loaded casters/fused.ply";
+    return stored;
+  }
+  if (source) *source = "fused from the layers: " + why_not;
+  return BuildFusedCaster(scene, proxy, model, layers_dir, counts);
 }
 
 ViewRelighter RelightSession::MakeViewRelighter(const std::string& view_name) const {
@@ -295,7 +321,8 @@ json RelightViews(const RelightOptions& options, const Progress& progress) {
                      {"shadow_fraction", result.shadow_fraction},
                      {"sky_pixels_recoloured", result.sky_pixels},
                      {"visibility", options.fused_casters
-                                        ? "fused caster of all views + the proxy triangles the view does not contradict"
+                                        ? "fused caster of all views (" + session.fused_caster_source() +
+                                              ") + the proxy triangles the view does not contradict"
                                         : "stage 8 caster where the proxy disagrees + the proxy triangles the view does "
                                           "not contradict"}});
   }
@@ -306,7 +333,9 @@ json RelightViews(const RelightOptions& options, const Progress& progress) {
   report["sun"] = {{"direction", Vec(sun)},
                    {"elevation_deg", elevation * 180.0 / kPi},
                    {"photographed_direction", Vec(session.model().sun_direction)},
-                   {"radiance_model", options.sun_radiance == SunRadiance::kAtmosphere ? "atmosphere" : "fixed"}};
+                   {"radiance_model", options.sun_radiance == SunRadiance::kAtmosphere ? "atmosphere" : "fixed"},
+                   // v' = α·caster + (1 − α)·proxy (CasterWeight: the azimuth the sun turned by).
+                   {"caster_weight", CasterWeight(session.model().sun_direction, sun, session.model().up)}};
   if (options.time) report["sun"]["time"] = *options.time;
   report["weights"] = {{"sun", Vec(weights.sun)}, {"sky", Vec(weights.sky)}, {"indirect", Vec(weights.indirect)},
                        {"why", weights_why}};

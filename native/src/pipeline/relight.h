@@ -48,12 +48,19 @@ std::shared_ptr<const Mesh> BuildFusedCaster(const Scene& scene, std::shared_ptr
                                              const LightingModel& model, const std::string& layers_dir,
                                              FusionCounts* counts = nullptr);
 
+// The fused caster decompose stored (out/casters/fused.ply, ReadFusedCaster) when its stamp
+// matches this scene, model and layers; else BuildFusedCaster. *source says which and why.
+std::shared_ptr<const Mesh> LoadOrBuildFusedCaster(const Scene& scene, std::shared_ptr<const RayTracer> proxy,
+                                                   const LightingModel& model, const std::string& out_dir,
+                                                   FusionCounts* counts = nullptr, std::string* source = nullptr);
+
 // An out folder opened for relighting: the scene (with its photos), the proxy's BVH, the model.
 class RelightSession {
  public:
   // scene_dir: the scene folder; empty = the one out/lighting.json names.
-  // fused_casters: relight every view with one caster for all views (BuildFusedCaster: the
-  // session then reads every view's layers); false: each view's own caster.
+  // fused_casters: relight every view with one caster for all views (LoadOrBuildFusedCaster:
+  // decompose's out/casters/fused.ply, or fused from every view's layers when it is missing or
+  // stale); false: each view's own caster.
   explicit RelightSession(const std::string& out_dir, const std::string& scene_dir = "",
                           const Progress& progress = Progress(), bool fused_casters = true);
 
@@ -64,6 +71,9 @@ class RelightSession {
   const Scene& scene() const { return scene_; }
   const LightingModel& model() const { return model_; }
   const std::string& out_dir() const { return out_dir_; }
+  // Where the fused caster came from ("loaded casters/fused.ply" or "fused from the layers: why");
+  // empty with per-view casters.
+  const std::string& fused_caster_source() const { return fused_source_; }
   // The new sun from a time (ISO-8601 with offset) at the scene's latitude/longitude.
   Eigen::Vector3d SunFromTime(const std::string& time) const;
 
@@ -73,6 +83,7 @@ class RelightSession {
   LightingModel model_;
   std::shared_ptr<const RayTracer> proxy_;
   std::shared_ptr<const Mesh> fused_caster_;  // null: per-view casters
+  std::string fused_source_;
 };
 
 struct RelightOptions {

@@ -599,6 +599,18 @@ Mesh FuseCasters(const std::vector<const ViewCaster*>& casters, const std::vecto
 // Stage 9: visibility for a new sun
 // ---------------------------------------------------------------------------------------------
 
+double CasterWeight(const Eigen::Vector3d& photographed, const Eigen::Vector3d& new_sun, const Eigen::Vector3d& up,
+                    double zero_weight_azimuth_deg) {
+  if (!(up.norm() > 1e-9) || !up.allFinite()) throw Error("relight: the up vector must be finite and non-zero");
+  const Eigen::Vector3d u = up.normalized();
+  const Eigen::Vector3d a = photographed - photographed.dot(u) * u, b = new_sun - new_sun.dot(u) * u;
+  // A sun at the zenith has no azimuth: any move from or to it counts as none.
+  if (!(a.norm() > 1e-9) || !(b.norm() > 1e-9) || !a.allFinite() || !b.allFinite()) return 1.0;
+  const double azimuth_deg = std::atan2(a.cross(b).norm(), a.dot(b)) * 180.0 / 3.14159265358979323846;
+  if (!(zero_weight_azimuth_deg > 0.0)) return 1.0;  // disabled
+  return std::clamp(1.0 - azimuth_deg / zero_weight_azimuth_deg, 0.0, 1.0);
+}
+
 namespace {
 
 // Separable min (erode) or max (dilate) over a (2r+1)² square. Pixels outside `domain` (and

@@ -189,6 +189,21 @@ struct NewSunOptions {
   double observed_depth_tolerance = 0.02;
 };
 
+// How much of v' the caster gives, against the proxy's own ray-cast visibility, for a sun moved
+// from `photographed` to `new_sun` (issue 6, beyond the thesis): v' = α·v'_caster + (1 − α)·v'_proxy
+// with α = clamp(1 − Δφ / zero_weight_azimuth_deg, 0, 1), Δφ the change of the sun's azimuth about
+// `up` (1 for a sun at the zenith; zero_weight_azimuth_deg <= 0 disables the blend). Why the
+// azimuth: the caster holds one depth per shadow pixel, seen from the photographed sun. Moving the
+// sun in elevation keeps the plane of the shadow rays and the silhouettes that cast the shadow (a
+// wall's or a pole's top edge), and the sheet moves it right; turning the sun in azimuth makes
+// other sides of the occluders cast, which the sheet does not hold and the proxy, a whole 3-D
+// (if damaged) mesh, does. Courtyard, same run, relit PSNR for α fixed at every sun: az+10 best
+// near α = 0.8, az+40 near 0.35–0.5, el+15 near 0.8–1, el−15 at 1; for this rule, a flat optimum
+// for zero_weight_azimuth_deg in 50–80 (az+10 / az+40 +0.43 / +1.19 dB over no blend at 60).
+// A shadow the sun moved by is then partly soft where the two disagree: a hedge, measured to pay.
+double CasterWeight(const Eigen::Vector3d& photographed, const Eigen::Vector3d& new_sun, const Eigen::Vector3d& up,
+                    double zero_weight_azimuth_deg = 60.0);
+
 struct NewSunStats {
   size_t domain_pixels = 0;      // covered pixels facing ω'
   size_t rays = 0;               // of them traced (NewSunOptions::trace_stride)

@@ -674,5 +674,21 @@ TEST(NewSunVisibility, BlurIsTheNormalisedGaussianOverTheDomain) {
   EXPECT_GT(blurred_pixels, 100u);  // there are shadow edges to blur
 }
 
+TEST(CasterWeight, FallsWithTheAzimuthChangeOnly) {
+  const Eigen::Vector3d up = Eigen::Vector3d::UnitZ(), sun = SunFrom(135, 40);
+  EXPECT_EQ(CasterWeight(sun, sun, up), 1.0);
+  EXPECT_NEAR(CasterWeight(sun, SunFrom(135, 25), up), 1.0, 1e-12);  // elevation moves keep the caster
+  EXPECT_NEAR(CasterWeight(sun, SunFrom(135, 70), up), 1.0, 1e-12);
+  EXPECT_NEAR(CasterWeight(sun, SunFrom(145, 40), up), 1.0 - 10.0 / 60.0, 1e-12);
+  EXPECT_NEAR(CasterWeight(sun, SunFrom(105, 30), up), 0.5, 1e-12);  // either way round
+  EXPECT_NEAR(CasterWeight(sun, SunFrom(175, 40), up, 80.0), 0.5, 1e-12);
+  EXPECT_EQ(CasterWeight(sun, SunFrom(215, 40), up), 0.0);          // beyond 60°: the proxy's alone
+  EXPECT_EQ(CasterWeight(sun, SunFrom(-45, 40), up), 0.0);           // 180°
+  EXPECT_NEAR(CasterWeight(sun, 3.0 * SunFrom(165, 40), 2.0 * up), 0.5, 1e-12);  // scale-free
+  EXPECT_EQ(CasterWeight(sun, up, up), 1.0);                          // a zenith sun has no azimuth
+  EXPECT_EQ(CasterWeight(sun, SunFrom(215, 40), up, 0.0), 1.0);       // disabled
+  EXPECT_THROW(CasterWeight(sun, sun, Eigen::Vector3d::Zero()), Error);
+}
+
 }  // namespace
 }  // namespace sunshift

@@ -113,6 +113,48 @@ def test_decompose_writes_a_caster_per_shadowed_view(native, decomposed):
             assert not path.exists() and entry["file"] is None and "no cast-shadow" in entry["why"]
 
 
+def test_fused_caster_is_written_once_and_loaded_unless_stale(cli, native, decomposed, tmp_path):
+    """decompose writes the fused caster with its stamp; relight loads it (same pixels as fusing
+    again), and fuses again from the layers when the stamp is missing, stale or its PLY replaced."""
+    import shutil
+    out = tmp_path / "out"
+    shutil.copytree(decomposed, out)
+    fused = lighting(out)["casters"]["fused"]
+    stamp = json.loads((out / "casters" / "fused.json").read_text())
+    assert stamp["format"] == "sunshift-fused-caster/1" and len(stamp["inputs"]) == 16
+    assert fused["triangles"] == stamp["triangles"] > 0
+    assert fused["triangles_in"] - fused["triangles_removed"] >= fused["triangles"] > 0
+    mesh = native.read_mesh(str(out / "casters" / "fused.ply"))
+    assert len(mesh.triangles) == fused["triangles"] and len(mesh.vertices) == fused["vertices"]
+
+    sun = rotate_about_z(lighting(out)["sun"]["direction"], 20)
+
+    def relight(tag):
+        r = cli("-q", "relight", out, "--sun-dir", *sun, "--tag", tag, "--no-preview")
+        assert r.returncode == 0, r.stderr
+        report = json.loads((out / "relit" / tag / "relight.json").read_text())
+        images = {v: (out / "relit" / tag / f"{v}.exr").read_bytes() for v in VIEWS}
+        return report, images
+
+    loaded, loaded_images = relight("loaded")
+    assert "loaded casters/fused.ply" in loaded["views"][0]["visibility"]
+    assert loaded["sun"]["caster_weight"] == pytest.approx(1 - 20 / 60, abs=1e-9)
+    (out / "casters" / "fused.json").write_text(json.dumps(dict(stamp, inputs="0" * 16)))
+    stale, stale_images = relight("stale")
+    assert "is stale" in stale["views"][0]["visibility"]
+    assert stale_images == loaded_images  # the stored caster is the one relight would fuse
+    (out / "casters" / "fused.json").write_text(json.dumps(stamp))
+    view_ply = next(out / "casters" / f"{v}.ply" for v in VIEWS if (out / "casters" / f"{v}.ply").exists())
+    shutil.copy(view_ply, out / "casters" / "fused.ply")
+    replaced, replaced_images = relight("replaced")
+    assert "does not match its stamp" in replaced["views"][0]["visibility"]
+    assert replaced_images == loaded_images
+    (out / "casters" / "fused.json").unlink()
+    missing, missing_images = relight("missing")
+    assert "fused.json not found" in missing["views"][0]["visibility"]
+    assert missing_images == loaded_images
+
+
 def test_new_sun_writes_finite_views_previews_and_report(cli, native, decomposed):
     sun = rotate_about_z(lighting(decomposed)["sun"]["direction"], 25)
     r = cli("-q", "relight", decomposed, "--sun-dir", *sun)

@@ -230,12 +230,15 @@ std::shared_ptr<const Mesh> ReadFusedCaster(const std::string& out_dir, const st
   } catch (const json::parse_error&) {
     return no(stamp_path + " is not valid JSON");
   }
-  if (!stamp.is_object() || stamp.value("format", "") != kFusedFormat) return no(stamp_path + " has another format");
-  if (stamp.value("inputs", "") != fingerprint)
+  const auto text = [&](const char* key) {
+    return stamp.is_object() && stamp.contains(key) && stamp[key].is_string() ? stamp[key].get<std::string>() : "";
+  };
+  if (text("format") != kFusedFormat) return no(stamp_path + " has another format");
+  if (text("inputs") != fingerprint)
     return no(stamp_path + " is stale (the layers, cameras, proxy, sun or options changed since it was written)");
-  const json fusion = stamp.value("fusion", json::object());
   FusionCounts c;
   try {
+    const json& fusion = stamp.at("fusion");
     c.triangles_in = fusion.at("triangles_in").get<size_t>();
     c.triangles_removed = fusion.at("triangles_removed").get<size_t>();
     c.lit_rays = fusion.at("lit_rays").get<size_t>();
@@ -243,13 +246,13 @@ std::shared_ptr<const Mesh> ReadFusedCaster(const std::string& out_dir, const st
     return no(stamp_path + " lacks the fusion counts");
   }
   auto mesh = std::make_shared<Mesh>();
-  if (stamp.value("triangles", json(-1)) != json(0)) {
+  if (!(stamp.contains("triangles") && stamp["triangles"] == json(0))) {
     try {
       *mesh = ReadMesh(ply);
     } catch (const Error& e) {
       return no(e.what());
     }
-    if (!stamp.contains("mesh") || stamp["mesh"] != json(MeshFingerprint(*mesh)))
+    if (text("mesh") != MeshFingerprint(*mesh))
       return no(ply + " does not match its stamp " + stamp_path);
   }
   if (counts) *counts = c;

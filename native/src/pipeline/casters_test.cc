@@ -108,6 +108,14 @@ TEST(FusedCaster, MissingStaleOrForeignFilesAreNotLoaded) {
   dir.Write("casters/fused.json", "{ not json");
   EXPECT_FALSE(ReadFusedCaster(out, fingerprint, nullptr, &why));
   EXPECT_NE(why.find("not valid JSON"), std::string::npos) << why;
+  for (const char* stamp : {"[1, 2]", R"({"format": 5})", R"({"format": "sunshift-fused-caster/1", "inputs": 7})"}) {
+    dir.Write("casters/fused.json", stamp);
+    EXPECT_FALSE(ReadFusedCaster(out, fingerprint, nullptr, &why)) << stamp;
+  }
+  dir.Write("casters/fused.json", R"({"format": "sunshift-fused-caster/1", "inputs": ")" + fingerprint +
+                                      R"(", "fusion": {"triangles_in": "x"}})");
+  EXPECT_FALSE(ReadFusedCaster(out, fingerprint, nullptr, &why));
+  EXPECT_NE(why.find("lacks the fusion counts"), std::string::npos) << why;
 }
 
 TEST(FusedCaster, EmptyFusedCasterHasNoPlyAndLoadsEmpty) {

@@ -183,21 +183,11 @@ ViewRelighter MakeViewRelighter(const View& view, const Mesh& proxy_mesh, std::s
     // the shadows the caster does not hold (removed small clusters) stay as decomposed; where it
     // moves, v' follows it; at ω' = ω, v' = v and the photo comes back exactly.
     shadow->SetPhotographedVisibility(layers->visibility, model.sun_direction);
-    std::shared_ptr<const NewSunVisibility> fixed = shadow;
     // Blended with the proxy's own shadow as the sun turns in azimuth (CasterWeight): the sheet
     // is exact near ω and for elevation moves; the proxy's 3-D shape extrapolates better.
-    const Eigen::Vector3d photographed = model.sun_direction, up = model.up;
-    visibility = [fixed, proxy, geometry, photographed, up](const Eigen::Vector3d& sun, Image* v, NewSunStats* stats) {
-      fixed->Compute(sun, v, stats);
-      const float alpha = static_cast<float>(CasterWeight(photographed, sun, up));
-      // A proxy weight under 1e-3 moves v' by less than an 8-bit step: not worth its rays.
-      if (alpha >= 1.0f - 1e-3f) return;
-      Image proxy_v, cosine;
-      ProxySunVisibility(*proxy, *geometry, sun, PixelLightingOptions().ray_offset, &proxy_v, &cosine);
-      float* out = v->data();
-      const float* q = proxy_v.data();
-      for (size_t p = 0; p < proxy_v.pixel_count(); ++p) out[p] = alpha * out[p] + (1.0f - alpha) * q[p];
-    };
+    shadow->BlendWithProxy(proxy);
+    std::shared_ptr<const NewSunVisibility> fixed = shadow;
+    visibility = [fixed](const Eigen::Vector3d& sun, Image* v, NewSunStats* stats) { fixed->Compute(sun, v, stats); };
   } else {
     visibility = [proxy, geometry](const Eigen::Vector3d& sun, Image* v, NewSunStats*) {
       Image cosine;

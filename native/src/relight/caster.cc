@@ -773,6 +773,7 @@ NewSunVisibility::NewSunVisibility(const Camera& camera, const PixelLighting& li
   if (caster.triangle_count() > 0) ValidateMesh(caster, "caster");
   up_ = up.normalized();
   const Eigen::Vector3d sun = CheckedSun(original_sun, up_, "relight (original sun)");
+  original_sun_ = sun;
   const float offset = static_cast<float>(options.ray_offset * BboxDiagonal(proxy.mesh()));
 
   covered_ = lighting.covered;
@@ -910,10 +911,17 @@ struct NewSunVisibility::Workspace {
   std::mutex mutex;
   std::vector<uint8_t> domain, attached, cast, tmp, rows;
   std::vector<uint8_t> coarse, uniform;  // TraceCast's blocks
+  std::vector<uint8_t> proxy_cast;       // the blended proxy's cast shadow
   std::vector<int> block_x, block_y;     // each column's / row's block
 };
 
 NewSunVisibility::~NewSunVisibility() = default;
+
+void NewSunVisibility::BlendWithProxy(std::shared_ptr<const RayTracer> proxy, double zero_weight_azimuth_deg) {
+  SUNSHIFT_CHECK(proxy != nullptr);
+  blend_proxy_ = std::move(proxy);
+  blend_zero_azimuth_deg_ = zero_weight_azimuth_deg;
+}
 
 void NewSunVisibility::SetPhotographedVisibility(const Image& visibility, const Eigen::Vector3d& original_sun) {
   CheckSize("photographed visibility", visibility.width(), visibility.height(), visibility.channels(), width_,
@@ -939,15 +947,15 @@ void NewSunVisibility::SetPhotographedVisibility(const Image& visibility, const 
 // compares with tracing every pixel). Rays go as 16-ray packets over 4 × 4 tiles (of samples in
 // the coarse pass, of pixels in the fine one). Each pixel's answer depends on its own rays only:
 // the result does not depend on the thread count.
-void NewSunVisibility::TraceCast(const Vec3f& omega, NewSunStats* stats) const {
+void NewSunVisibility::TraceCast(const RayTracer& scene, const Vec3f& omega, std::vector<uint8_t>* cast_out,
+                                 size_t* rays_out) const {
   Workspace& ws = *workspace_;
   const int w = width_, h = height_;
   const int s = std::max(options_.trace_stride, 1);
   const int bw = (w + s - 1) / s, bh = (h + s - 1) / s;
   const uint8_t* domain = ws.domain.data();
-  uint8_t* cast = ws.cast.data();
+  uint8_t* cast = cast_out->data();
   const float* origin = origins_.data();
-  const RayTracer& scene = *shadow_scene_;
   // Traces the pixels pixel(k) (-1: none) of one packet; returns the blocked bits.
   auto trace = [&](auto&& pixel, size_t* rays) {
     RayPacket16 packet;
@@ -989,7 +997,7 @@ void NewSunVisibility::TraceCast(const Vec3f& omega, NewSunStats* stats) const {
   scene.ThrowIfDeviceError();
   if (s == 1) {
     for (size_t b = 0; b < coarse.size(); ++b) cast[b] = coarse[b] == 1;
-    stats->rays = rays.load();
+    *rays_out = rays.load();
     return;
   }
 
@@ -1053,7 +1061,7 @@ void NewSunVisibility::TraceCast(const Vec3f& omega, NewSunStats* stats) const {
     rays += local_rays;
   });
   scene.ThrowIfDeviceError();
-  stats->rays = rays.load();
+  *rays_out = rays.load();
 }
 
 Image NewSunVisibility::Compute(const Eigen::Vector3d& sun_direction, NewSunStats* stats) const {
@@ -1095,7 +1103,7 @@ void NewSunVisibility::Compute(const Eigen::Vector3d& sun_direction, Image* out,
       }
     });
   }
-  if (shadow_scene_) TraceCast(omega, &local);
+  if (shadow_scene_) TraceCast(*shadow_scene_, omega, &cast, &local.rays);
   for (size_t p = 0; p < n; ++p) {
     local.domain_pixels += domain[p];
     local.attached_pixels += attached[p];
@@ -1127,6 +1135,27 @@ void NewSunVisibility::Compute(const Eigen::Vector3d& sun_direction, Image* out,
                     photographed_.empty() ? nullptr : photographed_filtered_.data(), out->data());
   local.blur_ms = MillisecondsSince(start);
   local.blur_cpu_ms = CpuMillisecondsSince(cpu_start);
+
+  // The proxy's own shadow, blended in as the sun turns in azimuth (CasterWeight), traced coarse
+  // to fine like the caster's. A proxy weight under 1e-3 moves v' by less than an 8-bit step.
+  local.caster_weight = blend_proxy_ ? CasterWeight(original_sun_, sun_direction, up_, blend_zero_azimuth_deg_) : 1.0;
+  if (local.caster_weight < 1.0 - 1e-3) {
+    start = std::chrono::steady_clock::now();
+    cpu_start = std::clock();
+    std::vector<uint8_t>& proxy_cast = ws.proxy_cast;
+    proxy_cast.assign(n, 0);
+    TraceCast(*blend_proxy_, omega, &proxy_cast, &local.proxy_rays);
+    const float alpha = static_cast<float>(local.caster_weight);
+    float* v = out->data();
+    const uint8_t* dom = domain.data();
+    const uint8_t* blocked = proxy_cast.data();
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 65536), [=](const tbb::blocked_range<size_t>& range) {
+      for (size_t p = range.begin(); p < range.end(); ++p)
+        if (dom[p]) v[p] = alpha * v[p] + (1.0f - alpha) * (blocked[p] ? 0.0f : 1.0f);  // off the domain: equal
+    });
+    local.proxy_ms = MillisecondsSince(start);
+    local.proxy_cpu_ms = CpuMillisecondsSince(cpu_start);
+  }
   if (stats) *stats = local;
 }
 

@@ -216,6 +216,9 @@ struct NewSunStats {
   double rays_cpu_ms = 0.0;      // process CPU time of the phases, all threads: on a shared machine
   double morphology_cpu_ms = 0.0;  // it says what the phase costs when the cores are free
   double blur_cpu_ms = 0.0;
+  double caster_weight = 1.0;    // α of the proxy blend (CasterWeight; 1 without BlendWithProxy)
+  size_t proxy_rays = 0;         // of the blended proxy (0 when α rounds to 1)
+  double proxy_ms = 0.0, proxy_cpu_ms = 0.0;
 };
 
 // Everything of one view that does not depend on the new sun: the ray origins and normals of the
@@ -248,12 +251,20 @@ class NewSunVisibility {
   // non-finite value.
   void SetPhotographedVisibility(const Image& visibility, const Eigen::Vector3d& original_sun);
 
+  // Optional: v' = α·v'_caster + (1 − α)·v'_proxy with α = CasterWeight(original sun, ω', up,
+  // zero_weight_azimuth_deg), v'_proxy the plain cast shadow of `proxy` (the whole proxy: what the
+  // proxy-only baseline casts), traced coarse to fine as the caster's. At the photographed sun and
+  // for moves in elevation only, α = 1 and v' is unchanged.
+  void BlendWithProxy(std::shared_ptr<const RayTracer> proxy, double zero_weight_azimuth_deg = 60.0);
+
   // Proxy triangles in the relight scene beside the caster (all with kAll, none with kNone).
   size_t proxy_triangles_without_data() const { return unobserved_triangles_; }
 
  private:
   struct Workspace;
-  void TraceCast(const Eigen::Vector3f& omega, NewSunStats* stats) const;
+  // Cast shadow of `scene` on the domain pixels into *cast (1 blocked), coarse to fine.
+  void TraceCast(const RayTracer& scene, const Eigen::Vector3f& omega, std::vector<uint8_t>* cast,
+                 size_t* rays) const;
   int width_ = 0, height_ = 0;
   NewSunOptions options_;
   Eigen::Vector3d up_;
@@ -264,6 +275,9 @@ class NewSunVisibility {
   Image photographed_;           // v of the photo (empty: not relative)
   Image photographed_filtered_;  // F(ω) of the caster at the photographed sun
   std::unique_ptr<RayTracer> shadow_scene_;  // the caster + the shadowing proxy triangles; null if none
+  Eigen::Vector3d original_sun_ = Eigen::Vector3d::UnitZ();
+  std::shared_ptr<const RayTracer> blend_proxy_;  // BlendWithProxy; null: no blend
+  double blend_zero_azimuth_deg_ = 60.0;
   std::unique_ptr<Workspace> workspace_;
 };
 

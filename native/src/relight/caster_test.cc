@@ -396,6 +396,58 @@ TEST(Caster, ShadowFreeViewKeepsOnlyTheProxyShadowsItDoesNotContradict) {
   }
 }
 
+// The proxy blend (BlendWithProxy): the view sees the ground lit everywhere, so its lit rays
+// refute the box and the caster casts nothing; the blended proxy (with the box) casts the analytic
+// box shadow with weight 1 − α, α = 1 − Δφ / 60°.
+TEST(NewSunVisibility, ProxyBlendWeighsTheProxyShadowByTheAzimuthTurned) {
+  const Box box;
+  const Mesh proxy = box.AddTo(Plane(20.0f));
+  const Scene scene(ObliqueCamera(), proxy, kSun);
+  const Image lit(scene.camera.width(), scene.camera.height(), 1, 1.0f);
+  const ViewCaster caster = BuildViewCaster({scene.camera, scene.lighting, lit, Unlabelled(scene.camera), scene.tracer, kSun});
+  NewSunVisibility plain(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun);
+  NewSunVisibility blended(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun);
+  blended.BlendWithProxy(std::make_shared<const RayTracer>(proxy));
+  // At the photographed sun and for a move in elevation alone, nothing changes (α = 1).
+  for (const Eigen::Vector3d& sun : {kSun, SunFrom(225.0, 55.0)}) {
+    NewSunStats stats;
+    EXPECT_EQ(blended.Compute(sun, &stats).values(), plain.Compute(sun).values());
+    EXPECT_NEAR(stats.caster_weight, 1.0, 1e-12);
+    EXPECT_EQ(stats.proxy_rays, 0u);
+  }
+  // Turned 30°: α = 1/2. The caster's v' is lit on the ground, so v' is 1/2 in the proxy's
+  // (analytic) box shadow and 1 elsewhere.
+  const Eigen::Vector3d turned = SunFrom(255.0, 40.0);
+  NewSunStats stats;
+  const Image v = blended.Compute(turned, &stats);
+  ASSERT_TRUE(AllFiniteIn01(v));
+  EXPECT_NEAR(stats.caster_weight, 0.5, 1e-12);
+  EXPECT_GT(stats.proxy_rays, 0u);
+  const Image own = plain.Compute(turned);
+  size_t ground = 0, caster_lit = 0, half_in_shadow = 0, shadow = 0, one_in_light = 0, light = 0;
+  for (int y = 0; y < scene.camera.height(); ++y)
+    for (int x = 0; x < scene.camera.width(); ++x) {
+      if (!scene.OnGround(x, y)) continue;
+      ++ground;
+      caster_lit += own.at(x, y) == 1.0f;
+      if (box.Shadows(scene.Point(x, y), turned)) {
+        ++shadow;
+        half_in_shadow += v.at(x, y) == 0.5f;
+      } else {
+        ++light;
+        one_in_light += v.at(x, y) == 1.0f;
+      }
+    }
+  EXPECT_EQ(caster_lit, ground);  // the caster's own v': lit on the whole ground
+  ASSERT_GT(shadow, 1000u);
+  EXPECT_GE(static_cast<double>(half_in_shadow) / shadow, 0.98);
+  EXPECT_GE(static_cast<double>(one_in_light) / light, 0.995);
+  // Turned 90°: α = 0, v' is the proxy's shadow.
+  const Eigen::Vector3d across = SunFrom(315.0, 40.0);
+  EXPECT_GE(scene.BoxIoU(blended.Compute(across), box, across), 0.98);
+  EXPECT_LT(scene.BoxIoU(plain.Compute(across), box, across), 0.1);
+}
+
 TEST(Caster, NoProxyHitsAndNoSupportGiveFiniteEmptyOutputs) {
   // Small specks (< 100 px) go to light whatever the policy.
   const Scene scene(ObliqueCamera(), Plane(20.0f), kSun);

@@ -189,6 +189,21 @@ struct NewSunOptions {
   double observed_depth_tolerance = 0.02;
 };
 
+// How much of v' the caster gives, against the proxy's own ray-cast visibility, for a sun moved
+// from `photographed` to `new_sun` (issue 6, beyond the thesis): v' = α·v'_caster + (1 − α)·v'_proxy
+// with α = clamp(1 − Δφ / zero_weight_azimuth_deg, 0, 1), Δφ the change of the sun's azimuth about
+// `up` (1 for a sun at the zenith; zero_weight_azimuth_deg <= 0 disables the blend). Why the
+// azimuth: the caster holds one depth per shadow pixel, seen from the photographed sun. Moving the
+// sun in elevation keeps the plane of the shadow rays and the silhouettes that cast the shadow (a
+// wall's or a pole's top edge), and the sheet moves it right; turning the sun in azimuth makes
+// other sides of the occluders cast, which the sheet does not hold and the proxy, a whole 3-D
+// (if damaged) mesh, does. Courtyard, same run, relit PSNR for α fixed at every sun: az+10 best
+// near α = 0.8, az+40 near 0.35–0.5, el+15 near 0.8–1, el−15 at 1; for this rule, a flat optimum
+// for zero_weight_azimuth_deg in 50–80 (az+10 / az+40 +0.43 / +1.19 dB over no blend at 60).
+// A shadow the sun moved by is then partly soft where the two disagree: a hedge, measured to pay.
+double CasterWeight(const Eigen::Vector3d& photographed, const Eigen::Vector3d& new_sun, const Eigen::Vector3d& up,
+                    double zero_weight_azimuth_deg = 60.0);
+
 struct NewSunStats {
   size_t domain_pixels = 0;      // covered pixels facing ω'
   size_t rays = 0;               // of them traced (NewSunOptions::trace_stride)
@@ -201,6 +216,9 @@ struct NewSunStats {
   double rays_cpu_ms = 0.0;      // process CPU time of the phases, all threads: on a shared machine
   double morphology_cpu_ms = 0.0;  // it says what the phase costs when the cores are free
   double blur_cpu_ms = 0.0;
+  double caster_weight = 1.0;    // α of the proxy blend (CasterWeight; 1 without BlendWithProxy)
+  size_t proxy_rays = 0;         // of the blended proxy (0 when α rounds to 1)
+  double proxy_ms = 0.0, proxy_cpu_ms = 0.0;
 };
 
 // Everything of one view that does not depend on the new sun: the ray origins and normals of the
@@ -233,12 +251,20 @@ class NewSunVisibility {
   // non-finite value.
   void SetPhotographedVisibility(const Image& visibility, const Eigen::Vector3d& original_sun);
 
+  // Optional: v' = α·v'_caster + (1 − α)·v'_proxy with α = CasterWeight(original sun, ω', up,
+  // zero_weight_azimuth_deg), v'_proxy the plain cast shadow of `proxy` (the whole proxy: what the
+  // proxy-only baseline casts), traced coarse to fine as the caster's. At the photographed sun and
+  // for moves in elevation only, α = 1 and v' is unchanged.
+  void BlendWithProxy(std::shared_ptr<const RayTracer> proxy, double zero_weight_azimuth_deg = 60.0);
+
   // Proxy triangles in the relight scene beside the caster (all with kAll, none with kNone).
   size_t proxy_triangles_without_data() const { return unobserved_triangles_; }
 
  private:
   struct Workspace;
-  void TraceCast(const Eigen::Vector3f& omega, NewSunStats* stats) const;
+  // Cast shadow of `scene` on the domain pixels into *cast (1 blocked), coarse to fine.
+  void TraceCast(const RayTracer& scene, const Eigen::Vector3f& omega, std::vector<uint8_t>* cast,
+                 size_t* rays) const;
   int width_ = 0, height_ = 0;
   NewSunOptions options_;
   Eigen::Vector3d up_;
@@ -249,6 +275,9 @@ class NewSunVisibility {
   Image photographed_;           // v of the photo (empty: not relative)
   Image photographed_filtered_;  // F(ω) of the caster at the photographed sun
   std::unique_ptr<RayTracer> shadow_scene_;  // the caster + the shadowing proxy triangles; null if none
+  Eigen::Vector3d original_sun_ = Eigen::Vector3d::UnitZ();
+  std::shared_ptr<const RayTracer> blend_proxy_;  // BlendWithProxy; null: no blend
+  double blend_zero_azimuth_deg_ = 60.0;
   std::unique_ptr<Workspace> workspace_;
 };
 

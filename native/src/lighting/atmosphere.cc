@@ -7,6 +7,7 @@
 #include <tbb/parallel_for.h>
 
 #include "core/error.h"
+#include "lighting/frame.h"
 
 namespace sunshift {
 namespace {
@@ -120,16 +121,6 @@ Eigen::Vector3d LocalDirection(const Eigen::Vector3d& d_world, const Eigen::Matr
   d.z() = 0.0;
   const double n = d.norm();
   return n > 1e-12 ? Eigen::Vector3d(d / n) : Eigen::Vector3d::UnitX();
-}
-
-Eigen::Matrix3d FrameWithUp(const Eigen::Vector3d& up) {
-  const Eigen::Vector3d reference = std::abs(up.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
-  const Eigen::Vector3d x = (reference - reference.dot(up) * up).normalized();
-  Eigen::Matrix3d m;
-  m.col(0) = x;
-  m.col(1) = up.cross(x);
-  m.col(2) = up;
-  return m;
 }
 
 }  // namespace

@@ -6,23 +6,12 @@
 
 #include "core/error.h"
 #include "lighting/atmosphere.h"
+#include "lighting/frame.h"
 
 namespace sunshift {
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;
-
-Eigen::Matrix3d FrameFromUp(const Eigen::Vector3d& up) {
-  const Eigen::Vector3d z = up.normalized();
-  // Tangent: world X projected on the horizon, or world Y when up is along X.
-  Eigen::Vector3d reference = std::abs(z.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
-  const Eigen::Vector3d x = (reference - reference.dot(z) * z).normalized();
-  Eigen::Matrix3d frame;
-  frame.col(0) = x;
-  frame.col(1) = z.cross(x);
-  frame.col(2) = z;
-  return frame;
-}
 
 }  // namespace
 
@@ -182,7 +171,7 @@ EnvironmentMap BuildEnvironmentMap(const std::vector<View>& views, const std::ve
   EnvironmentMap env;
   env.width = options.width;
   env.height = options.height;
-  env.frame = FrameFromUp(horizon_normal);
+  env.frame = FrameWithUp(horizon_normal.normalized());
   const int w = env.width, h = env.height;
   const size_t texels = static_cast<size_t>(w) * h;
   std::vector<Eigen::Vector3d> sum(texels, Eigen::Vector3d::Zero());

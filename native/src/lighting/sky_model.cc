@@ -4,6 +4,7 @@
 #include <cmath>
 #include <functional>
 #include <limits>
+#include <string>
 
 #include "core/error.h"
 #include "lighting/atmosphere.h"
@@ -201,6 +202,30 @@ std::vector<PreparedSample> PrepareSamples(const std::vector<SkySample>& samples
   return prepared;
 }
 
+// What both sky fits start from: unit sun and up, a sun at or above the horizon (Error below),
+// the usable samples and their weight sum, and the message of a fit skipped for too few samples.
+struct FitInputs {
+  Eigen::Vector3d sun, up;              // unit
+  double theta_sun = 0;                 // sun zenith angle, radians
+  std::vector<PreparedSample> samples;
+  double weight_sum = 0;                // Σ w_p: > 0 whenever samples is not empty (weights > 0)
+  std::string skipped;                  // non-empty: fewer than min_samples usable; the fit's message
+};
+
+FitInputs PrepareFit(const std::vector<SkySample>& samples, const Eigen::Vector3d& sun_direction,
+                     const Eigen::Vector3d& up, size_t min_samples, const char* fit_name, const char* fallback) {
+  FitInputs in;
+  in.sun = UnitOrThrow(sun_direction, "sun direction");
+  in.up = UnitOrThrow(up, "up");
+  in.theta_sun = SunZenithOrThrow(in.sun, in.up);
+  in.samples = PrepareSamples(samples, in.sun, in.up);
+  if (in.samples.size() < min_samples)
+    in.skipped = Format(fit_name, " skipped: ", in.samples.size(), " usable sky samples of ", samples.size(),
+                        ", at least ", min_samples, " needed", fallback);
+  for (const PreparedSample& p : in.samples) in.weight_sum += p.weight;
+  return in;
+}
+
 struct Minimum {
   double x = 0;
   int iterations = 0;      // Brent iterations
@@ -320,22 +345,19 @@ Eigen::Vector3d PreethamSkyRgb(const Eigen::Vector3d& direction, const Eigen::Ve
 SkyFit FitSky(const std::vector<SkySample>& samples, const Eigen::Vector3d& sun_direction,
               const Eigen::Vector3d& up, const SkyFitOptions& options) {
   ValidateOptions(options);
-  const Eigen::Vector3d sun = UnitOrThrow(sun_direction, "sun direction");
-  const Eigen::Vector3d u = UnitOrThrow(up, "up");
-  const double theta_sun = SunZenithOrThrow(sun, u);
-  const std::vector<PreparedSample> prepared = PrepareSamples(samples, sun, u);
+  const FitInputs in = PrepareFit(samples, sun_direction, up, options.min_samples, "sky fit",
+                                  "; fall back to a constant sky");
+  const std::vector<PreparedSample>& prepared = in.samples;
+  const double theta_sun = in.theta_sun;
 
   SkyFit fit;
   fit.samples_used = prepared.size();
   fit.turbidity = options.initial_turbidity;
-  if (prepared.size() < options.min_samples) {
+  if (!in.skipped.empty()) {
     fit.rms_relative_residual = std::numeric_limits<double>::quiet_NaN();
-    fit.message = Format("sky fit skipped: ", prepared.size(), " usable sky samples of ", samples.size(),
-                         ", at least ", options.min_samples, " needed; fall back to a constant sky");
+    fit.message = in.skipped;
     return fit;
   }
-  double weight_sum = 0;
-  for (const PreparedSample& p : prepared) weight_sum += p.weight;
 
   std::vector<Eigen::Vector3d> buffer;
   auto objective = [&](double t) { return EvaluateObjective(prepared, t, theta_sun, buffer).value; };
@@ -346,7 +368,7 @@ SkyFit FitSky(const std::vector<SkySample>& samples, const Eigen::Vector3d& sun_
   const Objective at_best = EvaluateObjective(prepared, x, theta_sun, buffer);
   fit.turbidity = x;
   fit.scale = at_best.scale;
-  fit.rms_relative_residual = std::sqrt(at_best.value / weight_sum);  // weight_sum > 0: weights > 0
+  fit.rms_relative_residual = std::sqrt(at_best.value / in.weight_sum);  // weight_sum > 0: weights > 0
   fit.iterations = m.iterations;
   fit.converged = m.converged;
   if (m.converged) {
@@ -378,28 +400,21 @@ AtmosphereSkyFit FitAtmosphereSky(const std::vector<SkySample>& samples, const E
     throw Error(Format("AtmosphereFitOptions: need tolerance > 0, max_iterations >= 1, 0 < scan_step <= 1 and ",
                        "min_samples >= 1, got ", options.tolerance, ", ", options.max_iterations, ", ",
                        options.scan_step, ", ", options.min_samples));
-  const Eigen::Vector3d sun = UnitOrThrow(sun_direction, "sun direction");
-  const Eigen::Vector3d u = UnitOrThrow(up, "up");
-  SunZenithOrThrow(sun, u);
-  const std::vector<PreparedSample> prepared = PrepareSamples(samples, sun, u);
+  const FitInputs in = PrepareFit(samples, sun_direction, up, options.min_samples, "atmosphere sky fit", "");
+  const std::vector<PreparedSample>& prepared = in.samples;
 
   AtmosphereSkyFit fit;
   fit.samples_used = prepared.size();
   fit.aerosol_density = options.initial_aerosol;
-  if (prepared.size() < options.min_samples) {
+  if (!in.skipped.empty()) {
     fit.rms_relative_residual = std::numeric_limits<double>::quiet_NaN();
-    fit.message = Format("atmosphere sky fit skipped: ", prepared.size(), " usable sky samples of ",
-                         samples.size(), ", at least ", options.min_samples, " needed");
+    fit.message = in.skipped;
     return fit;
   }
   std::vector<Eigen::Vector3d> directions;
   directions.reserve(prepared.size());
-  double weight_sum = 0;
-  for (const PreparedSample& p : prepared) {
-    directions.push_back(p.direction);
-    weight_sum += p.weight;
-  }
-  const AtmospherePaths paths(directions, sun, u, options.quadrature);
+  for (const PreparedSample& p : prepared) directions.push_back(p.direction);
+  const AtmospherePaths paths(directions, in.sun, in.up, options.quadrature);
   std::vector<Eigen::Vector3d> model(prepared.size());
   // The search runs in log10 a: the sky's shape changes by similar amounts per factor of density.
   auto objective_at = [&](double log_a) {
@@ -415,7 +430,7 @@ AtmosphereSkyFit FitAtmosphereSky(const std::vector<SkySample>& samples, const E
   // pow of a bracketed log stays inside the bounds up to rounding: clamp for the range check.
   fit.aerosol_density = std::clamp(std::pow(10.0, m.x), options.min_aerosol, options.max_aerosol);
   fit.scale = at_best.scale;
-  fit.rms_relative_residual = std::sqrt(at_best.value / weight_sum);  // weight_sum > 0: weights > 0
+  fit.rms_relative_residual = std::sqrt(at_best.value / in.weight_sum);  // weight_sum > 0: weights > 0
   fit.iterations = m.iterations;
   fit.converged = m.converged;
   fit.message = Format(m.converged ? "aerosol density " : "atmosphere sky fit hit max_iterations; best aerosol density ",

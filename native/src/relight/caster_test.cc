@@ -131,14 +131,32 @@ bool AllFiniteIn01(const Image& v) {
 const Eigen::Vector3d kSun = SunFrom(225.0, 40.0);  // from -x -y: the box shadow falls to +x +y
 Camera ObliqueCamera() { return LookAt({3.0, -7.0, 6.0}, {0.6, 0.6, 0.0}, 480, 360, 520.0); }
 
+// The setup most tests share: the oblique camera over `proxy` at `sun`, the analytic shadow of the
+// unit box as the photographed visibility (a test may change it before Build), no labels.
+struct BoxShadowView : Scene {
+  Box box;
+  Eigen::Vector3d sun;
+  Image labels;
+  Image visibility;
+  explicit BoxShadowView(const Mesh& proxy, const Eigen::Vector3d& sun_direction = kSun)
+      : Scene(ObliqueCamera(), proxy, sun_direction), sun(sun_direction), labels(Unlabelled(camera)),
+        visibility(BoxVisibility(box, sun_direction)) {}
+  CasterInput Input() const { return {camera, lighting, visibility, labels, tracer, sun}; }
+  ViewCaster Build(const CasterOptions& options = {}) const { return BuildViewCaster(Input(), options); }
+  // v' from `caster` for new suns, relative to this view's sun.
+  NewSunVisibility Relighter(const ViewCaster& caster, const NewSunOptions& options = {}) const {
+    return NewSunVisibility(camera, lighting, tracer, caster.mesh, caster.shadow_mask, sun, Eigen::Vector3d::UnitZ(),
+                            options);
+  }
+};
+
 // The issue-6 test: the proxy is the ground alone (the box is missing from it, as a thin structure
 // MVS dropped), the shadow mask is the analytic box shadow.
 TEST(Caster, BoxMissingFromProxyReproducesAndMovesItsShadow) {
-  const Box box;
-  const Scene scene(ObliqueCamera(), Plane(20.0f), kSun);
-  const Image visibility = scene.BoxVisibility(box, kSun);
-  const Image labels = Unlabelled(scene.camera);
-  const ViewCaster caster = BuildViewCaster({scene.camera, scene.lighting, visibility, labels, scene.tracer, kSun});
+  const BoxShadowView scene(Plane(20.0f));
+  const Box& box = scene.box;
+  const Image& visibility = scene.visibility;
+  const ViewCaster caster = scene.Build();
   const CasterCounts& c = caster.counts;
   EXPECT_GT(c.shadow_pixels, 3000u);
   EXPECT_EQ(c.proxy_hits, 0u);  // nothing above the ground
@@ -148,7 +166,7 @@ TEST(Caster, BoxMissingFromProxyReproducesAndMovesItsShadow) {
   EXPECT_EQ(c.pixels_moved_to_light, 0u);
   EXPECT_GT(caster.mesh.triangle_count(), c.shadow_pixels);  // ~2 per shadow pixel plus the ring
 
-  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun);
+  const NewSunVisibility relight = scene.Relighter(caster);
   const Image same = relight.Compute(kSun);
   ASSERT_TRUE(AllFiniteIn01(same));
   EXPECT_GE(scene.BoxIoU(same, box, kSun), 0.98);
@@ -173,13 +191,10 @@ TEST(Caster, BoxMissingFromProxyReproducesAndMovesItsShadow) {
 
 // Thesis §4.1.2 as written: a cluster with < 30 % proxy hits goes to light.
 TEST(Caster, UnsupportedClusterGoesToLightWhenAsked) {
-  const Box box;
-  const Scene scene(ObliqueCamera(), Plane(20.0f), kSun);
-  const Image visibility = scene.BoxVisibility(box, kSun);
+  const BoxShadowView scene(Plane(20.0f));
   CasterOptions options;
   options.unsupported_clusters = UnsupportedClusters::kToLight;
-  const ViewCaster caster =
-      BuildViewCaster({scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, kSun}, options);
+  const ViewCaster caster = scene.Build(options);
   EXPECT_EQ(caster.counts.clusters_removed_unsupported, 1u);
   EXPECT_EQ(caster.counts.pixels_moved_to_light, caster.counts.shadow_pixels);
   EXPECT_EQ(caster.mesh.triangle_count(), 0u);
@@ -187,7 +202,7 @@ TEST(Caster, UnsupportedClusterGoesToLightWhenAsked) {
   for (const uint8_t m : caster.moved_to_light.values()) moved += m;
   EXPECT_EQ(moved, caster.counts.shadow_pixels);
   // No caster, and the ground casts nothing: the new sun sees no shadow (no crash, finite).
-  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun);
+  const NewSunVisibility relight = scene.Relighter(caster);
   const Image v = relight.Compute(SunFrom(235.0, 40.0));
   ASSERT_TRUE(AllFiniteIn01(v));
   for (const float x : v.values()) ASSERT_EQ(x, 1.0f);
@@ -195,15 +210,13 @@ TEST(Caster, UnsupportedClusterGoesToLightWhenAsked) {
 
 // With the box in the proxy, distances come from proxy hits (and the nearest fill elsewhere).
 TEST(Caster, BoxInProxyUsesProxyDistances) {
-  const Box box;
-  const Scene scene(ObliqueCamera(), box.AddTo(Plane(20.0f)), kSun);
-  const Image visibility = scene.BoxVisibility(box, kSun);
-  const ViewCaster caster =
-      BuildViewCaster({scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, kSun});
+  const BoxShadowView scene(Box().AddTo(Plane(20.0f)));
+  const Box& box = scene.box;
+  const ViewCaster caster = scene.Build();
   EXPECT_GT(caster.counts.proxy_hits, caster.counts.shadow_pixels * 95 / 100);
   EXPECT_EQ(caster.counts.proxy_hits + caster.counts.filled_nearest, caster.counts.shadow_pixels);
   EXPECT_EQ(caster.counts.clusters_standing, 0u);
-  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun);
+  const NewSunVisibility relight = scene.Relighter(caster);
   EXPECT_GE(scene.BoxIoU(relight.Compute(kSun), box, kSun), 0.98);
   const Eigen::Vector3d moved = SunFrom(235.0, 40.0);
   EXPECT_GE(scene.BoxIoU(relight.Compute(moved), box, moved), 0.9);
@@ -233,16 +246,14 @@ size_t LitRaysBlocked(const Scene& scene, const Mesh& caster, const Eigen::Vecto
 }
 
 TEST(Caster, LitRaysRemoveTrianglesTheyHit) {
-  const Box box;
-  const Scene scene(ObliqueCamera(), box.AddTo(Plane(20.0f)), kSun);
-  const Image visibility = scene.BoxVisibility(box, kSun);
-  const CasterInput input{scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, kSun};
+  const BoxShadowView scene(Box().AddTo(Plane(20.0f)));
+  const Box& box = scene.box;
   CasterOptions options;
   options.max_depth_jump = 1e9;  // let triangles span the box's silhouette
   options.max_lit_hits = 1 << 30;
-  const ViewCaster uncarved = BuildViewCaster(input, options);
+  const ViewCaster uncarved = scene.Build(options);
   options.max_lit_hits = 3;
-  const ViewCaster carved = BuildViewCaster(input, options);
+  const ViewCaster carved = scene.Build(options);
   EXPECT_EQ(uncarved.counts.triangles_removed_lit, 0u);
   EXPECT_GT(carved.counts.triangles_removed_lit, 0u);
   EXPECT_EQ(carved.counts.triangles_built - carved.counts.triangles_removed_lit, carved.mesh.triangle_count());
@@ -250,7 +261,7 @@ TEST(Caster, LitRaysRemoveTrianglesTheyHit) {
   const size_t before = LitRaysBlocked(scene, uncarved.mesh, kSun), after = LitRaysBlocked(scene, carved.mesh, kSun);
   EXPECT_GT(before, 20u);
   EXPECT_LT(after, before);
-  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, carved.mesh, carved.shadow_mask, kSun);
+  const NewSunVisibility relight = scene.Relighter(carved);
   EXPECT_GE(scene.BoxIoU(relight.Compute(kSun), box, kSun), 0.97);
 }
 
@@ -297,15 +308,14 @@ TEST(Caster, FusionRemovesWhatAnotherViewSeesLit) {
 // Relative to the photographed visibility: the photographed sun returns it exactly, soft values
 // included; a moved sun moves the shadow as the caster does.
 TEST(Caster, RelativeToThePhotoReturnsItAtThePhotographedSun) {
-  const Box box;
-  const Scene scene(ObliqueCamera(), Plane(20.0f), kSun);
-  Image visibility = scene.BoxVisibility(box, kSun);
+  BoxShadowView scene(Plane(20.0f));
+  const Box& box = scene.box;
+  Image& visibility = scene.visibility;
   // A soft penumbra the binary caster cannot produce: 0.3 on one row of shadow pixels.
   for (int x = 0; x < 480; ++x)
     if (visibility.at(x, 200) == 0.0f) visibility.at(x, 200) = 0.3f;
-  const ViewCaster caster =
-      BuildViewCaster({scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, kSun});
-  NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun);
+  const ViewCaster caster = scene.Build();
+  NewSunVisibility relight = scene.Relighter(caster);
   relight.SetPhotographedVisibility(visibility, kSun);
   const Image same = relight.Compute(kSun);
   EXPECT_EQ(same.values(), visibility.values());  // the ground faces the sun: no attached pixel
@@ -317,14 +327,12 @@ TEST(Caster, RelativeToThePhotoReturnsItAtThePhotographedSun) {
 }
 
 TEST(Caster, GrazingSunStaysFiniteAndReproducesTheShadow) {
-  const Box box;
   const Eigen::Vector3d sun = SunFrom(225.0, 4.0);  // shadow ~14 m long
-  const Scene scene(ObliqueCamera(), Plane(20.0f), sun);
-  const Image visibility = scene.BoxVisibility(box, sun);
-  const ViewCaster caster =
-      BuildViewCaster({scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, sun});
+  const BoxShadowView scene(Plane(20.0f), sun);
+  const Box& box = scene.box;
+  const ViewCaster caster = scene.Build();
   ASSERT_TRUE(caster.mesh.vertices.allFinite());
-  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, sun);
+  const NewSunVisibility relight = scene.Relighter(caster);
   const Image same = relight.Compute(sun);
   ASSERT_TRUE(AllFiniteIn01(same));
   EXPECT_GE(scene.BoxIoU(same, box, sun), 0.95);
@@ -506,11 +514,9 @@ TEST(Caster, BadInputsThrowErrors) {
 // shadow at the photographed sun is the photographed one, so the proxy (a full 3-D box) casts it
 // for the new sun and the sheet goes; with the box missing from the proxy the sheet stays whole.
 TEST(Caster, ProxyThatHasTheBoxCastsItsShadowInsteadOfTheSheet) {
-  const Box box;
-  const Scene scene(ObliqueCamera(), box.AddTo(Plane(20.0f)), kSun);
-  const Image visibility = scene.BoxVisibility(box, kSun);
-  const ViewCaster caster =
-      BuildViewCaster({scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, kSun});
+  const BoxShadowView scene(Box().AddTo(Plane(20.0f)));
+  const Box& box = scene.box;
+  const ViewCaster caster = scene.Build();
   SheetSelectionCounts counts;
   const ViewCaster selected = CasterWhereProxyDisagrees(
       caster, ProxyLitCrossings(scene.lighting, caster.shadow_mask, scene.tracer, kSun), 3, &counts);
@@ -519,8 +525,8 @@ TEST(Caster, ProxyThatHasTheBoxCastsItsShadowInsteadOfTheSheet) {
   EXPECT_EQ(selected.mesh.triangle_count(), counts.triangles_in - counts.triangles_on_proxy);
   EXPECT_EQ(selected.triangle_pixel.size(), selected.mesh.triangle_count());
   EXPECT_EQ(selected.shadow_mask.values(), caster.shadow_mask.values());
-  const NewSunVisibility sheet(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun);
-  const NewSunVisibility proxy(scene.camera, scene.lighting, scene.tracer, selected.mesh, selected.shadow_mask, kSun);
+  const NewSunVisibility sheet = scene.Relighter(caster);
+  const NewSunVisibility proxy = scene.Relighter(selected);
   EXPECT_GE(scene.BoxIoU(proxy.Compute(kSun), box, kSun), 0.98);
   for (const double daz : {10.0, 40.0}) {
     const Eigen::Vector3d moved = SunFrom(225.0 + daz, 40.0);
@@ -537,11 +543,9 @@ TEST(Caster, ProxyThatHasTheBoxCastsItsShadowInsteadOfTheSheet) {
 }
 
 TEST(Caster, ProxyMissingTheBoxKeepsTheWholeSheet) {
-  const Box box;
-  const Scene scene(ObliqueCamera(), Plane(20.0f), kSun);
-  const Image visibility = scene.BoxVisibility(box, kSun);
-  const ViewCaster caster =
-      BuildViewCaster({scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, kSun});
+  const BoxShadowView scene(Plane(20.0f));
+  const Box& box = scene.box;
+  const ViewCaster caster = scene.Build();
   SheetSelectionCounts counts;
   const ViewCaster selected = CasterWhereProxyDisagrees(
       caster, ProxyLitCrossings(scene.lighting, caster.shadow_mask, scene.tracer, kSun), 3, &counts);
@@ -549,7 +553,7 @@ TEST(Caster, ProxyMissingTheBoxKeepsTheWholeSheet) {
   EXPECT_EQ(counts.triangles_on_proxy, 0u);
   EXPECT_TRUE(selected.mesh.vertices == caster.mesh.vertices);
   EXPECT_TRUE(selected.mesh.triangles == caster.mesh.triangles);
-  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, selected.mesh, selected.shadow_mask, kSun);
+  const NewSunVisibility relight = scene.Relighter(selected);
   const Eigen::Vector3d moved = SunFrom(235.0, 40.0);
   EXPECT_GE(scene.BoxIoU(relight.Compute(moved), box, moved), 0.9);
 }
@@ -557,20 +561,18 @@ TEST(Caster, ProxyMissingTheBoxKeepsTheWholeSheet) {
 // A proxy box fatter than the true one casts a shadow the photograph refutes: the lit pixels inside
 // its shadow cross its sun-facing triangles, so they do not count as agreeing and the sheet stays.
 TEST(Caster, ProxyShadowThePhotoRefutesKeepsTheSheet) {
-  const Box box;
   Box fat;
   fat.lo = {-0.8, -0.8, 0.0};
   fat.hi = {0.8, 0.8, 1.3};
-  const Scene scene(ObliqueCamera(), fat.AddTo(Plane(20.0f)), kSun);
-  const Image visibility = scene.BoxVisibility(box, kSun);
-  const ViewCaster caster =
-      BuildViewCaster({scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, kSun});
+  const BoxShadowView scene(fat.AddTo(Plane(20.0f)));  // the photographed shadow is the true box's
+  const Box& box = scene.box;
+  const ViewCaster caster = scene.Build();
   EXPECT_GT(caster.counts.proxy_hits, caster.counts.shadow_pixels * 9 / 10);  // every shadow ray hits the fat box
   SheetSelectionCounts counts;
   const ViewCaster selected = CasterWhereProxyDisagrees(
       caster, ProxyLitCrossings(scene.lighting, caster.shadow_mask, scene.tracer, kSun), 3, &counts);
   EXPECT_LT(counts.triangles_on_proxy, counts.triangles_in / 10);
-  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, selected.mesh, selected.shadow_mask, kSun);
+  const NewSunVisibility relight = scene.Relighter(selected);
   EXPECT_GE(scene.BoxIoU(relight.Compute(kSun), box, kSun), 0.97);
 }
 
@@ -642,16 +644,13 @@ TEST(Caster, CasterDistanceJumpLeavesNoCurtainBetweenOccluders) {
 }
 
 TEST(Caster, SameInputSameBytes) {
-  const Box box;
-  const Scene scene(ObliqueCamera(), Plane(20.0f), kSun);
-  const Image visibility = scene.BoxVisibility(box, kSun);
-  const Image labels = Unlabelled(scene.camera);
-  const ViewCaster a = BuildViewCaster({scene.camera, scene.lighting, visibility, labels, scene.tracer, kSun});
-  const ViewCaster b = BuildViewCaster({scene.camera, scene.lighting, visibility, labels, scene.tracer, kSun});
+  const BoxShadowView scene(Plane(20.0f));
+  const ViewCaster a = scene.Build();
+  const ViewCaster b = scene.Build();
   ASSERT_EQ(a.mesh.vertices.rows(), b.mesh.vertices.rows());
   EXPECT_TRUE(a.mesh.vertices == b.mesh.vertices);
   EXPECT_TRUE(a.mesh.triangles == b.mesh.triangles);
-  const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, a.mesh, a.shadow_mask, kSun);
+  const NewSunVisibility relight = scene.Relighter(a);
   EXPECT_EQ(relight.Compute(SunFrom(230.0, 35.0)).values(), relight.Compute(SunFrom(230.0, 35.0)).values());
 }
 
@@ -659,19 +658,14 @@ TEST(Caster, SameInputSameBytes) {
 // both missing from the proxy (caster shadow) and in it (proxy shadow), suns around the photo's,
 // with under half the rays.
 TEST(NewSunVisibility, CoarseToFineTracingMatchesEveryPixel) {
-  const Box box;
   for (const bool box_in_proxy : {false, true}) {
-    const Scene scene(ObliqueCamera(), box_in_proxy ? box.AddTo(Plane(20.0f)) : Plane(20.0f), kSun);
-    const Image visibility = scene.BoxVisibility(box, kSun);
-    const ViewCaster caster =
-        BuildViewCaster({scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, kSun});
+    const BoxShadowView scene(box_in_proxy ? Box().AddTo(Plane(20.0f)) : Plane(20.0f));
+    const ViewCaster caster = scene.Build();
     NewSunOptions every_pixel, coarse;
     every_pixel.trace_stride = 1;
     coarse.trace_stride = 2;
-    const NewSunVisibility reference(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun,
-                                     Eigen::Vector3d::UnitZ(), every_pixel);
-    const NewSunVisibility fast(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun,
-                                Eigen::Vector3d::UnitZ(), coarse);
+    const NewSunVisibility reference = scene.Relighter(caster, every_pixel);
+    const NewSunVisibility fast = scene.Relighter(caster, coarse);
     for (const Eigen::Vector3d& sun : {kSun, SunFrom(235.0, 40.0), SunFrom(200.0, 30.0), SunFrom(260.0, 55.0)}) {
       NewSunStats reference_stats, fast_stats;
       const Image a = reference.Compute(sun, &reference_stats), b = fast.Compute(sun, &fast_stats);
@@ -696,18 +690,13 @@ TEST(NewSunVisibility, CoarseToFineTracingMatchesEveryPixel) {
 
 // The fused blur against a brute-force 2-D normalised Gaussian over the domain (covered, facing ω').
 TEST(NewSunVisibility, BlurIsTheNormalisedGaussianOverTheDomain) {
-  const Box box;
-  const Scene scene(ObliqueCamera(), box.AddTo(Plane(20.0f)), kSun);
-  const Image visibility = scene.BoxVisibility(box, kSun);
-  const ViewCaster caster =
-      BuildViewCaster({scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, kSun});
+  const BoxShadowView scene(Box().AddTo(Plane(20.0f)));
+  const ViewCaster caster = scene.Build();
   NewSunOptions sharp, blurred;
   sharp.blur_sigma_px = 0.0;
   blurred.blur_sigma_px = 1.3;
-  const NewSunVisibility a(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun,
-                           Eigen::Vector3d::UnitZ(), sharp);
-  const NewSunVisibility b(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun,
-                           Eigen::Vector3d::UnitZ(), blurred);
+  const NewSunVisibility a = scene.Relighter(caster, sharp);
+  const NewSunVisibility b = scene.Relighter(caster, blurred);
   const Eigen::Vector3d sun = SunFrom(240.0, 35.0);
   const Image v = a.Compute(sun), blur = b.Compute(sun);
   const int w = scene.camera.width(), h = scene.camera.height(), radius = 3;  // ceil(2 σ)

@@ -5,7 +5,10 @@ Builds a ~1 MP copy of two views of a scene (camera intrinsics scaled, photos up
 `sunshift decompose` on it, then times, for a sweep of new suns in-process: the Python call the
 Blender live relight makes (`Relighter.relight_with_visibility`, numpy out), its native phases
 (`Relighter.relight_timings`: rays, morphology, blur, recombination, sky), what Python adds, and
-the hand-over to Blender (`blender_pixels`), with two baselines measured in the same run: a numpy
+the hand-over to Blender (`blender_pixels`), the live relight's whole native hand-over before and
+after `Relighter.blender_images` (relit image, v' and S_sun' in Blender's pixel layout; before: numpy
+arrays, S_sun' = sun_cosine * L_sun in numpy, blender_pixels per image), with two baselines measured
+in the same run: a numpy
 recombination R*(S_ind + S_sky + v*S_sun) of the same layers (what any implementation must at least
 do) and a plain copy of the image (memory bandwidth). Wall and process-CPU times (all threads; on
 a shared machine the CPU time says what a call costs when the cores are free) are medians;
@@ -150,12 +153,24 @@ def main():
             relighter.relight_with_visibility(suns[0])  # warm caches (first-touch pages, TBB threads)
             has_phases = hasattr(relighter, "relight_timings")
             has_pixels = hasattr(_native, "blender_pixels")
-            calls, phases, handover = [], {k: [] for k in PHASES}, []
+            has_images = hasattr(relighter, "blender_images")
+            sun_color = np.asarray(relighter.sun_color, np.float32)
+
+            def live_numpy(s):  # what the add-on's live relight did before blender_images
+                relit, v = relighter.relight_with_visibility(s)
+                return (_native.blender_pixels(relit), _native.blender_pixels(v),
+                        _native.blender_pixels(relighter.sun_cosine(s)[..., None] * sun_color))
+            calls, phases, handover, live_before, live_after = [], {k: [] for k in PHASES}, [], [], []
             for _ in range(args.repeat):
                 for s in suns:  # interleaved, so that a burst of load hits every measurement alike
                     relit, v = timed(lambda: relighter.relight_with_visibility(s), calls)
                     if has_pixels:
                         timed(lambda: (_native.blender_pixels(relit), _native.blender_pixels(v)), handover)
+                    if has_images:
+                        before = timed(lambda: live_numpy(s), live_before)
+                        after = timed(lambda: relighter.blender_images(s), live_after)
+                        if not all(np.array_equal(a, b) for a, b in zip(before, after)):
+                            sys.exit("relight_speed: blender_images differs from the numpy hand-over")
                     if has_phases:
                         t = relighter.relight_timings(s)
                         for k in PHASES:
@@ -172,7 +187,9 @@ def main():
             row = {"view": name, "width": size[0], "height": size[1], "megapixels": megapixels,
                    "load_average_1min": os.getloadavg()[0],
                    "python_call_ms": medians(calls), "blender_pixels_ms": medians(handover) if handover else None,
-                   "baseline_numpy_recombine_ms": medians(numpy_pairs), "baseline_copy_ms": medians(copy_pairs)}
+                   "baseline_numpy_recombine_ms": medians(numpy_pairs), "baseline_copy_ms": medians(copy_pairs),
+                   "live_numpy_hand_over_ms": medians(live_before) if live_before else None,
+                   "live_blender_images_ms": medians(live_after) if live_after else None}
             if has_phases:
                 row["phases_ms"] = {k: medians(phases[k]) for k in PHASES}
                 total = row["phases_ms"]["total"]
@@ -186,7 +203,8 @@ def main():
               f"module {args.module}")
         print("wall / CPU ms (medians)")
         columns = (["python call"] + ([f"{k}" for k in PHASES] + ["py overhead"] if rows[0].get("phases_ms") else [])
-                   + ["to blender", "numpy R*S", "copy"])
+                   + ["to blender", "numpy R*S", "copy"] + (["live before", "live after"] if rows[0].get(
+                       "live_blender_images_ms") else []))
         print(f"{'view':9}" + "".join(f"{c:>14}" for c in columns))
         for row in rows:
             cells = [row["python_call_ms"]]
@@ -194,6 +212,8 @@ def main():
                 cells += [row["phases_ms"][k] for k in PHASES] + [row["python_overhead_ms"]]
             cells += [row["blender_pixels_ms"] or (float("nan"), float("nan")), row["baseline_numpy_recombine_ms"],
                       row["baseline_copy_ms"]]
+            if row.get("live_blender_images_ms"):
+                cells += [row["live_numpy_hand_over_ms"], row["live_blender_images_ms"]]
             print(f"{row['view']:9}" + "".join(f"{c[0]:7.1f}/{c[1]:<6.1f}" for c in cells))
         if args.json:
             with open(args.json, "w") as f:

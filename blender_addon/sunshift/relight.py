@@ -12,7 +12,6 @@ Handlers never raise: an error stops live relight and goes to the status line an
 import os
 
 import bpy
-import numpy as np
 from bpy.app.handlers import persistent
 from mathutils import Vector
 
@@ -54,11 +53,10 @@ def lamp_direction():
     return tuple(z.normalized())
 
 
-def float_image(name, array):
-    """A float image datablock holding `array` (H, W, 3 or H, W), linear values as they are (Non-Color,
-    set before the pixels), rows top-down as numpy has them. Resized if it exists."""
-    array = np.ascontiguousarray(array, dtype=np.float32)
-    height, width = array.shape[:2]
+def float_image(name, width, height, pixels):
+    """A float image datablock holding `pixels` (flat RGBA float32, rows bottom-up: Blender's
+    Image.pixels, as the native `Relighter.blender_images` writes them), linear values as they are
+    (Non-Color, set before the pixels). Resized if it exists."""
     image = bpy.data.images.get(name)
     if image is not None and (not image.is_float or tuple(image.size) != (width, height)):
         bpy.data.images.remove(image)
@@ -66,9 +64,7 @@ def float_image(name, array):
     if image is None:
         image = bpy.data.images.new(name, width, height, alpha=False, float_buffer=True)
     image.colorspace_settings.name = "Non-Color"
-    # RGBA, rows bottom-up, in one native pass (numpy's repeat / ones / flipud().ravel() made four
-    # copies of a 1-MP image: 25 ms for RGB, 52 ms for a grey one, measured).
-    image.pixels.foreach_set(native.load().blender_pixels(array))
+    image.pixels.foreach_set(pixels)
     image.update()
     return image
 
@@ -83,13 +79,16 @@ def relight_active_view(scene, direction=None):
         raise ValueError("no decomposition loaded: run Decompose or Load Layers first")
     direction = tuple(direction) if direction is not None else lamp_direction()
     r = relighter(out_dir, view)
-    relit, visibility = r.relight_with_visibility(direction)  # one shadow query; ValueError below the horizon
+    feed_compositor = compositor.has_tree(scene)
+    # One shadow query, and every image already in Blender's pixel layout (RGBA, rows bottom-up):
+    # numpy's RGB -> RGBA copies, flips and the S_sun' product cost more than the relight itself.
+    relit, visibility, sun_shading = r.blender_images(direction, sun_shading=feed_compositor)  # ValueError below the horizon
     weights = r.weights(direction)
-    float_image(relit_image_name(view), relit)
-    if compositor.has_tree(scene):
-        sun_shading = r.sun_cosine(direction)[..., None] * np.asarray(r.sun_color, dtype=np.float32)
-        compositor.use_new_sun(scene, float_image(f"Sunshift {view} new visibility", visibility),
-                               float_image(f"Sunshift {view} new sun shading", sun_shading), weights)
+    float_image(relit_image_name(view), r.width, r.height, relit)
+    if feed_compositor:
+        compositor.use_new_sun(scene, float_image(f"Sunshift {view} new visibility", r.width, r.height, visibility),
+                               float_image(f"Sunshift {view} new sun shading", r.width, r.height, sun_shading),
+                               weights)
     _last_sun[scene.name] = direction
     return weights
 

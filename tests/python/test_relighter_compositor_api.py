@@ -84,3 +84,24 @@ def test_blender_pixels_is_rgba_bottom_up():
     np.testing.assert_array_equal(native.blender_pixels(rgb[::2].astype(np.float64))[:4], np.append(rgb[4, 0], 1.0))
     with pytest.raises(ValueError, match="blender_pixels"):
         native.blender_pixels(np.zeros((5, 7, 2), np.float32))
+
+
+def test_blender_images_equal_the_numpy_hand_over(native, decomposed):
+    """Relighter.blender_images (the live relight's one-call hand-over) gives, bit for bit, what the
+    add-on built before from numpy: blender_pixels of relight_with_visibility's two images and of
+    sun_cosine · L_sun; without the compositor no S_sun'; a sun below the horizon is a ValueError."""
+    r = native.Relighter(str(decomposed), "back")  # the OPENCV view: sky, uncovered and shadow pixels
+    sun_color = np.asarray(r.sun_color, np.float32)
+    for sun in ((0.2, 0.6, 0.5), r.sun_direction):
+        relit, v = r.relight_with_visibility(sun)
+        got = r.blender_images(sun)
+        assert len(got) == 3 and all(a.dtype == np.float32 and a.shape == (r.height * r.width * 4,) for a in got)
+        np.testing.assert_array_equal(got[0], native.blender_pixels(relit))
+        np.testing.assert_array_equal(got[1], native.blender_pixels(v))
+        np.testing.assert_array_equal(got[2], native.blender_pixels(r.sun_cosine(sun)[..., None] * sun_color))
+        assert got[2].reshape(-1, 4)[:, :3].max() > 0.5 * sun_color.max()  # lit pixels, not zeros
+        without = r.blender_images(sun, sun_shading=False)
+        assert without[2] is None
+        np.testing.assert_array_equal(without[0], got[0])
+    with pytest.raises(ValueError, match="horizon"):
+        r.blender_images((0.3, 0.2, -0.5))

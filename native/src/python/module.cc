@@ -110,6 +110,39 @@ RayBatch MakeBatch(const Points3f& origins, const Points3f& directions, float t_
   return rays;
 }
 
+SunRadiance SunRadianceFromName(const std::string& name) {
+  if (name == "atmosphere") return SunRadiance::kAtmosphere;
+  if (name == "fixed") return SunRadiance::kFixed;
+  throw Error(Format("sun_radiance must be 'atmosphere' or 'fixed', not '", name, "'"));
+}
+
+// One relight with the GIL released: the Relighter methods' shared call.
+RelightResult RelightWithoutGil(const ViewRelighter& r, const Eigen::Vector3d& sun, const std::string& radiance) {
+  const SunRadiance model = SunRadianceFromName(radiance);
+  py::gil_scoped_release release;
+  return r.Relight(sun, model);
+}
+
+// max(0, n·ω') of pixel p with the normals Relight uses; 0 where the proxy does not cover.
+float SunCosineAt(const RelightViewInputs& in, const Eigen::Vector3f& omega, size_t p) {
+  if (!in.covered.values()[p]) return 0.0f;
+  return std::max(0.0f, Eigen::Map<const Eigen::Vector3f>(in.normal_world.values().data() + 3 * p).dot(omega));
+}
+
+Eigen::Vector3f UnitSunOrThrow(const Eigen::Vector3d& sun) {
+  if (!sun.allFinite() || sun.norm() <= 0.0) throw Error("sun_direction must be a finite non-zero vector");
+  return sun.normalized().cast<float>();
+}
+
+// One row of an (H, W, 1 or 3) image as Blender's Image.pixels has it: RGBA, alpha 1 (a single
+// channel goes to R, G and B).
+void BlenderRow(const float* src, int channels, size_t width, float* dst) {
+  for (size_t x = 0; x < width; ++x) {
+    for (int c = 0; c < 3; ++c) dst[4 * x + c] = src[x * channels + (channels == 3 ? c : 0)];
+    dst[4 * x + 3] = 1.0f;
+  }
+}
+
 py::dict MeshStatsDict(const Mesh& mesh) {
   const MeshStats s = ComputeMeshStats(mesh);
   py::dict d;
@@ -423,12 +456,7 @@ PYBIND11_MODULE(_native, m) {
         }, py::arg("scene"), py::arg("out_dir"), py::arg("progress") = py::none(),
         "the `sunshift eval` report as a dict (scene loaded with images)");
   // Stage 9: relight the decomposed views for a new sun.
-  auto sun_radiance_from = [](const std::string& name) {
-    if (name == "atmosphere") return SunRadiance::kAtmosphere;
-    if (name == "fixed") return SunRadiance::kFixed;
-    throw Error(Format("sun_radiance must be 'atmosphere' or 'fixed', not '", name, "'"));
-  };
-  m.def("relight", [sun_radiance_from](const std::string& out_dir, const std::optional<Eigen::Vector3d>& sun_direction,
+  m.def("relight", [](const std::string& out_dir, const std::optional<Eigen::Vector3d>& sun_direction,
                                        const std::optional<std::string>& time, const std::string& tag,
                                        const std::string& scene_dir, const std::string& sun_radiance, bool previews,
                                        const py::object& progress) {
@@ -438,7 +466,7 @@ PYBIND11_MODULE(_native, m) {
           options.time = time;
           options.tag = tag;
           options.scene_dir = scene_dir;
-          options.sun_radiance = sun_radiance_from(sun_radiance);
+          options.sun_radiance = SunRadianceFromName(sun_radiance);
           options.previews = previews;
           const Progress p = ProgressFrom(progress);
           std::string text;
@@ -473,34 +501,17 @@ PYBIND11_MODULE(_native, m) {
       .def_property_readonly("sun_direction", [](const ViewRelighter& r) { return r.model().sun_direction; },
                              "the photographed sun (unit, scene frame)")
       .def_property_readonly("sun_color", [](const ViewRelighter& r) { return r.model().sun_color; })
-      .def("relight", [sun_radiance_from](const ViewRelighter& r, const Eigen::Vector3d& sun, const std::string& radiance) {
-             const SunRadiance model = sun_radiance_from(radiance);
-             Image out;
-             {
-               py::gil_scoped_release release;
-               out = std::move(r.Relight(sun, model).radiance);
-             }
-             return ToNumpy(std::move(out));
+      .def("relight", [](const ViewRelighter& r, const Eigen::Vector3d& sun, const std::string& radiance) {
+             return ToNumpy(std::move(RelightWithoutGil(r, sun, radiance).radiance));
            }, py::arg("sun_direction"), py::arg("sun_radiance") = "atmosphere", "relit linear RGB (H, W, 3) float32")
-      .def("relight_with_visibility", [sun_radiance_from](const ViewRelighter& r, const Eigen::Vector3d& sun,
-                                                          const std::string& radiance) {
-             const SunRadiance model = sun_radiance_from(radiance);
-             RelightResult result;
-             {
-               py::gil_scoped_release release;
-               result = r.Relight(sun, model);
-             }
+      .def("relight_with_visibility", [](const ViewRelighter& r, const Eigen::Vector3d& sun,
+                                         const std::string& radiance) {
+             RelightResult result = RelightWithoutGil(r, sun, radiance);
              return py::make_tuple(ToNumpy(std::move(result.radiance)), ToNumpy(std::move(result.visibility), true));
            }, py::arg("sun_direction"), py::arg("sun_radiance") = "atmosphere",
            "(relit RGB (H, W, 3), v' (H, W)) from one shadow query: what a live relight needs")
-      .def("relight_timings", [sun_radiance_from](const ViewRelighter& r, const Eigen::Vector3d& sun,
-                                                  const std::string& radiance) {
-             const SunRadiance model = sun_radiance_from(radiance);
-             RelightResult result;
-             {
-               py::gil_scoped_release release;
-               result = r.Relight(sun, model);
-             }
+      .def("relight_timings", [](const ViewRelighter& r, const Eigen::Vector3d& sun, const std::string& radiance) {
+             const RelightResult result = RelightWithoutGil(r, sun, radiance);
              const RelightTimings& t = result.timings;
              const NewSunStats& v = t.visibility;
              py::dict d;
@@ -531,25 +542,63 @@ PYBIND11_MODULE(_native, m) {
       // For the Blender compositor group, which recombines the layers itself: the per-pixel cosine
       // max(0, n·ω') of S_sun' = L_sun · cosine, with the normals Relight uses; 0 where not covered.
       .def("sun_cosine", [](const ViewRelighter& r, const Eigen::Vector3d& sun) {
-             if (!sun.allFinite() || sun.norm() <= 0.0) throw Error("sun_direction must be a finite non-zero vector");
-             const Eigen::Vector3f omega = sun.normalized().cast<float>();
-             const RelightViewInputs& in = r.inputs();
+             const Eigen::Vector3f omega = UnitSunOrThrow(sun);
              Image cosine(r.width(), r.height(), 1, 0.0f);
-             for (size_t p = 0; p < cosine.pixel_count(); ++p)
-               if (in.covered.values()[p])
-                 cosine.values()[p] = std::max(0.0f, Eigen::Map<const Eigen::Vector3f>(in.normal_world.values().data() + 3 * p).dot(omega));
-             return ToNumpy(cosine, true);
+             for (size_t p = 0; p < cosine.pixel_count(); ++p) cosine.values()[p] = SunCosineAt(r.inputs(), omega, p);
+             return ToNumpy(std::move(cosine), true);
            }, py::arg("sun_direction"), "max(0, n·ω') (H, W), 0 where the proxy does not cover")
       .def_property_readonly("covered", [](const ViewRelighter& r) {
              return ToNumpy(r.inputs().covered, true).attr("astype")("bool");
            }, "(H, W) bool: pixels the proxy covers (the others keep the photo, sky pixels recoloured)")
-      .def("weights", [sun_radiance_from, weights_dict](const ViewRelighter& r, const Eigen::Vector3d& sun,
-                                                        const std::string& radiance) {
+      .def("weights", [weights_dict](const ViewRelighter& r, const Eigen::Vector3d& sun,
+                                     const std::string& radiance) {
              std::string why;
-             const RelightWeights w = r.Weights(sun, sun_radiance_from(radiance), &why);
+             const RelightWeights w = r.Weights(sun, SunRadianceFromName(radiance), &why);
              return weights_dict(w, why);
            }, py::arg("sun_direction"), py::arg("sun_radiance") = "atmosphere",
-           "w_sun, w_sky, w_ind (per channel) and how they were derived");
+           "w_sun, w_sky, w_ind (per channel) and how they were derived")
+      // The live relight's hand-over: the relit image, v' and (for the compositor) S_sun' straight
+      // into Blender's Image.pixels layout in one native pass, instead of numpy arrays that
+      // blender_pixels then converts one by one (and S_sun' built in numpy from sun_cosine).
+      .def("blender_images", [](const ViewRelighter& r, const Eigen::Vector3d& sun, const std::string& radiance,
+                                bool sun_shading) {
+             const RelightResult result = RelightWithoutGil(r, sun, radiance);  // checks the sun
+             const Eigen::Vector3f omega = sun.normalized().cast<float>();
+             const size_t w = static_cast<size_t>(r.width()), h = static_cast<size_t>(r.height());
+             py::array_t<float> relit(static_cast<py::ssize_t>(w * h * 4));
+             py::array_t<float> visibility(static_cast<py::ssize_t>(w * h * 4));
+             py::object shading = py::none();
+             float* shading_out = nullptr;
+             if (sun_shading) {
+               py::array_t<float> a(static_cast<py::ssize_t>(w * h * 4));
+               shading_out = a.mutable_data();
+               shading = a;
+             }
+             const Eigen::Vector3f sun_color = r.model().sun_color.cast<float>();
+             const RelightViewInputs& in = r.inputs();
+             float* relit_out = relit.mutable_data();
+             float* visibility_out = visibility.mutable_data();
+             {
+               py::gil_scoped_release release;
+               tbb::parallel_for(tbb::blocked_range<size_t>(0, h, 16), [&](const tbb::blocked_range<size_t>& rows) {
+                 for (size_t y = rows.begin(); y < rows.end(); ++y) {
+                   const size_t row = (h - 1 - y) * w * 4;  // Blender's rows go bottom-up
+                   BlenderRow(result.radiance.values().data() + y * w * 3, 3, w, relit_out + row);
+                   BlenderRow(result.visibility.values().data() + y * w, 1, w, visibility_out + row);
+                   if (!shading_out) continue;
+                   for (size_t x = 0; x < w; ++x) {  // S_sun' = L_sun · max(0, n·ω')
+                     const float cosine = SunCosineAt(in, omega, y * w + x);
+                     float* dst = shading_out + row + 4 * x;
+                     for (int c = 0; c < 3; ++c) dst[c] = cosine * sun_color[c];
+                     dst[3] = 1.0f;
+                   }
+                 }
+               });
+             }
+             return py::make_tuple(relit, visibility, shading);
+           }, py::arg("sun_direction"), py::arg("sun_radiance") = "atmosphere", py::arg("sun_shading") = true,
+           "(relit, v', S_sun' or None) as flat float32 RGBA, rows bottom-up (Blender's Image.pixels), from one "
+           "relight: what the live relight hands to Blender");
   // The live relight hands 1-MP images to Blender on every turn of the lamp: one parallel pass
   // here instead of numpy's strided RGB -> RGBA copy and flip (20 ms for RGB, measured).
   m.def("blender_pixels", [](const py::array_t<float, py::array::c_style | py::array::forcecast>& array) {
@@ -564,14 +613,8 @@ PYBIND11_MODULE(_native, m) {
           {
             py::gil_scoped_release release;
             tbb::parallel_for(tbb::blocked_range<size_t>(0, h, 16), [=](const tbb::blocked_range<size_t>& rows) {
-              for (size_t y = rows.begin(); y < rows.end(); ++y) {
-                const float* src = in + y * w * channels;
-                float* dst = o + (h - 1 - y) * w * 4;  // Blender's rows go bottom-up
-                for (size_t x = 0; x < w; ++x) {
-                  for (int c = 0; c < 3; ++c) dst[4 * x + c] = src[x * channels + (channels == 3 ? c : 0)];
-                  dst[4 * x + 3] = 1.0f;
-                }
-              }
+              for (size_t y = rows.begin(); y < rows.end(); ++y)  // Blender's rows go bottom-up
+                BlenderRow(in + y * w * channels, channels, w, o + (h - 1 - y) * w * 4);
             });
           }
           return out;

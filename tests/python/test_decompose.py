@@ -39,6 +39,12 @@ def test_outputs_exist_are_finite_and_in_range(cli, native, tmp_path):
     assert mesh.colors.shape == (12, 3)
     assert report["main_plane"]["found"] and report["main_plane"]["normal"] == pytest.approx([0, 0, 1])
     assert report["sun"]["estimate"]["pairs"] >= 1
+    kmeans = report["sun"]["estimate"]["kmeans"]  # stage 4's luminance clustering, one per view
+    assert kmeans["clusters"] == 4 and kmeans["tolerance"] == 1e-7 and kmeans["max_iterations"] == 100
+    assert len(kmeans["per_view"]) == 3
+    for k in kmeans["per_view"]:
+        assert k["converged"] is True and 1 <= k["iterations"] <= 100 and k["last_move"] < 1e-7
+        assert k["values"] > 0 and 0 < k["rms_residual"] < 1  # luminances of an image in [0, 1]
     assert report["environment_map"]["diffusion_residual"] < 1e-4
     assert report["environment_map"]["diffusion_converged"] is True
     assert all(np.isfinite(report["sun"]["color"]))

@@ -30,17 +30,27 @@ double Median(std::vector<double> v) {
 
 }  // namespace
 
-std::vector<int> KMeans1D(const std::vector<float>& values, int clusters, int max_iterations,
-                          std::vector<double>* centres, int* iterations) {
+std::vector<int> KMeans1D(const std::vector<float>& values, int clusters, int max_iterations, double tolerance,
+                          std::vector<double>* centres, KMeansReport* report) {
   if (clusters < 1) throw Error("K-means needs at least one cluster");
+  if (max_iterations < 1) throw Error(Format("K-means needs max_iterations >= 1, got ", max_iterations));
+  if (!(tolerance > 0.0 && std::isfinite(tolerance)))
+    throw Error(Format("K-means needs a positive finite tolerance, got ", tolerance));
   std::vector<int> label(values.size(), 0);
   centres->assign(static_cast<size_t>(clusters), 0.0);
-  if (values.empty()) return label;
+  KMeansReport result;
+  result.values = values.size();
+  if (values.empty()) {
+    result.converged = true;  // nothing to cluster
+    if (report) *report = result;
+    return label;
+  }
   std::vector<float> sorted = values;
   std::sort(sorted.begin(), sorted.end());
   for (int k = 0; k < clusters; ++k)
     (*centres)[k] = sorted[std::min(sorted.size() - 1, static_cast<size_t>((k + 0.5) / clusters * sorted.size()))];
   int it = 0;
+  double moved = 0.0;
   for (; it < max_iterations; ++it) {
     std::vector<double> sum(static_cast<size_t>(clusters), 0.0);
     std::vector<size_t> count(static_cast<size_t>(clusters), 0);
@@ -52,19 +62,28 @@ std::vector<int> KMeans1D(const std::vector<float>& values, int clusters, int ma
       sum[best] += values[i];
       ++count[best];
     }
-    double moved = 0.0;
+    moved = 0.0;
     for (int k = 0; k < clusters; ++k) {
       if (count[k] == 0) continue;  // empty cluster keeps its centre
       const double next = sum[k] / count[k];
       moved = std::max(moved, std::abs(next - (*centres)[k]));
       (*centres)[k] = next;
     }
-    if (moved < 1e-7) {
+    if (moved < tolerance) {
       ++it;
+      result.converged = true;
       break;
     }
   }
-  if (iterations) *iterations = it;
+  double squares = 0.0;
+  for (size_t i = 0; i < values.size(); ++i) {
+    const double d = values[i] - (*centres)[static_cast<size_t>(label[i])];
+    squares += d * d;
+  }
+  result.iterations = it;
+  result.last_move = moved;
+  result.rms_residual = std::sqrt(squares / static_cast<double>(values.size()));  // values not empty
+  if (report) *report = result;
   return label;
 }
 
@@ -73,7 +92,7 @@ namespace {
 // Confident shadow / light of one view (thesis §3.3): K-means on luminance, a cluster is "shadow"
 // if its lit/shadow ratio under ṽ is below the mean ratio of the K clusters; intersected with ṽ.
 void ConfidentMasks(const SunColorView& view, const SunColorOptions& options, Mask* shadow, Mask* lit_mask,
-                    size_t* shadow_count) {
+                    size_t* shadow_count, KMeansReport* kmeans) {
   const Image& image = *view.radiance;
   const PixelLighting& light = *view.lighting;
   const int w = image.width(), h = image.height();
@@ -86,7 +105,8 @@ void ConfidentMasks(const SunColorView& view, const SunColorOptions& options, Ma
         pixel.push_back(y * w + x);
       }
   std::vector<double> centres;
-  const std::vector<int> label = KMeans1D(luminance, options.clusters, options.kmeans_max_iterations, &centres);
+  const std::vector<int> label =
+      KMeans1D(luminance, options.clusters, options.kmeans_max_iterations, options.kmeans_tolerance, &centres, kmeans);
   std::vector<double> lit(static_cast<size_t>(options.clusters), 0.0), dark(static_cast<size_t>(options.clusters), 0.0);
   for (size_t i = 0; i < pixel.size(); ++i) {
     const bool proxy_lit = light.visibility.values()[static_cast<size_t>(pixel[i])] > 0.5f;
@@ -239,8 +259,10 @@ SunColorEstimate EstimateSunColor(const std::vector<SunColorView>& views, const 
   std::vector<Mask> shadows(views.size()), lits(views.size());
   for (size_t k = 0; k < views.size(); ++k) {
     size_t count = 0;
-    ConfidentMasks(views[k], options, &shadows[k], &lits[k], &count);
+    KMeansReport kmeans;
+    ConfidentMasks(views[k], options, &shadows[k], &lits[k], &count, &kmeans);
     estimate.confident_shadow_pixels.push_back(count);
+    estimate.kmeans_per_view.push_back(kmeans);
   }
   // Pass 0 pairs without a chrominance test; each later pass tests chrominance under the
   // previous pass's median L_sun (fixed number of passes: the median settles in one or two).

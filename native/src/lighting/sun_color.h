@@ -15,7 +15,8 @@ namespace sunshift {
 
 struct SunColorOptions {
   int clusters = 4;                  // K = 4, thesis §3.3
-  int kmeans_max_iterations = 100;   // 1-D K-means on luminance; stops when centres move < 1e-7
+  int kmeans_max_iterations = 100;   // 1-D K-means on luminance: the iteration cap
+  double kmeans_tolerance = 1e-7;    // it stops when no centre moves more than this (luminance units)
   int max_walk_px = 30;              // thesis §3.3: walks stop after 30 px
   int penumbra_skip_px = 2;          // first pixels off the boundary are penumbra: not candidates
   int boundary_step_px = 4;          // one boundary sample per 4x4 cell ("sample regularly")
@@ -38,6 +39,15 @@ struct SunColorOptions {
   PairChoice pair_choice = PairChoice::kMedian;
 };
 
+// How one view's 1-D K-means ended (lighting.json sun.estimate.kmeans).
+struct KMeansReport {
+  size_t values = 0;        // luminances clustered
+  int iterations = 0;       // assignment + update rounds run (≤ the cap)
+  bool converged = false;   // the last round moved no centre by the tolerance or more
+  double last_move = 0;     // largest centre change of the last round
+  double rms_residual = 0;  // √(mean (value − its centre)²), the K-means objective; 0 with no values
+};
+
 // Per-view inputs: the photo and what the proxy says at each pixel.
 struct SunColorView {
   const Image* radiance;       // linear RGB
@@ -53,6 +63,7 @@ struct SunColorEstimate {
   int passes = 0;                                    // pairing passes that produced pairs
   std::vector<size_t> pairs_per_view;
   std::vector<size_t> confident_shadow_pixels;       // per view
+  std::vector<KMeansReport> kmeans_per_view;         // the confident masks' luminance clustering
   bool ok = false;                                   // false: fewer than min_pairs pairs
   std::string message;
 };
@@ -61,9 +72,11 @@ struct SunColorEstimate {
 SunColorEstimate EstimateSunColor(const std::vector<SunColorView>& views, const SunColorOptions& options = {},
                                   std::vector<Mask>* confident_shadow = nullptr);
 
-// 1-D K-means with centres initialised at the (k + 0.5)/K quantiles; deterministic.
-// Returns the cluster index per value and the sorted centres.
-std::vector<int> KMeans1D(const std::vector<float>& values, int clusters, int max_iterations,
-                          std::vector<double>* centres, int* iterations = nullptr);
+// 1-D K-means (Lloyd) with centres initialised at the (k + 0.5)/K quantiles; deterministic. Stops
+// when no centre moves by `tolerance` or more, or after `max_iterations` rounds. Returns the
+// cluster index per value; `centres` receives the centres (ascending), `report` how it ended.
+// Error for clusters < 1, max_iterations < 1 or a tolerance that is not positive and finite.
+std::vector<int> KMeans1D(const std::vector<float>& values, int clusters, int max_iterations, double tolerance,
+                          std::vector<double>* centres, KMeansReport* report = nullptr);
 
 }  // namespace sunshift

@@ -3,6 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <vector>
+
+#include "core/error.h"
 
 namespace sunshift {
 namespace {
@@ -161,6 +164,92 @@ TEST(SunColor, FewPairsAreKeptButFlaggedUnreliable) {
   EXPECT_FALSE(e.ok);
   EXPECT_NE(e.message.find("uncertain"), std::string::npos) << e.message;
   for (int c = 0; c < 3; ++c) EXPECT_NEAR(e.color[c], kSun[c], 1e-5 * kSun[c]);
+}
+
+// Brute-force √(mean (value − centre of its label)²) for the labels and centres KMeans1D returned.
+double RmsResidual(const std::vector<float>& values, const std::vector<int>& label, const std::vector<double>& centres) {
+  double squares = 0.0;
+  for (size_t i = 0; i < values.size(); ++i) squares += std::pow(values[i] - centres[static_cast<size_t>(label[i])], 2);
+  return std::sqrt(squares / static_cast<double>(values.size()));
+}
+
+TEST(KMeans1D, SeparatedClustersConvergeToTheirMeansWithTheirResidual) {
+  // Three groups of luminances around 0.1, 0.5 and 0.9 with spreads ±0.01, ±0.02, ±0.03.
+  std::vector<float> values;
+  for (int i = 0; i < 30; ++i) {
+    const float u = static_cast<float>(i % 3 - 1);  // -1, 0, +1
+    values.insert(values.end(), {0.1f + 0.01f * u, 0.5f + 0.02f * u, 0.9f + 0.03f * u});
+  }
+  std::vector<double> centres;
+  KMeansReport report;
+  const std::vector<int> label = KMeans1D(values, 3, 100, 1e-7, &centres, &report);
+  EXPECT_TRUE(report.converged);
+  EXPECT_GE(report.iterations, 1);
+  EXPECT_LE(report.iterations, 100);
+  EXPECT_LT(report.last_move, 1e-7);
+  EXPECT_EQ(report.values, values.size());
+  ASSERT_EQ(centres.size(), 3u);
+  for (int k = 0; k < 3; ++k) EXPECT_NEAR(centres[k], 0.1 + 0.4 * k, 1e-6) << k;
+  // The within-cluster rms: each group's spread is 0.01·k·√(2/3) for k = 1, 2, 3, equal counts.
+  const double expected = std::sqrt((2.0 / 3.0) * (1e-4 + 4e-4 + 9e-4) / 3.0);
+  EXPECT_NEAR(report.rms_residual, expected, 1e-6);
+  EXPECT_NEAR(report.rms_residual, RmsResidual(values, label, centres), 1e-12);
+}
+
+TEST(KMeans1D, TheIterationCapStopsAnUnconvergedRunAndSaysSo) {
+  // Skewed values (u³ on a grid): the quantile start is not the fixed point, Lloyd needs rounds.
+  std::vector<float> values;
+  for (int i = 0; i < 1000; ++i) values.push_back(static_cast<float>(std::pow(i / 1000.0, 3)));
+  std::vector<double> free_centres, capped_centres;
+  KMeansReport free, capped;
+  const std::vector<int> free_label = KMeans1D(values, 4, 100, 1e-7, &free_centres, &free);
+  ASSERT_TRUE(free.converged);
+  ASSERT_GE(free.iterations, 3);  // a property of these values; the cap below must bite
+  const std::vector<int> capped_label = KMeans1D(values, 4, 2, 1e-7, &capped_centres, &capped);
+  EXPECT_FALSE(capped.converged);
+  EXPECT_EQ(capped.iterations, 2);
+  EXPECT_GE(capped.last_move, 1e-7);
+  // Lloyd never increases the objective: the capped run's residual is at least the converged one's.
+  EXPECT_GE(capped.rms_residual, free.rms_residual);
+  EXPECT_NEAR(capped.rms_residual, RmsResidual(values, capped_label, capped_centres), 1e-12);
+  EXPECT_NEAR(free.rms_residual, RmsResidual(values, free_label, free_centres), 1e-12);
+  // A loose tolerance stops earlier than a tight one, converged.
+  KMeansReport loose;
+  KMeans1D(values, 4, 100, 1e-2, &capped_centres, &loose);
+  EXPECT_TRUE(loose.converged);
+  EXPECT_LT(loose.iterations, free.iterations);
+}
+
+TEST(KMeans1D, EmptyInputAndBadArguments) {
+  std::vector<double> centres;
+  KMeansReport report;
+  report.rms_residual = -1.0;
+  EXPECT_TRUE(KMeans1D({}, 4, 100, 1e-7, &centres, &report).empty());
+  EXPECT_TRUE(report.converged);
+  EXPECT_EQ(report.values, 0u);
+  EXPECT_EQ(report.rms_residual, 0.0);  // no values, no residual: not NaN
+  const std::vector<float> values = {0.1f, 0.2f};
+  EXPECT_THROW(KMeans1D(values, 0, 100, 1e-7, &centres), Error);
+  EXPECT_THROW(KMeans1D(values, 2, 0, 1e-7, &centres), Error);
+  EXPECT_THROW(KMeans1D(values, 2, 100, 0.0, &centres), Error);
+  EXPECT_THROW(KMeans1D(values, 2, 100, std::nan(""), &centres), Error);
+}
+
+TEST(SunColor, ReportsTheKMeansOfEveryView) {
+  const SyntheticView good = MakeView(kSun, kEnv, 0.8, 32);
+  const SyntheticView all_lit = MakeView(kSun, kEnv, 0.8, 1000);
+  SunColorOptions capped;
+  capped.kmeans_max_iterations = 1;
+  const SunColorEstimate e = EstimateSunColor({good.Input(), all_lit.Input()});
+  ASSERT_EQ(e.kmeans_per_view.size(), 2u);
+  for (const KMeansReport& k : e.kmeans_per_view) {
+    EXPECT_TRUE(k.converged);
+    EXPECT_EQ(k.values, 64u * 48u);  // every pixel is covered and valid
+  }
+  EXPECT_GT(e.kmeans_per_view[0].rms_residual, 0.0);  // 4 materials lit and in shadow: 8 luminances, K = 4
+  EXPECT_EQ(e.kmeans_per_view[1].rms_residual, 0.0);  // all lit: 4 luminances in equal numbers, one per centre
+  const SunColorEstimate c = EstimateSunColor({good.Input(), all_lit.Input()}, capped);
+  for (const KMeansReport& k : c.kmeans_per_view) EXPECT_EQ(k.iterations, 1);
 }
 
 }  // namespace

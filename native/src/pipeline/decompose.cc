@@ -114,13 +114,21 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                          ". The photos need visible cast-shadow boundaries; or give \"color\": [r, g, b] in "
                          "scene.json's \"sun\""));
     sun_color = estimate.color;
+    json kmeans_per_view = json::array();
+    for (const KMeansReport& k : estimate.kmeans_per_view)
+      kmeans_per_view.push_back({{"values", k.values}, {"iterations", k.iterations}, {"converged", k.converged},
+                                 {"last_move", k.last_move}, {"rms_residual", k.rms_residual}});
     sun_report = {{"source", "estimated (eq. 3.5, thesis 3.3)"},
                   {"pairs", estimate.pairs},
                   {"pairs_per_view", estimate.pairs_per_view},
                   {"confident_shadow_pixels", estimate.confident_shadow_pixels},
                   {"spread_mad_relative", Vec(estimate.spread)},
                   {"reliable", estimate.ok},
-                  {"message", estimate.message}};
+                  {"message", estimate.message},
+                  {"kmeans", {{"clusters", options.sun_color.clusters},
+                              {"tolerance", options.sun_color.kmeans_tolerance},
+                              {"max_iterations", options.sun_color.kmeans_max_iterations},
+                              {"per_view", kmeans_per_view}}}};
   }
   timings["sun_color_s"] = timer.Lap();
 

@@ -6,7 +6,11 @@ exact: gt/<view>/ layers (reflectance, unshadowed sun shading, visibility, sky s
 indirect, sky mask), gt/lighting.json, and gt/relit/alt/ for another sun. One view is an sRGB PNG
 with an OPENCV lens, to exercise the integer-format and distortion paths.
 
-    PYTHONPATH=blender_addon /usr/bin/python3 tests/data/make_fixture_scene.py
+    PYTHONPATH=blender_addon /usr/bin/python3 tests/data/make_fixture_scene.py [OUT]
+
+OUT defaults to tests/data/fixture_scene. The output is byte-identical from run to run and to the
+committed fixture (tests/python/test_fixture_scene.py regenerates it and compares): no random
+numbers, and the native writer stamps no time into EXR headers.
 """
 import json
 import os
@@ -105,12 +109,12 @@ def to_srgb(image):
     return np.where(image <= 0.0031308, image * 12.92, 1.055 * np.power(image, 1 / 2.4) - 0.055)
 
 
-def main():
+def main(out=OUT):
     vertices, triangles = box_and_ground()
     mesh = _native.Mesh(vertices, triangles)
-    os.makedirs(os.path.join(OUT, "images"), exist_ok=True)
-    os.makedirs(os.path.join(OUT, "sparse"), exist_ok=True)
-    _native.write_ply(os.path.join(OUT, "proxy.ply"), mesh)
+    os.makedirs(os.path.join(out, "images"), exist_ok=True)
+    os.makedirs(os.path.join(out, "sparse"), exist_ok=True)
+    _native.write_ply(os.path.join(out, "proxy.ply"), mesh)
     tracer = _native.RayTracer(mesh)
     views = [  # name, centre, model, params
         ("front.exr", [8.0, -6.0, 4.0], "PINHOLE", [56.0, 56.0, 32.0, 24.0]),
@@ -123,36 +127,36 @@ def main():
         q = _native.qvec_from_rotation(r)
         camera = _native.Camera(model, 64, 48, params, q, t)
         layers = shade(tracer, mesh, camera, SUN)
-        path = os.path.join(OUT, "images", name)
+        path = os.path.join(out, "images", name)
         if name.endswith(".png"):
             _native.write_image(path, to_srgb(layers["image"]), half=False)  # 8-bit by extension
         else:
             _native.write_image(path, layers["image"])
         stem = os.path.splitext(name)[0]
-        gt = os.path.join(OUT, "gt", stem)
+        gt = os.path.join(out, "gt", stem)
         for layer in ("reflectance", "sun_shading", "sky_shading", "indirect_shading"):
             _native.write_image(os.path.join(gt, layer + ".exr"), layers[layer], half=False)
         _native.write_image(os.path.join(gt, "visibility.exr"), layers["visibility"], ["V"], half=False)
         _native.write_image(os.path.join(gt, "sky_mask.exr"), layers["sky_mask"], ["V"], half=False)
         relit = shade(tracer, mesh, camera, ALT_SUN)["image"]
-        _native.write_image(os.path.join(OUT, "gt", "relit", "alt", stem + ".exr"), relit, half=False)
+        _native.write_image(os.path.join(out, "gt", "relit", "alt", stem + ".exr"), relit, half=False)
         cameras.append(f"{i} {model} 64 48 " + " ".join(repr(p) for p in params))
         images.append(f"{i} " + " ".join(repr(float(x)) for x in q) + " " +
                       " ".join(repr(float(x)) for x in t) + f" {i} {name}\n")
-    with open(os.path.join(OUT, "sparse", "cameras.txt"), "w") as fh:
+    with open(os.path.join(out, "sparse", "cameras.txt"), "w") as fh:
         fh.write("# CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n" + "\n".join(cameras) + "\n")
-    with open(os.path.join(OUT, "sparse", "images.txt"), "w") as fh:
+    with open(os.path.join(out, "sparse", "images.txt"), "w") as fh:
         fh.write("# IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME\n" + "\n".join(images))
     scene = {"format": "sunshift-scene/1", "images": "images", "colmap": "sparse", "proxy": "proxy.ply",
              "up": [0, 0, 1], "color_space": "srgb", "sun": {"direction": SUN.tolist()}, "gt": "gt"}
-    with open(os.path.join(OUT, "gt", "lighting.json"), "w") as fh:
+    with open(os.path.join(out, "gt", "lighting.json"), "w") as fh:
         json.dump({"sun_direction": SUN.tolist(), "sun_color": SUN_COLOR.tolist(), "turbidity": None}, fh, indent=2)
-    with open(os.path.join(OUT, "gt", "relit", "alt", "sun.json"), "w") as fh:
+    with open(os.path.join(out, "gt", "relit", "alt", "sun.json"), "w") as fh:
         json.dump({"sun_direction": ALT_SUN.tolist(), "sun_color": SUN_COLOR.tolist(), "tag": "alt"}, fh, indent=2)
-    with open(os.path.join(OUT, "scene.json"), "w") as fh:
+    with open(os.path.join(out, "scene.json"), "w") as fh:
         json.dump(scene, fh, indent=2)
-    print("wrote", OUT)
+    print("wrote", out)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(sys.argv[1] if len(sys.argv) > 1 else OUT))

@@ -17,6 +17,8 @@ packages=(
   libopenimageio-dev libopenexr-dev libassimp-dev
   nlohmann-json3-dev libcli11-dev pybind11-dev libboost-graph-dev
   libgtest-dev googletest
+  # samples/generate/exr_io.py deflates the generator's EXRs with it (ctypes)
+  libdeflate0
   # the fuzz pass (scripts/test-fuzz.sh): clang with libFuzzer and the sanitizer runtimes
   clang-14 libclang-rt-14-dev
 )

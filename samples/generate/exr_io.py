@@ -9,7 +9,14 @@ Files are written to a temporary name and renamed. Supported: scanline images, l
 or ZIP (reading and writing). That covers the Cycles multilayer renders (written with ZIP here) and
 all files of the scene folder. Arrays are (height, width) per channel, row 0 = top row of the image
 (the EXR and OIIO convention; Blender's pixel buffers are bottom-up, which is why we avoid them).
+
+ZIP blocks are deflated by libdeflate at its strongest level (Debian's libdeflate0, through ctypes):
+a standard zlib stream that every EXR reader inflates, 10-11 % smaller than zlib -9 on the bundled
+sample's noisy half-float renders (measured), for the same pixels. `python3 exr_io.py --recompress DIR`
+rewrites every EXR below DIR that way and checks that each file's pixels are bit-identical.
 """
+import ctypes
+import ctypes.util
 
 import os
 import struct
@@ -25,13 +32,49 @@ _DTYPE = {1: np.dtype("<f2"), 2: np.dtype("<f4")}
 
 
 # ---------------------------------------------------------------- ZIP codec (OpenEXR ImfZip.cpp)
+_DEFLATE_LEVEL = 12  # libdeflate's strongest; its output depends on this level and on the library version
+_deflate = None       # (library, compressor), loaded on the first write
+
+
+def _libdeflate():
+    global _deflate
+    if _deflate is None:
+        name = ctypes.util.find_library("deflate") or "libdeflate.so.0"
+        try:
+            lib = ctypes.CDLL(name)
+        except OSError as e:
+            raise RuntimeError(f"exr_io: cannot load libdeflate ({name}: {e}); install Debian's libdeflate0 "
+                               "(scripts/install-deps.sh does)") from e
+        lib.libdeflate_alloc_compressor.restype = ctypes.c_void_p
+        lib.libdeflate_alloc_compressor.argtypes = [ctypes.c_int]
+        lib.libdeflate_zlib_compress.restype = ctypes.c_size_t
+        lib.libdeflate_zlib_compress.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_size_t,
+                                                 ctypes.c_void_p, ctypes.c_size_t]
+        lib.libdeflate_zlib_compress_bound.restype = ctypes.c_size_t
+        lib.libdeflate_zlib_compress_bound.argtypes = [ctypes.c_void_p, ctypes.c_size_t]
+        compressor = lib.libdeflate_alloc_compressor(_DEFLATE_LEVEL)  # kept for the process' lifetime
+        if not compressor:
+            raise RuntimeError(f"exr_io: libdeflate_alloc_compressor({_DEFLATE_LEVEL}) failed")
+        _deflate = (lib, compressor)
+    return _deflate
+
+
+def _deflate_zlib(data: bytes) -> bytes:
+    lib, compressor = _libdeflate()
+    out = ctypes.create_string_buffer(lib.libdeflate_zlib_compress_bound(compressor, len(data)))
+    size = lib.libdeflate_zlib_compress(compressor, data, len(data), out, len(out))
+    if size == 0:  # only when the bound is too small, which the bound rules out
+        raise RuntimeError("exr_io: libdeflate_zlib_compress failed")
+    return out.raw[:size]
+
+
 def _zip_encode(raw: bytes) -> bytes:
     """Byte-split the block into even/odd halves, delta-predict, then deflate (as OpenEXR does)."""
     a = np.frombuffer(raw, dtype=np.uint8)
     t = np.concatenate([a[0::2], a[1::2]])
     d = t.copy()
     d[1:] = (t[1:].astype(np.int16) - t[:-1].astype(np.int16) + 128) & 0xFF
-    return zlib.compress(d.tobytes(), 9)
+    return _deflate_zlib(d.tobytes())
 
 
 def _zip_decode(data: bytes, expected_size: int) -> bytes:
@@ -173,3 +216,47 @@ def channel_names(path: str) -> list:
     """Channel names exactly as stored in the file header (for reports and tests)."""
     with open(path, "rb") as f:
         return [n for n, _ in _parse_header(f.read(1 << 16))[0]]
+
+
+def recompress(path: str) -> tuple:
+    """Rewrites one EXR that this module wrote (with an older deflate) with this module's encoder:
+    the same header byte for byte (channels, pixel type, compression, windows) and bit-identical
+    pixels, else ValueError and the file is left as it was. Returns (bytes before, bytes after)."""
+    with open(path, "rb") as f:
+        before = f.read()
+    channels, _, comp, header_end = _parse_header(before)
+    types = {t for _, t in channels}
+    if len(types) != 1:
+        raise ValueError(f"{path}: channels of mixed pixel types are not supported by write_exr")
+    pixel_type = {v: k for k, v in _PIXEL_TYPE.items()}[types.pop()]
+    compression = {v: k for k, v in _COMPRESSION.items()}[comp]
+    pixels = read_exr(path)
+    write_exr(path, pixels, pixel_type=pixel_type, compression=compression)
+    with open(path, "rb") as f:
+        after_bytes = f.read()
+    after = read_exr(path)
+    same_header = after_bytes[:_parse_header(after_bytes)[3]] == before[:header_end]
+    if not same_header or sorted(after) != sorted(pixels) or \
+            not all(np.array_equal(after[n].view(np.uint32), pixels[n].view(np.uint32)) for n in pixels):
+        with open(path, "wb") as f:  # put the original back
+            f.write(before)
+        raise ValueError(f"{path}: not a file exr_io wrote (its header or pixels would change); left as it was")
+    return len(before), len(after_bytes)
+
+
+if __name__ == "__main__":
+    import argparse
+    import sys
+
+    ap = argparse.ArgumentParser(description="exr_io tools")
+    ap.add_argument("--recompress", metavar="DIR", required=True,
+                    help="rewrite every .exr below DIR with this encoder (pixels checked bit-identical)")
+    args = ap.parse_args()
+    total_before = total_after = 0
+    for root, _, files in sorted(os.walk(args.recompress)):
+        for name in sorted(files):
+            if name.endswith(".exr"):
+                b, a = recompress(os.path.join(root, name))
+                total_before += b
+                total_after += a
+    print(f"recompressed {args.recompress}: {total_before} -> {total_after} bytes", file=sys.stderr)

@@ -15,9 +15,7 @@ import argparse
 import json
 import math
 import os
-import statistics
 import sys
-import time
 
 import addon_utils
 import bpy
@@ -25,17 +23,8 @@ import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "blender_addon"))
-
-
-def timed(fn, pairs):
-    t, c = time.perf_counter(), time.process_time()
-    result = fn()
-    pairs.append(((time.perf_counter() - t) * 1e3, (time.process_time() - c) * 1e3))
-    return result
-
-
-def medians(pairs):
-    return statistics.median(p[0] for p in pairs), statistics.median(p[1] for p in pairs)
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from relight_speed import medians, timed  # noqa: E402  (wall and CPU ms, the same clocks)
 
 
 def main():
@@ -60,19 +49,8 @@ def main():
     sun_color = np.asarray(r.sun_color, dtype=np.float32)
     r_native = native.load()
 
-    def old_float_image(name, array):  # relight.float_image before blender_images (c6822af)
-        array = np.ascontiguousarray(array, dtype=np.float32)
-        height, width = array.shape[:2]
-        image = bpy.data.images.get(name)
-        if image is not None and (not image.is_float or tuple(image.size) != (width, height)):
-            bpy.data.images.remove(image)
-            image = None
-        if image is None:
-            image = bpy.data.images.new(name, width, height, alpha=False, float_buffer=True)
-        image.colorspace_settings.name = "Non-Color"
-        image.pixels.foreach_set(r_native.blender_pixels(array))
-        image.update()
-        return image
+    def old_float_image(name, array):  # relight.float_image before blender_images (c6822af): numpy in
+        return relight.float_image(name, array.shape[1], array.shape[0], r_native.blender_pixels(array))
 
     def old_relight(direction):  # relight.relight_active_view before blender_images (c6822af)
         view = args.view
@@ -108,14 +86,17 @@ def main():
     old_relight(suns[0])
     before, after, foreach = [], [], []
     for _ in range(args.repeat):
-        for s in suns:
-            timed(lambda: old_relight(s), before)
-            old_pixels = pixels()
-            timed(lambda: relight.relight_active_view(scene, s), after)
-            for a, b, name in zip(old_pixels, pixels(), names):
+        for k, s in enumerate(suns):
+            # Alternate which goes first, so that neither always finds the other's buffers warm.
+            runs = [(old_relight, before), (lambda d: relight.relight_active_view(scene, d), after)]
+            got = []
+            for fn, pairs in (runs if k % 2 == 0 else runs[::-1]):
+                timed(lambda: fn(s), pairs)
+                got.append(pixels())
+            for a, b, name in zip(got[0], got[1], names):
                 if not np.array_equal(a, b):
                     sys.exit(f"blender_live_relight: '{name}' differs between the old and the new hand-over")
-            flat = old_pixels[0]
+            flat = got[0][0]
             timed(lambda: bpy.data.images[names[0]].pixels.foreach_set(flat), foreach)
     result = {"out": args.out, "view": args.view, "width": r.width, "height": r.height,
               "load_average_1min": os.getloadavg()[0], "suns": args.suns, "repeat": args.repeat,

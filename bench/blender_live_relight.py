@@ -5,8 +5,9 @@ with --work): loads its layers, builds the compositor (so that v' and S_sun' are
 live session), then times for a sweep of suns, interleaved in one run, the add-on's
 `relight.relight_active_view` (one `Relighter.blender_images` call, three `Image.pixels.foreach_set`)
 against the hand-over it replaced (numpy arrays from `relight_with_visibility` and `sun_cosine`,
-S_sun' multiplied in numpy, `blender_pixels` per image, then the same foreach_set), and checks that
-both leave the same pixels in Blender. Wall and process-CPU medians; compare them as ratios.
+S_sun' multiplied in numpy, `blender_pixels` per image, the colour space set on every image, which
+frees its pixel buffer, then the same foreach_set), and checks that both leave the same pixels in
+Blender. Wall and process-CPU medians; compare them as ratios.
 
     blender -b --factory-startup --python-exit-code 1 --python bench/blender_live_relight.py -- \\
         OUT VIEW [--suns 12] [--repeat 3] [--json R.json]
@@ -49,7 +50,10 @@ def main():
     sun_color = np.asarray(r.sun_color, dtype=np.float32)
     r_native = native.load()
 
-    def old_float_image(name, array):  # relight.float_image before blender_images (c6822af): numpy in
+    def old_float_image(name, array):  # relight.float_image at c6822af: numpy in, the colour space set every time
+        image = bpy.data.images.get(name)
+        if image is not None:
+            image.colorspace_settings.name = "Non-Color"  # frees the pixel buffer, as it did before
         return relight.float_image(name, array.shape[1], array.shape[0], r_native.blender_pixels(array))
 
     def old_relight(direction):  # relight.relight_active_view before blender_images (c6822af)

@@ -61,8 +61,9 @@ int main(int argc, char** argv) {
   bool label_shadows = true;
   decompose->add_flag("--label-shadows,!--no-label-shadows", label_shadows,
                       "stage-5 shadow labels (default); --no-label-shadows keeps the proxy's visibility");
-  bool refine = false;
-  decompose->add_flag("--refine", refine, "stage-7 S_env refinement and penumbra re-solve (off: no measured gain yet)");
+  bool refine = true;
+  decompose->add_flag("--refine,!--no-refine", refine,
+                      "stage-7 S_env refinement and penumbra re-solve (default); --no-refine stops after stage 6");
   std::string unseen_sky = "atmosphere";
   decompose->add_option("--unseen-sky", unseen_sky,
                         "model of the sky no photo sees: atmosphere (single scattering, default) or preetham")

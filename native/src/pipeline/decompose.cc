@@ -257,7 +257,9 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                           {"rays_traced", irradiance.rays_traced}, {"seed", options.irradiance.seed},
                           {"indirect", options.irradiance.compute_indirect}};
   report["layers"] = {
-      {"model", options.label_shadows ? "shadow labels + matted penumbra (stage 6)" : "proxy visibility + matted penumbra (stage 6)"},
+      {"model", std::string(options.label_shadows ? "shadow labels + matted penumbra (stage 6)"
+                                                  : "proxy visibility + matted penumbra (stage 6)") +
+                    (options.refine ? " + S_env refinement and penumbra re-solve (stage 7)" : "")},
       {"shadings", options.pixel_layers.propagate_shadings ? "image-guided propagation from the vertex pixels"
                                                            : "splatted from the vertices (barycentric)"},
       {"why", "binary visibility from the labels where labelling ran, the proxy's elsewhere; penumbra by Levin "

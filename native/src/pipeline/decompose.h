@@ -36,9 +36,12 @@ struct DecomposeOptions {
   // Multi-view fusion: stage 5 twice, the second pass with the other views' votes at the vertices
   // (FuseLabelsAcrossViews). Off: on the courtyard F1 0.912 -> 0.911 (weight 0.5), 0.910 (0.8), +1.4 s.
   bool fuse_views = false;
-  // Stage 7 (thesis 3.5): built and measured, off by default: on the courtyard it moves the
-  // reflectance LMSE from 0.0124 to 0.0125 (0.0127 with the penumbra re-solve) for +3 s.
-  bool refine = false;
+  // Stage 7 (thesis 3.5), on by default since session 4: with the atmosphere sky and the delta
+  // cosine its penumbra re-solve raises relit PSNR at every GT sun of proxy levels 0-3 but one
+  // (level 3 az+40 -0.05 dB); courtyard +0.19/+0.08/+0.34/+0.12 dB, shadow F1 0.9311 -> 0.9291
+  // (levels 0/1/3 gain 0.003-0.005). Without the re-solve the S_env refinement alone changes
+  // nothing measurable. Session 2 measured no gain (LMSE 0.0124 -> 0.0127) before those stages.
+  bool refine = true;
   RefinementOptions refinement;
   CasterOptions caster;  // stage 8
 };

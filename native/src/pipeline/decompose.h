@@ -39,8 +39,8 @@ struct DecomposeOptions {
   // Stage 7 (thesis 3.5), on by default since session 4: with the atmosphere sky and the delta
   // cosine its penumbra re-solve raises relit PSNR at every GT sun of proxy levels 0-3 but one
   // (level 3 az+40 -0.05 dB); courtyard +0.19/+0.08/+0.34/+0.12 dB, shadow F1 0.9311 -> 0.9291
-  // (levels 0/1/3 gain 0.003-0.005). Without the re-solve the S_env refinement alone changes
-  // nothing measurable. Session 2 measured no gain (LMSE 0.0124 -> 0.0127) before those stages.
+  // (levels 0/1/3 gain 0.003-0.005). The re-solve gives most of it: the S_env refinement alone
+  // adds 0.01-0.07 dB. Session 2 measured no gain (LMSE 0.0124 -> 0.0127) before those stages.
   bool refine = true;
   RefinementOptions refinement;
   CasterOptions caster;  // stage 8

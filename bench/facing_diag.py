@@ -161,6 +161,8 @@ def analyse(args):
     with open(os.path.join(args.out, "lighting.json")) as fh:
         sun_color = np.asarray(json.load(fh)["sun"]["color"])
     nviews = len(scene.views)
+    with open(os.path.join(args.scene, "gt", "lighting.json")) as fh:
+        gt_sun_color = np.asarray(json.load(fh)["sun_color"], np.float64)
     # Pass 1: maps, our visibility, GT; per vertex and view the votes of our (and the GT's) v >= 0.5
     # at the pixels whose dominant barycentric is that vertex.
     votes = {key: np.zeros((nviews, len(V))) for key in ("all", "ours", "gt")}
@@ -183,13 +185,16 @@ def analyse(args):
         np.add.at(votes["all"][k], dominant, 1.0)
         np.add.at(votes["ours"][k], dominant, (vis[valid] >= 0.5).astype(float))
         np.add.at(votes["gt"][k], dominant, (gt_v[valid] >= 0.5).astype(float))
+        gt_sun = _native.read_channels(os.path.join(gt_dir, "sun_shading.exr"))[0][..., :3].sum(-1)
         views.append(dict(name=view.name, covered=covered, valid=valid, position=position, normal=normal,
                           flat_normal=maps["normal_world"], vid=vid, bary=bary, gt_v=gt_v, vis=vis, layers=layers,
+                          gt_cosine=gt_sun / max(float(gt_sun_color.sum()), 1e-9),
                           rgb=np.where(np.isfinite(np.asarray(view.image)), np.asarray(view.image), 0.0)))
     # Pass 2: the features on each view's population.
     rows, pooled, dump = [], {}, {}
     pooled_lit, called_lit = {}, []  # the facing-away pixels called lit, and their GT shadow
     budget = {}  # zone -> (false shadow, false light) px over the views
+    gt_cosines = []  # the GT sun cosine (GT S_sun / L_sun,gt) of the population's GT-lit pixels
     f1_now, f1_flip_oracle, f1_facing_oracle = [], [], []
     for k, d in enumerate(views):
         cos = d["normal"] @ omega
@@ -198,7 +203,8 @@ def analyse(args):
         pop = facing & (d["vis"] < 0.5)
         gt_lit, gt_shadow, ours = d["gt_v"] >= 0.5, d["gt_v"] < 0.5, d["vis"] < 0.5
         m = d["valid"]
-        counts = (int((ours & gt_shadow & m).sum()), int((ours & ~gt_shadow & m).sum()), int((~ours & gt_shadow & m).sum()))
+        counts = (int((ours & gt_shadow & m).sum()), int((ours & ~gt_shadow & m).sum()),
+                  int((~ours & gt_shadow & m).sum()))
         f1_now.append(f1_after_flip(counts, gt_lit[pop], np.zeros(int(pop.sum()), bool)))
         f1_flip_oracle.append(f1_after_flip(counts, gt_lit[pop], gt_lit[pop]))
         s = np.where(facing, gt_shadow, ours)
@@ -238,7 +244,8 @@ def analyse(args):
         lifted = origins + d["normal"][idx].astype(np.float32) * np.float32(5e-3 * diag)
         occluded_lifted = np.asarray(tracer.occluded(lifted, dirs, eps, np.inf))
         for name, values in (("neg_chord", -np.minimum(np.where(hit, t_first, np.inf), 10 * diag)),
-                             ("not_occ_beyond", 1.0 - occluded_beyond), ("not_occ_normal_offset", 1.0 - occluded_lifted)):
+                             ("not_occ_beyond", 1.0 - occluded_beyond),
+                             ("not_occ_normal_offset", 1.0 - occluded_lifted)):
             full = np.zeros(pop.shape)
             full[idx] = values
             f[name] = full
@@ -249,6 +256,7 @@ def analyse(args):
             lit = (d["bary"] * votes[key][others].sum(0)[d["vid"]]).sum(-1)
             f[name] = np.where(weight > 0, lit / np.maximum(weight, 1e-9), 0.5)
         f["mv_count"] = weight
+        gt_cosines.append(d["gt_cosine"][pop & gt_lit])
         row = {"name": d["name"], "facing": int(facing.sum()), "population": int(pop.sum()),
                "population_gt_lit": int((pop & gt_lit).sum()),
                "facing_called_lit": int((facing & ~ours).sum()),
@@ -273,6 +281,10 @@ def analyse(args):
           f"{sum(r['facing_called_lit_gt_shadow'] for r in rows)} of them GT shadow")
     print(f"mean shadow F1 now {np.mean(f1_now):.4f}; oracle flip of the population {np.mean(f1_flip_oracle):.4f}; "
           f"GT v on every facing-away px {np.mean(f1_facing_oracle):.4f}")
+    lit_cos = np.concatenate(gt_cosines)
+    if lit_cos.size:
+        print(f"GT sun cosine of the GT-lit ones: quartiles {np.quantile(lit_cos, 0.25):.3f} / "
+              f"{np.median(lit_cos):.3f} / {np.quantile(lit_cos, 0.75):.3f}")
     print("wrong px by zone (distance to the proxy's terminator): " + "; ".join(
         f"{zone} {z[0]} false shadow / {z[1]} false light" for zone, z in budget.items()))
     print("view       population  GT lit   called lit  (GT shadow)")

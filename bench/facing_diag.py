@@ -2,6 +2,7 @@
 """Can geometric, multi-view or photometric evidence tell the lit facing-away pixels from the attached ones? (#5)
 
     /usr/bin/python3 bench/facing_diag.py SCENE OUT [--npz FEATURES.npz] [--photometric] [--json REPORT]
+        [--overlay DIR]
     /usr/bin/python3 bench/facing_diag.py --combine L0.npz L1.npz L2.npz L3.npz [--train 2]
 
 Population: the valid pixels (as `sunshift eval`: proxy-covered, non-sky, unclipped) whose proxy
@@ -217,6 +218,17 @@ def analyse(args):
                             ("sun-facing >= 10 px", sunward & (to_terminator >= 10))):
             z = budget.setdefault(zone, np.zeros(2, int))
             z += [int((ours & gt_lit & where).sum()), int((~ours & gt_shadow & where).sum())]
+        if args.overlay:
+            # The photo with: facing away, called shadow, GT lit green, GT shadow tinted red;
+            # sun-facing false shadow yellow, false light cyan.
+            marked = d["rgb"].copy()
+            marked[pop & gt_shadow] = 0.5 * marked[pop & gt_shadow] + [0.5, 0.0, 0.0]
+            for where, colour in ((pop & gt_lit, [0, 1, 0]), (sunward & ours & gt_lit, [1, 1, 0]),
+                                  (sunward & ~ours & gt_shadow, [0, 1, 1])):
+                marked[where] = colour
+            os.makedirs(args.overlay, exist_ok=True)
+            _native.write_image(os.path.join(args.overlay, d["name"] + ".exr"),
+                                np.concatenate([d["rgb"], marked], 1).astype(np.float32))
         f = {"cos": cos, "cos_triangle": d["flat_normal"] @ omega}
         for r in (3, 6, 12):
             n = box_sum(d["normal"] * d["covered"][..., None], r)
@@ -391,6 +403,7 @@ if __name__ == "__main__":
     ap.add_argument("--npz", help="write the population's features (input of --combine)")
     ap.add_argument("--photometric", action="store_true", help="also the implied-cosine features (slow)")
     ap.add_argument("--json")
+    ap.add_argument("--overlay", metavar="DIR", help="write DIR/<view>.exr: the photo beside the marked errors")
     ap.add_argument("--combine", nargs="+", metavar="NPZ", help="logistic combination across these feature files")
     ap.add_argument("--train", type=int, default=0, help="index in --combine of the file to fit on")
     a = ap.parse_args()

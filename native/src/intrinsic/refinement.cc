@@ -1,6 +1,7 @@
 #include "intrinsic/refinement.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <deque>
 
@@ -11,9 +12,11 @@ namespace sunshift {
 RefinementResult RefineLayers(const Image& radiance, const Mask& covered, IntrinsicLayers* layers,
                               const RefinementOptions& o) {
   if (o.walk_px < 1 || o.boundary_step < 1 || !(o.max_reflectance_distance > 0) || !(o.max_ratio_error > 1) ||
-      !(o.min_intensity_gap >= 0))
+      !(o.min_intensity_gap >= 0) || o.shadow_resolve_px < 0 || !(o.shadow_resolve_chroma > 0) ||
+      !(o.shadow_resolve_max_visibility >= 0 && o.shadow_resolve_max_visibility < 0.5f))
     throw Error("stage 7 options: walk_px >= 1, boundary_step >= 1, max_reflectance_distance > 0, "
-                "max_ratio_error > 1, min_intensity_gap >= 0 expected");
+                "max_ratio_error > 1, min_intensity_gap >= 0, shadow_resolve_px >= 0, shadow_resolve_chroma > 0, "
+                "0 <= shadow_resolve_max_visibility < 0.5 expected");
   const int w = radiance.width(), h = radiance.height();
   IntrinsicLayers& l = *layers;
   RefinementResult out;
@@ -129,7 +132,7 @@ RefinementResult RefineLayers(const Image& radiance, const Mask& covered, Intrin
 
   // Penumbra: v from the reflectance of the closest pair (multi-source BFS over the proxy pixels).
   if (o.resolve_penumbra) {
-    std::vector<int> nearest(static_cast<size_t>(w) * h, -1);
+    std::vector<int> nearest(static_cast<size_t>(w) * h, -1), steps(static_cast<size_t>(w) * h, 0);
     std::deque<int> queue;
     for (size_t k = 0; k < pairs.size(); ++k)
       for (auto [qx, qy] : {std::pair{pairs[k].lx, pairs[k].ly}, {pairs[k].sx, pairs[k].sy}}) {
@@ -147,15 +150,22 @@ RefinementResult RefineLayers(const Image& radiance, const Mask& covered, Intrin
         const int qx = x + dx, qy = y + dy;
         if (!inside(qx, qy) || nearest[qy * w + qx] >= 0) continue;
         nearest[qy * w + qx] = nearest[i];
+        steps[qy * w + qx] = steps[i] + 1;
         queue.push_back(qy * w + qx);
       }
     }
     for (int y = 0; y < h; ++y)
       for (int x = 0; x < w; ++x) {
         const float vp = v.at(x, y);
-        if (!inside(x, y) || !sunward(x, y) || !(vp > 0.0f && vp < 1.0f) || nearest[y * w + x] < 0) continue;
+        if (!inside(x, y) || !sunward(x, y) || nearest[y * w + x] < 0) continue;
+        // Labelled shadow (v = 0) near a pair: the light the 2-px matte band missed (a penumbra
+        // wider than the band) makes R = I / S_env too bright right where a new sun reveals it.
+        const bool labelled_shadow = vp <= 0.0f && o.shadow_resolve_px > 0 && steps[y * w + x] <= o.shadow_resolve_px;
+        if (!(vp > 0.0f && vp < 1.0f) && !labelled_shadow) continue;
         const Pair& p = pairs[static_cast<size_t>(nearest[y * w + x])];
         double num = 0, den = 0;
+        std::array<double, 3> channel_v{};
+        int channels = 0;
         for (int c = 0; c < 3; ++c) {
           // R of the pair's lit pixel with the refined shading; v that gives the pixel that R.
           const float al = v.at(p.lx, p.ly) * l.sun_shading.at(p.lx, p.ly, c) + env(p.lx, p.ly, c);
@@ -164,15 +174,27 @@ RefinementResult RefineLayers(const Image& radiance, const Mask& covered, Intrin
           if (!(r > 1e-4f) || !(sun > 1e-4f)) continue;
           num += sun * (radiance.at(x, y, c) / r - env(x, y, c));  // least squares over channels
           den += static_cast<double>(sun) * sun;
+          channel_v[channels++] = (radiance.at(x, y, c) / r - env(x, y, c)) / sun;
         }
         if (!(den > 0)) continue;
-        l.visibility.at(x, y) = static_cast<float>(std::clamp(num / den, 0.0, 1.0));
+        const double fit = num / den;
+        if (labelled_shadow) {
+          // Sunlight has the sun's colour: every channel must ask for the same v. An excess of
+          // another colour (I / R − S_env ∝ S_env when the albedo differs from the pair's) is kept.
+          double spread = 0;
+          for (int k = 0; k < channels; ++k) spread = std::max(spread, std::abs(channel_v[k] - fit));
+          if (!(fit > 0) || spread > o.shadow_resolve_chroma * fit) continue;
+          l.visibility.at(x, y) = static_cast<float>(std::min(fit, double(o.shadow_resolve_max_visibility)));
+          ++out.shadow_pixels_resolved;
+          continue;
+        }
+        l.visibility.at(x, y) = static_cast<float>(std::clamp(fit, 0.0, 1.0));
         ++out.penumbra_pixels;
       }
   }
   DivideReflectance(radiance, l, &l.reflectance);
   out.message = Format(out.pairs, " pairs (", out.rejected, " rejected); ", out.env.message, "; ", out.penumbra_pixels,
-                       " penumbra px re-solved");
+                       " penumbra px re-solved, ", out.shadow_pixels_resolved, " labelled-shadow px given sunlight");
   return out;
 }
 

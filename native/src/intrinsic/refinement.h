@@ -1,7 +1,8 @@
 // Stage 7 of one view (thesis §3.5, DESIGN.md stage 7): same-reflectance lit/shadow pixel pairs
 // across the shadow boundaries, the offset x_sl that equalises each pair's reflectance (eq. 3.19
 // as corrected in DESIGN.md), S_env^n by the screened least squares of §3.5.2 (RefineEnvShading,
-// w = 0.01, negative values re-constrained), and the penumbra v_sun re-solved from the closest pair.
+// w = 0.01, negative values re-constrained), and the penumbra v_sun re-solved from the closest pair,
+// also on labelled-shadow pixels near the pairs whose light beyond S_env has the sun's colour.
 #pragma once
 
 #include <string>
@@ -24,12 +25,19 @@ struct RefinementOptions {
   float min_intensity_gap = 0.02f;  // |I_l − I_s| / I_l per channel below this: pair rejected (eq. 3.19)
   EnvRefinementOptions env;         // w = 0.01 (thesis §3.5.2)
   bool resolve_penumbra = true;     // re-solve v in 0 < v < 1 from the closest pair
+  // Beyond §3.5, with resolve_penumbra: labelled-shadow pixels (v = 0) within this many 4-neighbour
+  // steps of a pair pixel get v from the closest pair too, where the light they show beyond S_env
+  // has the sun's colour; 0 turns it off. Chosen from bench/degradation.py levels 0-3 (docs/solvers.md).
+  int shadow_resolve_px = 10;
+  float shadow_resolve_chroma = 0.3f;  // every channel's v within this fraction of the fitted v
+  float shadow_resolve_max_visibility = 0.49f;  // below DESIGN.md's v < 0.5: the pixel stays labelled shadow
 };
 
 struct RefinementResult {
   int pairs = 0;             // pairs kept
   int rejected = 0;          // walks that found both sides but failed a test
   size_t penumbra_pixels = 0;  // v re-solved
+  size_t shadow_pixels_resolved = 0;  // labelled-shadow pixels given 0 < v < 0.5
   EnvRefinementResult env;
   std::string message;
 };

@@ -197,7 +197,8 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                        {"shading_constraints", layers.constrained_pixels},
                        {"message", layers.message}};
     entry["refinement"] = {{"ran", options.refine}, {"pairs", refined.pairs}, {"rejected", refined.rejected},
-                           {"penumbra_pixels", refined.penumbra_pixels}, {"env_rounds", refined.env.rounds},
+                           {"penumbra_pixels", refined.penumbra_pixels},
+                           {"shadow_pixels_resolved", refined.shadow_pixels_resolved}, {"env_rounds", refined.env.rounds},
                            {"env_residual", Number(refined.env.relative_residual)},
                            {"message", options.refine ? refined.message : "skipped"}};
     views_report.push_back(entry);

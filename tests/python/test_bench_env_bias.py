@@ -10,14 +10,11 @@ import numpy as np
 
 from conftest import FIXTURE_SCENE, SOURCE_DIR
 
-sys.path.insert(0, os.path.join(SOURCE_DIR, "blender_addon"))
-from sunshift import _native  # noqa: E402
-
 BENCH = os.path.join(SOURCE_DIR, "bench", "env_bias.py")
 
 
-def layers(out, name):
-    data, names = _native.read_channels(os.path.join(out, "layers", name + ".exr"))
+def layers(native, out, name):
+    data, names = native.read_channels(os.path.join(out, "layers", name + ".exr"))
     return {n: data[..., i].astype(np.float64) for i, n in enumerate(names)}
 
 
@@ -32,26 +29,26 @@ def run(*args):
     return r
 
 
-def test_report_and_oracles(decomposed_fixture, tmp_path):
+def test_report_and_oracles(native, decomposed_fixture, tmp_path):
     run(decomposed_fixture, "--json", tmp_path / "bias.json")
     report = json.loads((tmp_path / "bias.json").read_text())[str(decomposed_fixture)]
     assert report["R_shadow"]["pixels"] > 100 and report["R_lit"]["pixels"] > 1000
     assert all(np.isfinite(report[k]["percent_rgb"]).all() for k in report)
 
-    scene = _native.load_scene(FIXTURE_SCENE)
-    tracer = _native.RayTracer(scene.proxy)
+    scene = native.load_scene(FIXTURE_SCENE)
+    tracer = native.RayTracer(scene.proxy)
     for kind in ("colour", "full"):
         oracle = tmp_path / kind
         run(decomposed_fixture, "--oracle", kind, "--oracle-out", oracle)
         assert not (oracle / "casters" / "fused.json").exists()
         moved = 0
         for view in scene.views:
-            before, after = layers(decomposed_fixture, view.name), layers(oracle, view.name)
+            before, after = layers(native, decomposed_fixture, view.name), layers(native, oracle, view.name)
             gt_dir = os.path.join(FIXTURE_SCENE, "gt", view.name)
-            gt_r = _native.read_channels(os.path.join(gt_dir, "reflectance.exr"))[0][..., :3].astype(np.float64)
-            gt_v = _native.read_channels(os.path.join(gt_dir, "visibility.exr"))[0][..., 0]
-            sky = _native.read_channels(os.path.join(gt_dir, "sky_mask.exr"))[0][..., 0] > 0.5
-            valid = (_native.render_view_maps(tracer, view.camera)["triangle_id"] >= 0) & ~sky & \
+            gt_r = native.read_channels(os.path.join(gt_dir, "reflectance.exr"))[0][..., :3].astype(np.float64)
+            gt_v = native.read_channels(os.path.join(gt_dir, "visibility.exr"))[0][..., 0]
+            sky = native.read_channels(os.path.join(gt_dir, "sky_mask.exr"))[0][..., 0] > 0.5
+            valid = (native.render_view_maps(tracer, view.camera)["triangle_id"] >= 0) & ~sky & \
                 np.asarray(view.valid).astype(bool)
             r0, r1 = rgb(before, "reflectance"), rgb(after, "reflectance")
             changed = (np.abs(r1 - r0) > 1e-6).any(-1)

@@ -64,14 +64,10 @@ def window_errors(estimate, truth, mask, window=20, stride=10):
     return np.array(errors), np.array(zeros), boxes
 
 
-def boundary_distance(shadow, max_d=6):
-    """Chebyshev distance (capped) of every pixel to the nearest pixel of the other class."""
-    dist = np.full(shadow.shape, max_d, dtype=np.int32)
-    edge = np.zeros_like(shadow)
-    edge[:, :-1] |= shadow[:, :-1] != shadow[:, 1:]
-    edge[:, 1:] |= shadow[:, :-1] != shadow[:, 1:]
-    edge[:-1, :] |= shadow[:-1, :] != shadow[1:, :]
-    edge[1:, :] |= shadow[:-1, :] != shadow[1:, :]
+def distance_to_edge(edge, max_d=6):
+    """Chebyshev distance of every pixel to the nearest `edge` pixel, capped at max_d: the edge
+    grown by one 3x3 dilation per step."""
+    dist = np.full(edge.shape, max_d, dtype=np.int32)
     cur = edge.copy()
     dist[cur] = 0
     for d in range(1, max_d):
@@ -86,6 +82,16 @@ def boundary_distance(shadow, max_d=6):
     return dist
 
 
+def boundary_distance(shadow, max_d=6):
+    """Chebyshev distance (capped) of every pixel to the nearest pixel of the other class."""
+    edge = np.zeros_like(shadow)
+    edge[:, :-1] |= shadow[:, :-1] != shadow[:, 1:]
+    edge[:, 1:] |= shadow[:, :-1] != shadow[:, 1:]
+    edge[:-1, :] |= shadow[:-1, :] != shadow[1:, :]
+    edge[1:, :] |= shadow[:-1, :] != shadow[1:, :]
+    return distance_to_edge(edge, max_d)
+
+
 def boundary_distance_masked(shadow, mask, max_d=6):
     """As boundary_distance, from the class changes between 4-neighbours that are both in mask."""
     edge = np.zeros_like(shadow)
@@ -95,18 +101,7 @@ def boundary_distance_masked(shadow, mask, max_d=6):
     edge[:, 1:] |= h_pair
     edge[:-1, :] |= v_pair
     edge[1:, :] |= v_pair
-    dist = np.full(shadow.shape, max_d, dtype=np.int32)
-    cur = edge.copy()
-    dist[cur] = 0
-    for d in range(1, max_d):
-        grown = cur.copy()
-        grown[1:, :] |= cur[:-1, :]
-        grown[:-1, :] |= cur[1:, :]
-        grown[:, 1:] |= grown[:, :-1].copy()
-        grown[:, :-1] |= grown[:, 1:].copy()
-        dist[grown & ~cur] = d
-        cur = grown
-    return dist
+    return distance_to_edge(edge, max_d)
 
 
 def view_report(scene, tracer, view, out):

@@ -7,16 +7,13 @@
 #include <vector>
 
 #include "core/error.h"
+#include "testing/sun.h"
 
 namespace sunshift {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
-
-Eigen::Vector3d Sun(double elevation_deg, double azimuth_deg) {
-  const double e = elevation_deg * kPi / 180.0, a = azimuth_deg * kPi / 180.0;
-  return {std::cos(e) * std::sin(a), std::cos(e) * std::cos(a), std::sin(e)};
-}
+using testing::kPi;
+using testing::Sun;
 
 LightingModel Model(bool sky_fitted = true) {
   LightingModel m;

@@ -6,15 +6,13 @@
 #include <cmath>
 #include <vector>
 
+#include "testing/sun.h"
+
 namespace sunshift {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
-
-Eigen::Vector3d Sun(double elevation_deg, double azimuth_deg) {
-  const double e = elevation_deg * kPi / 180.0, a = azimuth_deg * kPi / 180.0;
-  return {std::cos(e) * std::sin(a), std::cos(e) * std::cos(a), std::sin(e)};
-}
+using testing::kPi;
+using testing::Sun;
 
 // Three covered pixels, no sky: 0 an ordinary sun-facing pixel, 1 a labelled-lit pixel whose proxy
 // normal faces away from the sun but whose layers measured S_sun = L_sun · 0.5 (stage 6's

@@ -4,7 +4,7 @@
 Builds a ~1 MP copy of two views of a scene (camera intrinsics scaled, photos upsampled), runs
 `sunshift decompose` on it, then times, for a sweep of new suns in-process: the Python call the
 Blender live relight makes (`Relighter.relight_with_visibility`, numpy out), its native phases
-(`Relighter.relight_timings`: rays, morphology, blur, recombination, sky), what Python adds, and
+(`Relighter.relight_timings`: rays, morphology, blur, proxy blend, recombination, sky), what Python adds, and
 the hand-over to Blender (`blender_pixels`), the live relight's whole native hand-over before and
 after `Relighter.blender_images` (relit image, v' and S_sun' in Blender's pixel layout; before: numpy
 arrays, S_sun' = sun_cosine * L_sun in numpy, blender_pixels per image), with two baselines measured
@@ -15,10 +15,12 @@ a shared machine the CPU time says what a call costs when the cores are free) ar
 compare them as ratios, and read the load average printed with them.
 
     /usr/bin/python3 bench/relight_speed.py [samples/courtyard] [--scale 3.6] [--suns 12] [--json out.json]
-        [--work DIR] [--module DIR]
+        [--work DIR] [--module DIR] [--moves az+70,el-15]
 
 --module DIR imports the `sunshift` package from DIR (e.g. a copy of an older build, for a
-before/after in one session; phases are skipped if that build has no relight_timings).
+before/after in one session; phases are skipped if that build has no relight_timings). --moves
+times the given sun moves from the photographed sun instead of the sweep (az+70: azimuth turned
+by 70 degrees, the proxy blend's weight alpha 0; el-15: elevation lowered by 15 degrees, alpha 1).
 """
 import argparse
 import json
@@ -91,7 +93,7 @@ def median_ms(fn, repeat, clock=time.perf_counter):
     return statistics.median(times)
 
 
-PHASES = ("rays", "morphology", "blur", "visibility", "recombine", "sky", "total")
+PHASES = ("rays", "morphology", "blur", "proxy_blend", "visibility", "recombine", "sky", "total")
 
 
 def timed(fn, clock_pairs):
@@ -118,6 +120,8 @@ def main():
                                    "run (default: a temporary folder, removed)")
     ap.add_argument("--module", default=os.path.join(ROOT, "blender_addon"),
                     help="folder holding the sunshift package to time (default: this tree's)")
+    ap.add_argument("--moves", help="comma-separated sun moves from the photographed sun, each az<+-deg> or "
+                                    "el<+-deg> (default: the sweep of --suns suns)")
     args = ap.parse_args()
     sys.path.insert(0, args.module)
     from sunshift import _native as native  # noqa: E402
@@ -144,11 +148,19 @@ def main():
             base = np.array(relighter.sun_direction)
             el0 = math.asin(base[2])
             az0 = math.atan2(base[0], base[1])
-            suns = []
-            for k in range(args.suns):  # azimuth -60..+60 deg, elevation -10..+10 deg around the photo's sun
+            moves = []  # (d_azimuth, d_elevation) in degrees
+            for move in (args.moves.split(",") if args.moves else []):
+                kind, degrees = move.strip()[:2], move.strip()[2:]
+                if kind not in ("az", "el"):
+                    sys.exit(f"relight_speed: --moves {move!r}: expected az<degrees> or el<degrees>")
+                moves.append((float(degrees), 0.0) if kind == "az" else (0.0, float(degrees)))
+            for k in range(0 if moves else args.suns):  # azimuth -60..+60, elevation -10..+10 deg
                 f = k / max(args.suns - 1, 1)
-                el = max(el0 + math.radians(-10 + 20 * f), math.radians(5))
-                az = az0 + math.radians(-60 + 120 * f)
+                moves.append((-60 + 120 * f, -10 + 20 * f))
+            suns = []
+            for d_az, d_el in moves:
+                el = max(el0 + math.radians(d_el), math.radians(5))
+                az = az0 + math.radians(d_az)
                 suns.append((math.cos(el) * math.sin(az), math.cos(el) * math.cos(az), math.sin(el)))
             relighter.relight_with_visibility(suns[0])  # warm caches (first-touch pages, TBB threads)
             has_phases = hasattr(relighter, "relight_timings")
@@ -174,7 +186,8 @@ def main():
                     if has_phases:
                         t = relighter.relight_timings(s)
                         for k in PHASES:
-                            phases[k].append(t[k])
+                            if k in t:  # an older build may lack a phase
+                                phases[k].append(t[k])
             data, names = _native.read_channels(os.path.join(out, "layers", name + ".exr"))
             layer = {n: data[..., i] for i, n in enumerate(names)}
             rgb = lambda k: np.stack([layer[f"{k}.{c}"] for c in "RGB"], -1)
@@ -191,25 +204,27 @@ def main():
                    "live_numpy_hand_over_ms": medians(live_before) if live_before else None,
                    "live_blender_images_ms": medians(live_after) if live_after else None}
             if has_phases:
-                row["phases_ms"] = {k: medians(phases[k]) for k in PHASES}
+                row["phases_ms"] = {k: medians(phases[k]) for k in PHASES if phases[k]}
                 total = row["phases_ms"]["total"]
                 row["python_overhead_ms"] = (row["python_call_ms"][0] - total[0], row["python_call_ms"][1] - total[1])
             row["call_over_numpy_recombine"] = row["python_call_ms"][0] / max(row["baseline_numpy_recombine_ms"][0], 1e-9)
             rows.append(row)
         result = {"scene": args.scene, "scale": args.scale, "decompose_s": decompose_s, "views": rows,
+                  "moves": args.moves,
                   "module": args.module, "target_ms_per_mp": 50, "threads": os.cpu_count()}
-        print(f"relight speed, {size[0]}x{size[1]} ({megapixels:.2f} MP), {args.suns} suns x {args.repeat} per view, "
+        print(f"relight speed, {size[0]}x{size[1]} ({megapixels:.2f} MP), "
+              f"{'moves ' + args.moves if args.moves else str(args.suns) + ' suns'} x {args.repeat} per view, "
               f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} (decompose {decompose_s:.1f} s), "
               f"module {args.module}")
         print("wall / CPU ms (medians)")
-        columns = (["python call"] + ([f"{k}" for k in PHASES] + ["py overhead"] if rows[0].get("phases_ms") else [])
+        columns = (["python call"] + (list(rows[0]["phases_ms"]) + ["py overhead"] if rows[0].get("phases_ms") else [])
                    + ["to blender", "numpy R*S", "copy"] + (["live before", "live after"] if rows[0].get(
                        "live_blender_images_ms") else []))
         print(f"{'view':9}" + "".join(f"{c:>14}" for c in columns))
         for row in rows:
             cells = [row["python_call_ms"]]
             if row.get("phases_ms"):
-                cells += [row["phases_ms"][k] for k in PHASES] + [row["python_overhead_ms"]]
+                cells += list(row["phases_ms"].values()) + [row["python_overhead_ms"]]
             cells += [row["blender_pixels_ms"] or (float("nan"), float("nan")), row["baseline_numpy_recombine_ms"],
                       row["baseline_copy_ms"]]
             if row.get("live_blender_images_ms"):

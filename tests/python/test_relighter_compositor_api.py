@@ -61,13 +61,23 @@ def test_relight_results_are_owned_arrays_and_timings_add_up(native, decomposed)
     del r, again, v_again
     assert np.isfinite(relit).all() and ((v >= 0) & (v <= 1)).all()
     r = native.Relighter(str(decomposed), "front")
-    t = r.relight_timings(new_sun)
-    for phase in ("rays", "morphology", "blur", "visibility", "recombine", "sky", "total"):
-        wall, cpu = t[phase]
-        assert wall >= 0 and cpu >= 0, phase
-    assert t["rays"][0] + t["morphology"][0] + t["blur"][0] <= t["visibility"][0] + 1e-6
-    assert t["visibility"][0] + t["recombine"][0] + t["sky"][0] <= t["total"][0] + 1e-6
-    assert 0 < t["rays_traced"] <= t["domain_pixels"] <= r.width * r.height
+    # new_sun turns the sun 108 degrees in azimuth: the proxy blend's caster weight is 0, so only the
+    # proxy is traced; 20 degrees: both; a move in elevation alone: the caster alone.
+    x, y, z = r.sun_direction
+    c, s = np.cos(np.radians(20)), np.sin(np.radians(20))
+    turned = (x * c - y * s, x * s + y * c, z)
+    raised = (0.5 * x, 0.5 * y, z)
+    for sun, weight, caster, proxy in ((new_sun, 0.0, False, True), (turned, 1 - 20 / 60, True, True),
+                                       (raised, 1.0, True, False)):
+        t = r.relight_timings(sun)
+        for phase in ("rays", "morphology", "blur", "proxy_blend", "visibility", "recombine", "sky", "total"):
+            wall, cpu = t[phase]
+            assert wall >= 0 and cpu >= 0, phase
+        assert t["rays"][0] + t["morphology"][0] + t["blur"][0] + t["proxy_blend"][0] <= t["visibility"][0] + 1e-6
+        assert t["visibility"][0] + t["recombine"][0] + t["sky"][0] <= t["total"][0] + 1e-6
+        assert t["caster_weight"] == pytest.approx(weight, abs=1e-3)
+        assert (t["rays_traced"] > 0) == caster and (t["proxy_rays_traced"] > 0) == proxy, sun
+        assert max(t["rays_traced"], t["proxy_rays_traced"]) <= t["domain_pixels"] <= r.width * r.height
 
 
 def test_blender_pixels_is_rgba_bottom_up():

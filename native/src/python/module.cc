@@ -521,16 +521,20 @@ PYBIND11_MODULE(_native, m) {
              phase("rays", v.rays_ms, v.rays_cpu_ms);
              phase("morphology", v.morphology_ms, v.morphology_cpu_ms);
              phase("blur", v.blur_ms, v.blur_cpu_ms);
+             phase("proxy_blend", v.proxy_ms, v.proxy_cpu_ms);
              phase("visibility", t.visibility_ms, t.visibility_cpu_ms);
              phase("recombine", t.recombine_ms, t.recombine_cpu_ms);
              phase("sky", t.sky_ms, t.sky_cpu_ms);
              phase("total", t.total_ms, t.total_cpu_ms);
              d["domain_pixels"] = v.domain_pixels;
              d["rays_traced"] = v.rays;
+             d["proxy_rays_traced"] = v.proxy_rays;
+             d["caster_weight"] = v.caster_weight;
              return d;
            }, py::arg("sun_direction"), py::arg("sun_radiance") = "atmosphere",
-           "one relight's phases as {name: (wall ms, process CPU ms)} (rays, morphology, blur, visibility, "
-           "recombine, sky, total) and the ray counts: for bench/relight_speed.py")
+           "one relight's phases as {name: (wall ms, process CPU ms)} (rays, morphology, blur, proxy_blend, "
+           "visibility, recombine, sky, total), the ray counts of the caster and of the blended proxy and the "
+           "blend's caster weight: for bench/relight_speed.py")
       .def("visibility", [](const ViewRelighter& r, const Eigen::Vector3d& sun) {
              Image v;
              {

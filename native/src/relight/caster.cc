@@ -675,6 +675,13 @@ void MinMaxFilter(const std::vector<uint8_t>& in, const std::vector<uint8_t>& do
                     });
 }
 
+// v' of pixel p from its filtered caster visibility v: relative to the photographed v when there
+// is one (photo, with reference = F(ω)), 0 in attached shadow.
+inline float FinalVisibility(float v, size_t p, const uint8_t* attached, const float* photo, const float* reference) {
+  if (photo) v = std::clamp(photo[p] + (v - reference[p]), 0.0f, 1.0f);
+  return attached[p] ? 0.0f : v;
+}
+
 // v' from the filtered cast mask, in one pass over the rows: the normalised Gaussian blur
 // blur(v·m) / blur(m) of v = 1 − cast over the domain m (radius ceil(2σ); σ <= 0: no blur), then 0
 // on attached pixels and, with `photo`, clamp(photo + v − reference) (the change to the photo's v).
@@ -738,8 +745,7 @@ void BlurredVisibility(const uint8_t* cast, const uint8_t* domain, const uint8_t
         // den >= the pixel's own weight inside the domain, so never 0 there; guarded all the same.
         float v = cast[p] ? 0.0f : 1.0f;  // cast is 0 off the domain
         if (radius && domain[p] && sum_den[x] > 1e-12f) v = std::clamp(sum_num[x] / sum_den[x], 0.0f, 1.0f);
-        if (photo) v = std::clamp(photo[p] + (v - reference[p]), 0.0f, 1.0f);
-        out[p] = attached[p] ? 0.0f : v;
+        out[p] = FinalVisibility(v, p, attached, photo, reference);
       }
     }
   });
@@ -1103,7 +1109,12 @@ void NewSunVisibility::Compute(const Eigen::Vector3d& sun_direction, Image* out,
       }
     });
   }
-  if (shadow_scene_) TraceCast(*shadow_scene_, omega, &cast, &local.rays);
+  // The proxy blend's weight α (CasterWeight): at α = 0 (a turn of blend_zero_azimuth_deg_ or
+  // more) the blend below multiplies the caster's v' by 0, so its rays, morphology and blur are
+  // skipped and v' is the proxy's alone, to the bit.
+  local.caster_weight = blend_proxy_ ? CasterWeight(original_sun_, sun_direction, up_, blend_zero_azimuth_deg_) : 1.0;
+  const bool caster_counts = local.caster_weight > 0.0;
+  if (shadow_scene_ && caster_counts) TraceCast(*shadow_scene_, omega, &cast, &local.rays);
   for (size_t p = 0; p < n; ++p) {
     local.domain_pixels += domain[p];
     local.attached_pixels += attached[p];
@@ -1116,7 +1127,7 @@ void NewSunVisibility::Compute(const Eigen::Vector3d& sun_direction, Image* out,
   start = std::chrono::steady_clock::now();
   cpu_start = std::clock();
   const int r = std::max(options_.morphology_radius, 0);
-  if (r > 0) {
+  if (r > 0 && caster_counts) {
     std::vector<uint8_t>& tmp = ws.tmp;
     MinMaxFilter</*dilate=*/true>(cast, domain, w, h, r, &tmp, ws.rows);
     MinMaxFilter</*dilate=*/false>(tmp, domain, w, h, r, &cast, ws.rows);
@@ -1130,15 +1141,25 @@ void NewSunVisibility::Compute(const Eigen::Vector3d& sun_direction, Image* out,
   start = std::chrono::steady_clock::now();
   cpu_start = std::clock();
   if (out->width() != w || out->height() != h || out->channels() != 1) out->Resize(w, h, 1);
-  BlurredVisibility(cast.data(), domain.data(), attached.data(), w, h, options_.blur_sigma_px,
-                    photographed_.empty() ? nullptr : photographed_.data(),
-                    photographed_.empty() ? nullptr : photographed_filtered_.data(), out->data());
+  const float* photo = photographed_.empty() ? nullptr : photographed_.data();
+  const float* reference = photographed_.empty() ? nullptr : photographed_filtered_.data();
+  if (caster_counts) {
+    BlurredVisibility(cast.data(), domain.data(), attached.data(), w, h, options_.blur_sigma_px, photo, reference,
+                      out->data());
+  } else {
+    // What BlurredVisibility gives off the domain (where cast is 0); the blend sets the domain.
+    float* v = out->data();
+    const uint8_t* dom = domain.data();
+    const uint8_t* att = attached.data();
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 65536), [=](const tbb::blocked_range<size_t>& range) {
+      for (size_t p = range.begin(); p < range.end(); ++p) v[p] = dom[p] ? 1.0f : FinalVisibility(1.0f, p, att, photo, reference);
+    });
+  }
   local.blur_ms = MillisecondsSince(start);
   local.blur_cpu_ms = CpuMillisecondsSince(cpu_start);
 
-  // The proxy's own shadow, blended in as the sun turns in azimuth (CasterWeight), traced coarse
-  // to fine like the caster's. A proxy weight under 1e-3 moves v' by less than an 8-bit step.
-  local.caster_weight = blend_proxy_ ? CasterWeight(original_sun_, sun_direction, up_, blend_zero_azimuth_deg_) : 1.0;
+  // The proxy's own shadow, blended in as the sun turns in azimuth, traced coarse to fine like the
+  // caster's. A proxy weight under 1e-3 moves v' by less than an 8-bit step.
   if (local.caster_weight < 1.0 - 1e-3) {
     start = std::chrono::steady_clock::now();
     cpu_start = std::clock();

@@ -206,7 +206,7 @@ double CasterWeight(const Eigen::Vector3d& photographed, const Eigen::Vector3d& 
 
 struct NewSunStats {
   size_t domain_pixels = 0;      // covered pixels facing ω'
-  size_t rays = 0;               // of them traced (NewSunOptions::trace_stride)
+  size_t rays = 0;               // of them traced (NewSunOptions::trace_stride); 0 when α = 0 skips the caster
   size_t attached_pixels = 0;    // n · ω' <= 0
   size_t cast_pixels = 0;        // blocked rays, before morphology
   size_t shadow_pixels = 0;      // after closing and opening
@@ -254,7 +254,8 @@ class NewSunVisibility {
   // Optional: v' = α·v'_caster + (1 − α)·v'_proxy with α = CasterWeight(original sun, ω', up,
   // zero_weight_azimuth_deg), v'_proxy the plain cast shadow of `proxy` (the whole proxy: what the
   // proxy-only baseline casts), traced coarse to fine as the caster's. At the photographed sun and
-  // for moves in elevation only, α = 1 and v' is unchanged.
+  // for moves in elevation only, α = 1: v' is unchanged and no proxy ray is traced; at α = 0 no
+  // caster ray is (nor its morphology and blur), and v' is the proxy's alone.
   void BlendWithProxy(std::shared_ptr<const RayTracer> proxy, double zero_weight_azimuth_deg = 60.0);
 
   // Proxy triangles in the relight scene beside the caster (all with kAll, none with kNone).

@@ -9,15 +9,14 @@
 #include "core/error.h"
 #include "geometry/view_maps.h"
 #include "lighting/gather.h"
+#include "testing/sun.h"
 
 namespace sunshift {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
-
+// These tests lay the box out by the mathematical azimuth, counter-clockwise from +x.
 Eigen::Vector3d SunFrom(double azimuth_deg, double elevation_deg) {
-  const double az = azimuth_deg * kPi / 180.0, el = elevation_deg * kPi / 180.0;
-  return {std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el)};
+  return testing::Sun(elevation_deg, 90.0 - azimuth_deg);
 }
 
 // A pinhole camera at `eye` looking at `target`, world +Z up (COLMAP frame: x right, y down).
@@ -386,12 +385,12 @@ TEST(Caster, ShadowFreeViewKeepsOnlyTheProxyShadowsItDoesNotContradict) {
   const Box box;
   const Mesh proxy = box.AddTo(Plane(20.0f));
   {
-    const Scene scene(ObliqueCamera(), proxy, kSun);
-    const Image lit(scene.camera.width(), scene.camera.height(), 1, 1.0f);
-    const ViewCaster caster = BuildViewCaster({scene.camera, scene.lighting, lit, Unlabelled(scene.camera), scene.tracer, kSun});
+    BoxShadowView scene(proxy);
+    scene.visibility = Image(scene.camera.width(), scene.camera.height(), 1, 1.0f);  // lit everywhere
+    const ViewCaster caster = scene.Build();
     EXPECT_EQ(caster.counts.shadow_pixels, 0u);
     EXPECT_EQ(caster.mesh.triangle_count(), 0u);
-    const NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun);
+    const NewSunVisibility relight = scene.Relighter(caster);
     EXPECT_GE(relight.proxy_triangles_without_data(), 2u);  // at least the ground's own
     EXPECT_LE(relight.proxy_triangles_without_data(), 2u + 12u - 4u);  // lit rays crossed the box
     const Eigen::Vector3d moved = SunFrom(235.0, 40.0);
@@ -422,13 +421,13 @@ TEST(Caster, ShadowFreeViewKeepsOnlyTheProxyShadowsItDoesNotContradict) {
 // refute the box and the caster casts nothing; the blended proxy (with the box) casts the analytic
 // box shadow with weight 1 − α, α = 1 − Δφ / 60°.
 TEST(NewSunVisibility, ProxyBlendWeighsTheProxyShadowByTheAzimuthTurned) {
-  const Box box;
-  const Mesh proxy = box.AddTo(Plane(20.0f));
-  const Scene scene(ObliqueCamera(), proxy, kSun);
-  const Image lit(scene.camera.width(), scene.camera.height(), 1, 1.0f);
-  const ViewCaster caster = BuildViewCaster({scene.camera, scene.lighting, lit, Unlabelled(scene.camera), scene.tracer, kSun});
-  NewSunVisibility plain(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun);
-  NewSunVisibility blended(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, kSun);
+  const Mesh proxy = Box().AddTo(Plane(20.0f));
+  BoxShadowView scene(proxy);
+  const Box& box = scene.box;
+  scene.visibility = Image(scene.camera.width(), scene.camera.height(), 1, 1.0f);  // lit everywhere
+  const ViewCaster caster = scene.Build();
+  const NewSunVisibility plain = scene.Relighter(caster);
+  NewSunVisibility blended = scene.Relighter(caster);
   blended.BlendWithProxy(std::make_shared<const RayTracer>(proxy));
   // At the photographed sun and for a move in elevation alone, nothing changes (α = 1).
   for (const Eigen::Vector3d& sun : {kSun, SunFrom(225.0, 55.0)}) {
@@ -468,6 +467,38 @@ TEST(NewSunVisibility, ProxyBlendWeighsTheProxyShadowByTheAzimuthTurned) {
   const Eigen::Vector3d across = SunFrom(315.0, 40.0);
   EXPECT_GE(scene.BoxIoU(blended.Compute(across), box, across), 0.98);
   EXPECT_LT(scene.BoxIoU(plain.Compute(across), box, across), 0.1);
+}
+
+// At α = 0 the caster's v' counts for nothing: its rays are not traced, and v' is, to the bit, the
+// proxy's own unfiltered cast shadow (a proxy-only NewSunVisibility without morphology or blur),
+// relative to the photographed v as relight runs it.
+TEST(NewSunVisibility, ZeroCasterWeightTracesTheProxyAlone) {
+  const Mesh proxy = Box().AddTo(Plane(20.0f));
+  const BoxShadowView scene(proxy);
+  const ViewCaster caster = scene.Build();
+  NewSunVisibility blended = scene.Relighter(caster);
+  blended.SetPhotographedVisibility(scene.visibility, kSun);
+  blended.BlendWithProxy(std::make_shared<const RayTracer>(proxy));
+  NewSunOptions plain_options;
+  plain_options.proxy_shadow = ProxyShadow::kAll;
+  plain_options.morphology_radius = 0;
+  plain_options.blur_sigma_px = 0.0;
+  const NewSunVisibility proxy_only(scene.camera, scene.lighting, scene.tracer, Mesh(), caster.shadow_mask, kSun,
+                                    Eigen::Vector3d::UnitZ(), plain_options);
+  for (const double turn : {61.0, 90.0, 180.0}) {
+    const Eigen::Vector3d sun = SunFrom(225.0 + turn, 40.0);
+    NewSunStats stats;
+    const Image v = blended.Compute(sun, &stats);
+    EXPECT_EQ(stats.caster_weight, 0.0) << turn;
+    EXPECT_EQ(stats.rays, 0u) << turn;
+    EXPECT_EQ(stats.cast_pixels, 0u) << turn;
+    EXPECT_GT(stats.proxy_rays, 0u) << turn;
+    EXPECT_EQ(v.values(), proxy_only.Compute(sun).values()) << turn;
+  }
+  NewSunStats stats;  // a turn under 60°: both traced
+  blended.Compute(SunFrom(225.0 + 30.0, 40.0), &stats);
+  EXPECT_GT(stats.rays, 0u);
+  EXPECT_GT(stats.proxy_rays, 0u);
 }
 
 TEST(Caster, NoProxyHitsAndNoSupportGiveFiniteEmptyOutputs) {

@@ -1,6 +1,7 @@
 #include "pipeline/casters.h"
 
 #include <OpenImageIO/hash.h>
+#include <sys/stat.h>
 
 #include <algorithm>
 #include <cmath>
@@ -24,25 +25,25 @@ namespace {
 constexpr double kMinClusterFraction = 1e-3;  // of the image's pixels: the cap on min_cluster_pixels
 constexpr const char* kFusedFormat = "sunshift-fused-caster/1";
 
+std::string HexOf(uint64_t x) {
+  std::ostringstream out;
+  out << std::hex << std::setw(16) << std::setfill('0') << x;
+  return out.str();
+}
+
 // 64-bit fingerprints of byte ranges (farmhash's Fingerprint64: stable across platforms and
 // releases, unlike std::hash), chained: each piece's fingerprint is appended to a key that is
 // fingerprinted at the end.
 class Fingerprinter {
  public:
-  void Bytes(const void* data, size_t size) {
-    const uint64_t h = OIIO::farmhash::Fingerprint64(static_cast<const char*>(data), size);
-    key_.append(reinterpret_cast<const char*>(&h), sizeof h);
-  }
+  void Bytes(const void* data, size_t size) { Piece(OIIO::farmhash::Fingerprint64(static_cast<const char*>(data), size)); }
+  void Piece(uint64_t fingerprint) { key_.append(reinterpret_cast<const char*>(&fingerprint), sizeof fingerprint); }
   void Text(const std::string& text) { Bytes(text.data(), text.size()); }
   void Number(double x) { Bytes(&x, sizeof x); }
   void Vector(const Eigen::Vector3d& v) {
     for (int k = 0; k < 3; ++k) Number(v[k]);
   }
-  std::string Hex() const {
-    std::ostringstream out;
-    out << std::hex << std::setw(16) << std::setfill('0') << OIIO::farmhash::Fingerprint64(key_.data(), key_.size());
-    return out.str();
-  }
+  std::string Hex() const { return HexOf(OIIO::farmhash::Fingerprint64(key_.data(), key_.size())); }
 
  private:
   std::string key_;
@@ -142,8 +143,8 @@ json BuildAndWriteCasters(const Scene& scene, const RayTracer& proxy, const std:
   }
   FusionCounts counts;
   const Mesh fused = FuseCasters(pointers, views, proxy, sun_direction, up, {}, &counts);
-  WriteFusedCaster(out_dir, fused, counts,
-                   FusedCasterFingerprint(scene, sun_direction, up, (out / "layers").string()));
+  const LayersFingerprints layers = FingerprintLayersFiles(scene, (out / "layers").string());
+  WriteFusedCaster(out_dir, fused, counts, FusedCasterFingerprint(scene, sun_direction, up, layers), layers);
   json fused_report = FusionCountsJson(counts);
   fused_report["file"] = fused.triangle_count() > 0 ? json("casters/fused.ply") : json(nullptr);
   fused_report["stamp"] = "casters/fused.json";
@@ -153,8 +154,56 @@ json BuildAndWriteCasters(const Scene& scene, const RayTracer& proxy, const std:
   return {{"views", report}, {"fused", fused_report}};
 }
 
+LayersFingerprints FingerprintLayersFiles(const Scene& scene, const std::string& layers_dir) {
+  LayersFingerprints fingerprints;
+  for (const View& view : scene.views) {
+    // A missing file fingerprints as empty: the fusion then fails anyway.
+    std::ifstream file(fs::path(layers_dir) / (view.name + ".exr"), std::ios::binary);
+    const std::string bytes((std::istreambuf_iterator<char>(file)), std::istreambuf_iterator<char>());
+    fingerprints[view.name] = OIIO::farmhash::Fingerprint64(bytes.data(), bytes.size());
+  }
+  return fingerprints;
+}
+
+namespace {
+// a < b for two file times.
+bool Before(const timespec& a, const timespec& b) {
+  return a.tv_sec < b.tv_sec || (a.tv_sec == b.tv_sec && a.tv_nsec < b.tv_nsec);
+}
+}  // namespace
+
+LayersFingerprints StampedLayersFingerprints(const Scene& scene, const std::string& out_dir) {
+  const fs::path stamp_path = fs::path(out_dir) / "casters" / "fused.json";
+  struct stat stamp_stat;
+  if (::stat(stamp_path.c_str(), &stamp_stat) != 0) return {};
+  for (const View& view : scene.views) {
+    const fs::path path = fs::path(out_dir) / "layers" / (view.name + ".exr");
+    struct stat file;
+    if (::stat(path.c_str(), &file) != 0 || !S_ISREG(file.st_mode) || file.st_dev != stamp_stat.st_dev ||
+        !Before(file.st_ctim, stamp_stat.st_ctim))
+      return {};
+  }
+  std::ifstream in(stamp_path);
+  const json stamp = json::parse(in, nullptr, /*allow_exceptions=*/false);
+  if (!stamp.is_object() || !stamp.contains("layers") || !stamp["layers"].is_object()) return {};
+  LayersFingerprints stored;
+  for (const View& view : scene.views) {
+    const json& hex = stamp["layers"].value(view.name, json());
+    if (!hex.is_string() || hex.get<std::string>().size() != 16) return {};
+    const std::string text = hex.get<std::string>();
+    if (text.find_first_not_of("0123456789abcdef") != std::string::npos) return {};
+    stored[view.name] = std::stoull(text, nullptr, 16);
+  }
+  return stored;
+}
+
+LayersFingerprints CurrentLayersFingerprints(const Scene& scene, const std::string& out_dir) {
+  LayersFingerprints stored = StampedLayersFingerprints(scene, out_dir);
+  return stored.empty() ? FingerprintLayersFiles(scene, (fs::path(out_dir) / "layers").string()) : stored;
+}
+
 std::string FusedCasterFingerprint(const Scene& scene, const Eigen::Vector3d& sun_direction, const Eigen::Vector3d& up,
-                                   const std::string& layers_dir) {
+                                   const LayersFingerprints& layers) {
   Fingerprinter f;
   f.Text(kFusedFormat);
   f.Vector(sun_direction);
@@ -181,25 +230,27 @@ std::string FusedCasterFingerprint(const Scene& scene, const Eigen::Vector3d& su
     const Eigen::Matrix3d r = camera.camera_from_world_rotation();
     f.Bytes(r.data(), sizeof(double) * 9);
     f.Vector(camera.camera_from_world_translation());
-    // The layers file's bytes (a missing file fingerprints as empty: the fusion then fails anyway).
-    const std::string path = (fs::path(layers_dir) / (view.name + ".exr")).string();
-    std::ifstream file(path, std::ios::binary);
-    const std::string bytes((std::istreambuf_iterator<char>(file)), std::istreambuf_iterator<char>());
-    f.Bytes(bytes.data(), bytes.size());
+    const auto layers_fingerprint = layers.find(view.name);
+    if (layers_fingerprint == layers.end()) throw InternalError("FusedCasterFingerprint: no layers fingerprint of " + view.name);
+    f.Piece(layers_fingerprint->second);
   }
   return f.Hex();
 }
 
 void WriteFusedCaster(const std::string& out_dir, const Mesh& fused, const FusionCounts& counts,
-                      const std::string& fingerprint) {
+                      const std::string& fingerprint, const LayersFingerprints& layers) {
   const fs::path dir = fs::path(out_dir) / "casters";
   fs::create_directories(dir);
+  json layers_json = json::object();
+  for (const auto& [name, fingerprint_of_file] : layers) layers_json[name] = HexOf(fingerprint_of_file);
   // The stamp goes first: a run killed between the two files leaves a stamp whose mesh
   // fingerprint the old PLY does not match, so it is never loaded.
   json stamp = {{"format", kFusedFormat},
                 {"what", "one shadow caster fused from every view's (relight loads it instead of fusing again "
-                         "when 'inputs' matches the fingerprint of the layers, cameras, proxy, sun and options)"},
+                         "when 'inputs' matches the fingerprint of the layers, cameras, proxy, sun and options; "
+                         "'layers' holds each layers file's, used while no layers file changed since this stamp)"},
                 {"inputs", fingerprint},
+                {"layers", layers_json},
                 {"mesh", fused.triangle_count() > 0 ? json(MeshFingerprint(fused)) : json(nullptr)},
                 {"vertices", fused.vertex_count()},
                 {"triangles", fused.triangle_count()},

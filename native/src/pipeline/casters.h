@@ -7,6 +7,8 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <cstdint>
+#include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -46,15 +48,31 @@ nlohmann::json BuildAndWriteCasters(const Scene& scene, const RayTracer& proxy, 
 // The stamp holds a fingerprint (farmhash Fingerprint64) of everything the fusion reads: the
 // bytes of every view's out/layers/<view>.exr, the views' names and cameras, the proxy's vertices
 // and triangles, the photographed sun and up, the caster, fusion and relight-sheet options and a
-// format version; and a fingerprint of the fused mesh itself. A relight session uses the file only
-// when both match (the inputs are the ones it would fuse, and the PLY is the one written);
-// anything else — no stamp, another decompose's layers, another proxy or scene (--scene), an
-// edited or truncated PLY — and it fuses again from the layers.
+// format version; a fingerprint of the fused mesh itself; and each layers file's own fingerprint.
+// A relight session uses the file only when both match (the inputs are the ones it would fuse, and
+// the PLY is the one written); anything else — no stamp, another decompose's layers, another proxy
+// or scene (--scene), an edited or truncated PLY — and it fuses again from the layers.
+
+// view name → Fingerprint64 of the bytes of its layers file.
+using LayersFingerprints = std::map<std::string, uint64_t>;
+// Reads every view's layers_dir/<view>.exr (a missing file fingerprints as empty).
+LayersFingerprints FingerprintLayersFiles(const Scene& scene, const std::string& layers_dir);
+// The layers fingerprints of out_dir's stamp when no view's layers file changed since the stamp
+// was written: each is a regular file on the stamp's device whose status-change time (ctime) is
+// before the stamp's. Any write, truncation, rename or replacement of a file sets its ctime to the
+// current time, and no user call can set it back, so the stamp's fingerprints are then the files'
+// without reading them (a session open used to read every layers file only to fingerprint it).
+// Empty otherwise (no stamp, one without "layers", a file changed, copied or restored since): read
+// them. A file changed while decompose itself ran is not guarded against.
+LayersFingerprints StampedLayersFingerprints(const Scene& scene, const std::string& out_dir);
+// StampedLayersFingerprints, or FingerprintLayersFiles of out_dir/layers when that is empty.
+LayersFingerprints CurrentLayersFingerprints(const Scene& scene, const std::string& out_dir);
+// The stamp's fingerprint of the inputs, with the layers files' from `layers` (every view's).
 std::string FusedCasterFingerprint(const Scene& scene, const Eigen::Vector3d& sun_direction, const Eigen::Vector3d& up,
-                                   const std::string& layers_dir);
+                                   const LayersFingerprints& layers);
 // Writes fused.ply (none when the mesh is empty: a PLY cannot be) and fused.json, atomically.
 void WriteFusedCaster(const std::string& out_dir, const Mesh& fused, const FusionCounts& counts,
-                      const std::string& fingerprint);
+                      const std::string& fingerprint, const LayersFingerprints& layers);
 // The stored fused caster if its stamp matches `fingerprint` and the PLY its own; nullptr
 // otherwise (missing, stale, unreadable), with the reason in *why_not. Never throws for a bad
 // cache: the caller fuses again.

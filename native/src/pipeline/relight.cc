@@ -226,7 +226,8 @@ std::shared_ptr<const Mesh> LoadOrBuildFusedCaster(const Scene& scene, std::shar
   const std::string layers_dir = (fs::path(out_dir) / "layers").string();
   std::string why_not;
   std::shared_ptr<const Mesh> stored = ReadFusedCaster(
-      out_dir, FusedCasterFingerprint(scene, model.sun_direction, model.up, layers_dir), counts, &why_not);
+      out_dir, FusedCasterFingerprint(scene, model.sun_direction, model.up, CurrentLayersFingerprints(scene, out_dir)),
+      counts, &why_not);
   if (stored) {
     if (source) *source = "loaded casters/fused.ply";
     return stored;

@@ -11,9 +11,9 @@ namespace sunshift {
 RefinementResult RefineLayers(const Image& radiance, const Mask& covered, IntrinsicLayers* layers,
                               const RefinementOptions& o) {
   if (o.walk_px < 1 || o.boundary_step < 1 || !(o.max_reflectance_distance > 0) || !(o.max_ratio_error > 1) ||
-      !(o.min_intensity_gap >= 0))
+      !(o.min_intensity_gap >= 0) || !(o.penumbra_sun_share_power >= 0 && std::isfinite(o.penumbra_sun_share_power)))
     throw Error("stage 7 options: walk_px >= 1, boundary_step >= 1, max_reflectance_distance > 0, "
-                "max_ratio_error > 1, min_intensity_gap >= 0 expected");
+                "max_ratio_error > 1, min_intensity_gap >= 0, finite penumbra_sun_share_power >= 0 expected");
   const int w = radiance.width(), h = radiance.height();
   IntrinsicLayers& l = *layers;
   RefinementResult out;
@@ -127,8 +127,17 @@ RefinementResult RefineLayers(const Image& radiance, const Mask& covered, Intrin
         }
       }
 
-  // Penumbra: v from the reflectance of the closest pair (multi-source BFS over the proxy pixels).
+  // Penumbra: v from the reflectance of the closest pair's lit pixel (multi-source BFS over the
+  // proxy pixels), blended with the stage-6 matte by the pixel's sun share (penumbra_sun_share_power).
   if (o.resolve_penumbra) {
+    // Each pair's R first: its lit pixel may itself lie in 0 < v < 1 and be re-solved below.
+    std::vector<Eigen::Vector3f> pair_reflectance(pairs.size());
+    for (size_t k = 0; k < pairs.size(); ++k)
+      for (int c = 0; c < 3; ++c) {
+        const Pair& p = pairs[k];
+        const float al = v.at(p.lx, p.ly) * l.sun_shading.at(p.lx, p.ly, c) + env(p.lx, p.ly, c);
+        pair_reflectance[k][c] = al > 1e-6f ? radiance.at(p.lx, p.ly, c) / al : 0.0f;
+      }
     std::vector<int> nearest(static_cast<size_t>(w) * h, -1);
     std::deque<int> queue;
     for (size_t k = 0; k < pairs.size(); ++k)
@@ -154,19 +163,21 @@ RefinementResult RefineLayers(const Image& radiance, const Mask& covered, Intrin
       for (int x = 0; x < w; ++x) {
         const float vp = v.at(x, y);
         if (!inside(x, y) || !sunward(x, y) || !(vp > 0.0f && vp < 1.0f) || nearest[y * w + x] < 0) continue;
-        const Pair& p = pairs[static_cast<size_t>(nearest[y * w + x])];
-        double num = 0, den = 0;
+        const Eigen::Vector3f& r = pair_reflectance[static_cast<size_t>(nearest[y * w + x])];
+        double num = 0, den = 0, sun_sum = 0, total_sum = 0;
         for (int c = 0; c < 3; ++c) {
-          // R of the pair's lit pixel with the refined shading; v that gives the pixel that R.
-          const float al = v.at(p.lx, p.ly) * l.sun_shading.at(p.lx, p.ly, c) + env(p.lx, p.ly, c);
-          const float r = al > 1e-6f ? radiance.at(p.lx, p.ly, c) / al : 0.0f;
+          // The v that gives the pixel the pair's R with the refined shading.
           const float sun = l.sun_shading.at(x, y, c);
-          if (!(r > 1e-4f) || !(sun > 1e-4f)) continue;
-          num += sun * (radiance.at(x, y, c) / r - env(x, y, c));  // least squares over channels
+          sun_sum += sun;
+          total_sum += sun + std::max(0.0f, env(x, y, c));
+          if (!(r[c] > 1e-4f) || !(sun > 1e-4f)) continue;
+          num += sun * (radiance.at(x, y, c) / r[c] - env(x, y, c));  // least squares over channels
           den += static_cast<double>(sun) * sun;
         }
-        if (!(den > 0)) continue;
-        l.visibility.at(x, y) = static_cast<float>(std::clamp(num / den, 0.0, 1.0));
+        if (!(den > 0) || !(total_sum > 0)) continue;
+        const double resolved = std::clamp(num / den, 0.0, 1.0);
+        const double weight = std::pow(std::clamp(sun_sum / total_sum, 0.0, 1.0), o.penumbra_sun_share_power);
+        l.visibility.at(x, y) = static_cast<float>(std::clamp(weight * resolved + (1.0 - weight) * vp, 0.0, 1.0));
         ++out.penumbra_pixels;
       }
   }

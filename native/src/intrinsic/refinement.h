@@ -1,7 +1,8 @@
 // Stage 7 of one view (thesis §3.5, DESIGN.md stage 7): same-reflectance lit/shadow pixel pairs
 // across the shadow boundaries, the offset x_sl that equalises each pair's reflectance (eq. 3.19
 // as corrected in DESIGN.md), S_env^n by the screened least squares of §3.5.2 (RefineEnvShading,
-// w = 0.01, negative values re-constrained), and the penumbra v_sun re-solved from the closest pair.
+// w = 0.01, negative values re-constrained), and the penumbra v_sun re-solved from the closest pair
+// and blended with the stage-6 matte.
 #pragma once
 
 #include <string>
@@ -24,6 +25,13 @@ struct RefinementOptions {
   float min_intensity_gap = 0.02f;  // |I_l − I_s| / I_l per channel below this: pair rejected (eq. 3.19)
   EnvRefinementOptions env;         // w = 0.01 (thesis §3.5.2)
   bool resolve_penumbra = true;     // re-solve v in 0 < v < 1 from the closest pair
+  // The re-solved v is blended with the stage-6 matte's: v = a·v_pair + (1 − a)·v_matte with
+  // a = (S_sun / (S_sun + S_env))^this at the pixel (0: the re-solve alone, as before session 5).
+  // The re-solve reads every darkening near a caster as lost sun; on the courtyard's band it runs
+  // 0.10 low against GT v (S_env dips next to casters, the layers' S_env is diffused across the
+  // band), the matte is unbiased (+0.01) but as noisy. Where S_sun dominates S_env the re-solve's
+  // error is smallest. 2 was measured best of 0 / 1 / 2 (docs/labelling.md, stage 7).
+  float penumbra_sun_share_power = 2.0f;
 };
 
 struct RefinementResult {

@@ -2,7 +2,11 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <iostream>
+
+#include "core/error.h"
 
 namespace sunshift {
 namespace {
@@ -119,6 +123,137 @@ TEST(RefinementHardCases, CavityWithZeroEnvShadingIsReconstrainedNotNegative) {
     EXPECT_GE(layers.sky_shading.values()[i], 0.0f);
     EXPECT_TRUE(std::isfinite(layers.reflectance.values()[i]));
   }
+}
+
+// A soft shadow edge along x: the sun disk's penumbra, a linear ramp of `width` px whose v = 0.5
+// crossing sits at x = `crossing` (pixel centres at x + 0.5), shadow on the left. Flat albedo.
+struct SoftEdge {
+  static constexpr int w = 80, h = 24;
+  static constexpr float crossing = 40.3f, width = 4.0f;
+  Eigen::Vector3f albedo{0.5f, 0.45f, 0.4f}, sun{2.0f, 1.9f, 1.7f}, env{0.3f, 0.35f, 0.45f};
+  static float TrueV(float x) { return std::clamp((x + 0.5f - crossing) / width + 0.5f, 0.0f, 1.0f); }
+  // Radiance with S_env scaled by env_scale(x) (1: the layers' S_env is exact); the layers get a
+  // flat S_env and `matte(x)` as their stage-6 visibility.
+  template <class EnvScale, class Matte>
+  void Build(EnvScale env_scale, Matte matte, Image* radiance, IntrinsicLayers* layers) const {
+    radiance->Resize(w, h, 3);
+    layers->sun_shading.Resize(w, h, 3);
+    layers->sky_shading.Resize(w, h, 3);
+    layers->indirect_shading.Resize(w, h, 3, 0.0f);
+    layers->visibility.Resize(w, h, 1);
+    layers->shadow_label.Resize(w, h, 1, 0.5f);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        layers->visibility.at(x, y) = matte(x);
+        for (int c = 0; c < 3; ++c) {
+          radiance->at(x, y, c) = albedo[c] * (TrueV(x) * sun[c] + env_scale(x) * env[c]);
+          layers->sun_shading.at(x, y, c) = sun[c];
+          layers->sky_shading.at(x, y, c) = env[c];
+        }
+      }
+    DivideReflectance(*radiance, *layers, &layers->reflectance);
+  }
+};
+
+// Where row y of v first rises through `level` (linear between pixel centres), -1 if it does not.
+float RisingCrossing(const Image& v, int y, float level) {
+  for (int x = 0; x + 1 < v.width(); ++x) {
+    const float a = v.at(x, y), b = v.at(x + 1, y);
+    if (a < level && b >= level) return x + 0.5f + (level - a) / (b - a);
+  }
+  return -1.0f;
+}
+
+struct EdgeFit {
+  double crossing = 0, width = 0;  // mean over the rows: the v = 0.5 crossing, the 0.1-0.9 rise
+};
+
+EdgeFit FitEdge(const Image& v) {
+  EdgeFit fit;
+  for (int y = 0; y < v.height(); ++y) {
+    fit.crossing += RisingCrossing(v, y, 0.5f) / v.height();
+    fit.width += (RisingCrossing(v, y, 0.9f) - RisingCrossing(v, y, 0.1f)) / v.height();
+  }
+  return fit;
+}
+
+TEST(RefinementPenumbra, SoftEdgeCrossingWithinAQuarterPixelAndNotWidened) {
+  // Exact layers; the stage-6 matte has the right width but its crossing 0.5 px into the light.
+  const SoftEdge edge;
+  Image radiance;
+  IntrinsicLayers layers;
+  edge.Build([](int) { return 1.0f; }, [](int x) { return SoftEdge::TrueV(x - 0.5f); }, &radiance, &layers);
+  const EdgeFit truth_fit = [&] {
+    Image v(SoftEdge::w, SoftEdge::h, 1);
+    for (int y = 0; y < SoftEdge::h; ++y)
+      for (int x = 0; x < SoftEdge::w; ++x) v.at(x, y) = SoftEdge::TrueV(x);
+    return FitEdge(v);
+  }();
+  const EdgeFit matte_fit = FitEdge(layers.visibility);
+  RefinementOptions options;
+  options.max_reflectance_distance = 2.0f;  // the shifted matte makes the stage-6 R differ by ~40 % across
+  const RefinementResult result = RefineLayers(radiance, Mask(SoftEdge::w, SoftEdge::h, 1, 1), &layers, options);
+  const EdgeFit fit = FitEdge(layers.visibility);
+  std::cout << "crossing: truth " << truth_fit.crossing << ", matte " << matte_fit.crossing << ", refined "
+            << fit.crossing << "; 10-90 width: truth " << truth_fit.width << ", refined " << fit.width << "; "
+            << result.message << "\n";
+  EXPECT_GT(result.penumbra_pixels, 0u);
+  EXPECT_NEAR(truth_fit.crossing, SoftEdge::crossing, 1e-3);
+  EXPECT_NEAR(matte_fit.crossing, SoftEdge::crossing + 0.5, 1e-3);
+  EXPECT_NEAR(fit.crossing, SoftEdge::crossing, 0.25);
+  EXPECT_LT(fit.width, truth_fit.width + 0.25);
+  for (float v : layers.visibility.values()) EXPECT_TRUE(v >= 0.0f && v <= 1.0f);
+}
+
+TEST(RefinementPenumbra, EnvDipNextToTheCasterDoesNotWidenTheShadow) {
+  // The courtyard's failure mode: S_env is 40 % lower next to the caster than the layers' (diffused
+  // across the band) say; the photo's extra darkening there reads as lost sun to the re-solve.
+  // The matte is exact. The re-solve alone (power 0) moves the crossing into the light; the
+  // sun-share blend (a = 0.70 here) must move it at most 0.8 times as far and stay within 0.25 px.
+  const SoftEdge edge;
+  auto dip = [](int x) { return 1.0f - 0.4f * std::exp(-std::abs(x + 0.5f - SoftEdge::crossing) / 3.0f); };
+  auto refined_crossing = [&](float power) {
+    Image radiance;
+    IntrinsicLayers layers;
+    edge.Build(dip, [](int x) { return SoftEdge::TrueV(x); }, &radiance, &layers);
+    RefinementOptions options;
+    options.penumbra_sun_share_power = power;
+    const RefinementResult result = RefineLayers(radiance, Mask(SoftEdge::w, SoftEdge::h, 1, 1), &layers, options);
+    EXPECT_GT(result.penumbra_pixels, 0u) << result.message;
+    for (float v : layers.visibility.values()) EXPECT_TRUE(v >= 0.0f && v <= 1.0f);
+    return FitEdge(layers.visibility).crossing;
+  };
+  const double alone = refined_crossing(0.0f), blended = refined_crossing(2.0f);
+  std::cout << "crossing " << SoftEdge::crossing << ": re-solve alone " << alone << ", blended " << blended << "\n";
+  EXPECT_GT(alone - SoftEdge::crossing, 0.1);  // the widening this guards against
+  EXPECT_LT(std::abs(blended - SoftEdge::crossing), 0.25);
+  EXPECT_LT(std::abs(blended - SoftEdge::crossing), 0.8 * std::abs(alone - SoftEdge::crossing));
+}
+
+TEST(RefinementHardCases, PenumbraWithZeroEnvDarkPixelsAndTinySunStaysFinite) {
+  // S_env ≈ 0 in the layers (sun share 1), penumbra pixels with zero radiance, S_sun ~ 1e-7 on
+  // some rows: v in [0, 1] and R finite everywhere, and the re-solve ran.
+  const SoftEdge edge;
+  Image radiance;
+  IntrinsicLayers layers;
+  edge.Build([](int) { return 1.0f; }, [](int x) { return SoftEdge::TrueV(x); }, &radiance, &layers);
+  for (int y = 0; y < SoftEdge::h; ++y)
+    for (int x = 0; x < SoftEdge::w; ++x)
+      for (int c = 0; c < 3; ++c) {
+        layers.sky_shading.at(x, y, c) = 1e-6f;
+        if (x == 40 && y % 3 == 0) radiance.at(x, y, c) = 0.0f;
+        if (y % 5 == 0) layers.sun_shading.at(x, y, c) = 1e-7f;
+      }
+  RefinementOptions options;
+  options.max_reflectance_distance = 100.0f;  // S_env ≈ 0 makes the pairs' stage-6 R and ratios meaningless
+  options.max_ratio_error = 1e12f;
+  const RefinementResult result = RefineLayers(radiance, Mask(SoftEdge::w, SoftEdge::h, 1, 1), &layers, options);
+  std::cout << result.message << "\n";
+  EXPECT_GT(result.penumbra_pixels, 0u);
+  for (float v : layers.visibility.values()) EXPECT_TRUE(v >= 0.0f && v <= 1.0f);
+  for (float r : layers.reflectance.values()) EXPECT_TRUE(std::isfinite(r));
+  options.penumbra_sun_share_power = -1.0f;
+  EXPECT_THROW(RefineLayers(radiance, Mask(SoftEdge::w, SoftEdge::h, 1, 1), &layers, options), Error);
 }
 
 }  // namespace

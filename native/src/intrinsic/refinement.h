@@ -30,7 +30,7 @@ struct RefinementOptions {
   // The re-solve reads every darkening near a caster as lost sun; on the courtyard's band it runs
   // 0.10 low against GT v (S_env dips next to casters, the layers' S_env is diffused across the
   // band), the matte is unbiased (+0.01) but as noisy. Where S_sun dominates S_env the re-solve's
-  // error is smallest. 2 was measured best of 0 / 1 / 2 (docs/labelling.md, stage 7).
+  // error is smallest. 2 measured best of 0 / 1 / 2 on the courtyard (docs/solvers.md, stage 7).
   float penumbra_sun_share_power = 2.0f;
 };
 

@@ -1,8 +1,9 @@
 // Stage 7 of one view (thesis §3.5, DESIGN.md stage 7): same-reflectance lit/shadow pixel pairs
 // across the shadow boundaries, the offset x_sl that equalises each pair's reflectance (eq. 3.19
 // as corrected in DESIGN.md), S_env^n by the screened least squares of §3.5.2 (RefineEnvShading,
-// w = 0.01, negative values re-constrained), and the penumbra v_sun re-solved from the closest pair,
-// also on labelled-shadow pixels near the pairs whose light beyond S_env has the sun's colour.
+// w = 0.01, negative values re-constrained), and the penumbra v_sun re-solved from the closest pair
+// and blended with the stage-6 matte; labelled-shadow pixels near the pairs whose light beyond S_env
+// has the sun's colour get a v below 0.5 from the pair too (unblended).
 #pragma once
 
 #include <string>
@@ -31,6 +32,13 @@ struct RefinementOptions {
   int shadow_resolve_px = 10;
   float shadow_resolve_chroma = 0.3f;  // every channel's v within this fraction of the fitted v
   float shadow_resolve_max_visibility = 0.49f;  // below DESIGN.md's v < 0.5: the pixel stays labelled shadow
+  // The re-solved v is blended with the stage-6 matte's: v = a·v_pair + (1 − a)·v_matte with
+  // a = (S_sun / (S_sun + S_env))^this at the pixel (0: the re-solve alone, as before session 5).
+  // The re-solve reads every darkening near a caster as lost sun; on the courtyard's band it runs
+  // 0.10 low against GT v (S_env dips next to casters, the layers' S_env is diffused across the
+  // band), the matte is unbiased (+0.01) but as noisy. Where S_sun dominates S_env the re-solve's
+  // error is smallest. 2 measured best of 0 / 1 / 2 on the courtyard (docs/solvers.md, stage 7).
+  float penumbra_sun_share_power = 2.0f;
 };
 
 struct RefinementResult {

@@ -1096,7 +1096,9 @@ void NewSunVisibility::Compute(const Eigen::Vector3d& sun_direction, Image* out,
     tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 65536), [=](const tbb::blocked_range<size_t>& range) {
       for (size_t p = range.begin(); p < range.end(); ++p) {
         const float cosine = normal[3 * p] * ox + normal[3 * p + 1] * oy + normal[3 * p + 2] * oz;
-        const uint8_t facing = covered[p] & static_cast<uint8_t>(cosine > 0.0f);
+        // The layers' grazing bound (kGrazingSunCosine): a pixel they call attached at ω is attached
+        // here too, so F(ω) = 0 there and a new sun that lights it gives v' = F(ω'), not v + F(ω') − 1.
+        const uint8_t facing = covered[p] & static_cast<uint8_t>(cosine > kGrazingSunCosine);
         in_domain[p] = facing;
         in_attached[p] = covered[p] & (facing ^ 1);
         in_cast[p] = 0;

@@ -354,6 +354,30 @@ TEST(Caster, AGrazingSunBuildsNoSheetFromAttachedShadow) {
   EXPECT_EQ(caster.mesh.triangle_count(), 0u);
 }
 
+// Attached at the photographed sun by the layers' grazing bound (n·ω ≈ 3.5e-4, v = 0 there), then
+// lit by a higher sun with nothing in its way: v' = F(ω') = 1, not v + F(ω') − F(ω) = 0, which kept
+// an edge-on wall dark for every new sun. The photographed sun still returns v.
+TEST(Caster, AGrazingSunAttachedAtThePhotoIsLitByANewSun) {
+  const Eigen::Vector3d grazing = SunFrom(225.0, 0.02);
+  const Scene scene(ObliqueCamera(), Plane(20.0f), grazing);
+  const Image visibility(scene.camera.width(), scene.camera.height(), 1, 0.0f);
+  const ViewCaster caster =
+      BuildViewCaster({scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, grazing});
+  ASSERT_EQ(caster.mesh.triangle_count(), 0u);
+  NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, grazing);
+  relight.SetPhotographedVisibility(visibility, grazing);
+  EXPECT_EQ(relight.Compute(grazing).values(), visibility.values());
+  const Image v = relight.Compute(kSun);
+  size_t covered = 0, lit = 0;
+  for (size_t p = 0; p < v.pixel_count(); ++p)
+    if (scene.lighting.covered.values()[p]) {
+      ++covered;
+      lit += v.values()[p] == 1.0f;
+    }
+  EXPECT_GT(covered, 10000u);
+  EXPECT_EQ(lit, covered);
+}
+
 TEST(Caster, AllShadowViewStaysInShadow) {
   const Scene scene(ObliqueCamera(), Plane(20.0f), kSun);
   const Image visibility(scene.camera.width(), scene.camera.height(), 1, 0.0f);

@@ -119,7 +119,7 @@ void ViewRelighter::ComputeVisibility(const Eigen::Vector3d& sun, Image* visibil
   const Eigen::Vector3f omega = sun.cast<float>();
   for (const MeasuredPixel& m : measured_) {
     const float* n = inputs_.normal_world.data() + 3 * static_cast<size_t>(m.pixel);
-    if (m.proxy_normal.dot(omega) > 0.0f) continue;  // the visibility function traced it
+    if (m.proxy_normal.dot(omega) > kGrazingSunCosine) continue;  // the visibility function traced it
     visibility->values()[static_cast<size_t>(m.pixel)] =
         n[0] * omega.x() + n[1] * omega.y() + n[2] * omega.z() > 0.0f ? m.visibility : 0.0f;
   }

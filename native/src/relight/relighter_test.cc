@@ -114,5 +114,29 @@ TEST(ViewRelighter, MeasuredCosineMovesWithTheSun) {
   }
 }
 
+// A measured pixel whose proxy normal grazes the sun (0 < n·ω <= kGrazingSunCosine): the visibility
+// function calls it attached (NewSunVisibility's bound, the layers'), so the layers' v must stand in
+// for v' there as for a proxy normal facing away, or the photographed sun loses its measured S_sun.
+TEST(ViewRelighter, AGrazingProxyNormalKeepsTheLayersVisibility) {
+  const Eigen::Vector3d omega = Sun(40, 135), color{1.4, 1.35, 1.25};
+  std::array<Eigen::Vector3d, 3> normals = MeasuredScene::ProxyNormals(omega);
+  const Eigen::Vector3d across = omega.unitOrthogonal();
+  normals[1] = (5e-4 * omega + std::sqrt(1.0 - 25e-8) * across).normalized();
+  const VisibilityFunction grazing_bound = [normals](const Eigen::Vector3d& sun, Image* v, NewSunStats*) {
+    v->Resize(3, 1, 1, 1.0f);
+    for (int x = 0; x < 3; ++x)
+      v->at(x, 0) = normals[static_cast<size_t>(x)].dot(sun) > kGrazingSunCosine ? 1.0f : 0.0f;
+  };
+  const ViewRelighter relighter(MeasuredScene::Inputs(omega, color, normals), MeasuredScene::Model(omega, color),
+                                grazing_bound);
+  ASSERT_EQ(relighter.measured_cosine_pixels(), 1u);
+  const RelightResult same = relighter.Relight(omega, SunRadiance::kFixed);
+  EXPECT_EQ(same.visibility.at(1, 0), 1.0f);
+  for (int c = 0; c < 3; ++c) {
+    const float photo = relighter.inputs().photo.at(1, 0, c);
+    EXPECT_NEAR(same.radiance.at(1, 0, c), photo, 1e-6f * photo);
+  }
+}
+
 }  // namespace
 }  // namespace sunshift

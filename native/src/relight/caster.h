@@ -247,8 +247,15 @@ class NewSunVisibility {
   // view's size, values in [0, 1]). Compute() then returns clamp(v + F(ω') − F(ω), 0, 1), F being
   // the filtered caster visibility above, so the photographed sun gives back v exactly (its soft
   // penumbrae too), a shadow the caster moves leaves and arrives as F says, and a shadow the caster
-  // could not rebuild stays where it was photographed. Throws Error on a size mismatch or a
-  // non-finite value.
+  // could not rebuild stays where it was photographed. Attached pixels (n·ω <= kGrazingSunCosine,
+  // the layers' bound) have F(ω) = 0, so a new sun that lights them gives v' = clamp(v + F(ω')).
+  // Measured and rejected (courtyard, issue 6, session 5): reading full shadow (v = 0) on a proxy
+  // normal near edge-on, |n·ω| <= 0.2, as attached (normal turned edge-on, S_sun = 0, F(ω) = 0,
+  // the sun term kept only where it exceeds the normal's error) gave az+10 +0.25..+0.58 dB and
+  // relit shadow F1 .824 -> .851..857 but el+15 -0.08..-0.18 dB: wall/roof crease pixels whose
+  // interpolated normal tilts to the sun light up. With GT v' and GT S_sun' on every attached-at-
+  // photo pixel el-15 gains at most +0.03 dB: its error is R and S under the photographed shadow.
+  // Throws Error on a size mismatch or a non-finite value.
   void SetPhotographedVisibility(const Image& visibility, const Eigen::Vector3d& original_sun);
 
   // Optional: v' = α·v'_caster + (1 − α)·v'_proxy with α = CasterWeight(original sun, ω', up,

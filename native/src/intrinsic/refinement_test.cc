@@ -187,8 +187,9 @@ TEST(Refinement, LabelledShadowInAWidePenumbraGetsSunlight) {
   EXPECT_GT(before, 0.8);
   EXPECT_GT(after_off, 0.5 * before);  // the S_env offsets alone do not remove it
   EXPECT_LT(after, 0.01);  // R to 1 % (measured 1.5e-7: the pairs beside are exact)
-  for (size_t i = 0; i < labels.values().size(); ++i)
+  for (size_t i = 0; i < labels.values().size(); ++i) {
     if (labels.values()[i] <= 0.0f) EXPECT_LT(scene.layers.visibility.values()[i], 0.5f);  // still shadow
+  }
   for (float r : scene.layers.reflectance.values()) EXPECT_TRUE(std::isfinite(r) && r >= 0.0f && r <= 1.0f);
 }
 

@@ -28,6 +28,8 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "blender_addon"))
 from sunshift import _native  # noqa: E402
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import boundary_diag as bd  # noqa: E402  (distance_to_edge)
 
 
 def channels(path):
@@ -51,18 +53,7 @@ def boundary_distance(shadow, max_d=64):
     edge[:-1, :] |= shadow[1:, :] != shadow[:-1, :]
     edge[:, 1:] |= shadow[:, 1:] != shadow[:, :-1]
     edge[:, :-1] |= shadow[:, 1:] != shadow[:, :-1]
-    dist = np.full(shadow.shape, max_d, dtype=np.int32)
-    cur = edge.copy()
-    dist[cur] = 0
-    for d in range(1, max_d):
-        grown = cur.copy()
-        grown[1:, :] |= cur[:-1, :]
-        grown[:-1, :] |= cur[1:, :]
-        grown[:, 1:] |= grown[:, :-1].copy()
-        grown[:, :-1] |= grown[:, 1:].copy()
-        dist[grown & ~cur] = d
-        cur = grown
-    return dist
+    return bd.distance_to_edge(edge, max_d)
 
 
 def log_ratio(a, b):

@@ -39,6 +39,8 @@ ADDON = os.environ.get("SUNSHIFT_ADDON",
                        os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "blender_addon"))
 sys.path.insert(0, ADDON)
 from sunshift import _native  # noqa: E402
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import boundary_diag as bd  # noqa: E402  (distance_to_edge)
 
 GRAZING = 1e-3  # kGrazingSunCosine, intrinsic/layers.h
 
@@ -73,19 +75,7 @@ def box_sum(a, r):
 
 def distance_to(target, max_d=30):
     """Chebyshev distance (capped at max_d) of each pixel to the nearest True pixel of target."""
-    dist = np.full(target.shape, max_d, dtype=np.int32)
-    cur = target.copy()
-    dist[cur] = 0
-    for d in range(1, max_d):
-        g = cur.copy()
-        g[1:, :] |= cur[:-1, :]
-        g[:-1, :] |= cur[1:, :]
-        g2 = g.copy()
-        g2[:, 1:] |= g[:, :-1]
-        g2[:, :-1] |= g[:, 1:]
-        dist[g2 & ~cur] = d
-        cur = g2
-    return dist
+    return bd.distance_to_edge(target, max_d)
 
 
 def auc(score, label):

@@ -255,6 +255,10 @@ class NewSunVisibility {
   // relit shadow F1 .824 -> .851..857 but el+15 -0.08..-0.18 dB: wall/roof crease pixels whose
   // interpolated normal tilts to the sun light up. With GT v' and GT S_sun' on every attached-at-
   // photo pixel el-15 gains at most +0.03 dB: its error is R and S under the photographed shadow.
+  // Re-measured after stage 7's labelled-shadow sunlight: the rule alone gives az+10 +0.00 dB (its
+  // gain is gone; az+40 -0.12); leaving out pixels within 2 px of a proxy crease and those whose
+  // interpolated normal faces the sun more than their face normal keeps every sun within ±0.02 dB
+  // (+0.007 / -0.001 / +0.001 / +0.010), too little for its code and extra view-map render.
   // Throws Error on a size mismatch or a non-finite value.
   void SetPhotographedVisibility(const Image& visibility, const Eigen::Vector3d& original_sun);
 

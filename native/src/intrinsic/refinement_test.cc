@@ -12,6 +12,16 @@
 namespace sunshift {
 namespace {
 
+// The layers of a w × h synthetic boundary before its pixels are filled in: S_ind = 0 and every
+// pixel unlabelled (0.5); sun, sky and visibility set per pixel by the caller.
+void AllocateBoundaryLayers(int w, int h, IntrinsicLayers* layers) {
+  layers->sun_shading.Resize(w, h, 3);
+  layers->sky_shading.Resize(w, h, 3);
+  layers->indirect_shading.Resize(w, h, 3, 0.0f);
+  layers->visibility.Resize(w, h, 1);
+  layers->shadow_label.Resize(w, h, 1, 0.5f);
+}
+
 // Flat albedo, a shadow on x < 40 with a 2-px penumbra; the layers' S_env is 40 % too low, so the
 // stage-6 reflectance jumps at the boundary (too bright in the shadow). The pairs' offsets raise
 // S_env and make the two sides agree next to the boundary (w = 0.01 lets the offset fade over
@@ -22,11 +32,7 @@ TEST(Refinement, PairsEqualiseTheReflectanceAcrossTheBoundary) {
   Image radiance(w, h, 3);
   Mask covered(w, h, 1, 1);
   IntrinsicLayers layers;
-  layers.sun_shading.Resize(w, h, 3);
-  layers.sky_shading.Resize(w, h, 3);
-  layers.indirect_shading.Resize(w, h, 3, 0.0f);
-  layers.visibility.Resize(w, h, 1);
-  layers.shadow_label.Resize(w, h, 1, 0.5f);
+  AllocateBoundaryLayers(w, h, &layers);
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) {
       const float v = std::clamp((x - 39 + 0.5f) / 2.0f, 0.0f, 1.0f);
@@ -137,11 +143,7 @@ struct WidePenumbra {
   Image radiance{w, h, 3};
   IntrinsicLayers layers;
   WidePenumbra(bool penumbra, Eigen::Vector3f stripe_tint = Eigen::Vector3f::Ones()) {
-    layers.sun_shading.Resize(w, h, 3);
-    layers.sky_shading.Resize(w, h, 3);
-    layers.indirect_shading.Resize(w, h, 3, 0.0f);
-    layers.visibility.Resize(w, h, 1);
-    layers.shadow_label.Resize(w, h, 1, 0.5f);
+    AllocateBoundaryLayers(w, h, &layers);
     for (int y = 0; y < h; ++y)
       for (int x = 0; x < w; ++x) {
         const float v = std::clamp((x - 59 + 0.5f) / 2.0f, 0.0f, 1.0f);  // labels + 2-px matte
@@ -188,7 +190,9 @@ TEST(Refinement, LabelledShadowInAWidePenumbraGetsSunlight) {
   EXPECT_GT(after_off, 0.5 * before);  // the S_env offsets alone do not remove it
   EXPECT_LT(after, 0.01);  // R to 1 % (measured 1.5e-7: the pairs beside are exact)
   for (size_t i = 0; i < labels.values().size(); ++i) {
-    if (labels.values()[i] <= 0.0f) EXPECT_LT(scene.layers.visibility.values()[i], 0.5f);  // still shadow
+    if (labels.values()[i] <= 0.0f) {
+      EXPECT_LT(scene.layers.visibility.values()[i], 0.5f);  // still shadow
+    }
   }
   for (float r : scene.layers.reflectance.values()) EXPECT_TRUE(std::isfinite(r) && r >= 0.0f && r <= 1.0f);
 }
@@ -217,11 +221,7 @@ struct SoftEdge {
   template <class EnvScale, class Matte>
   void Build(EnvScale env_scale, Matte matte, Image* radiance, IntrinsicLayers* layers) const {
     radiance->Resize(w, h, 3);
-    layers->sun_shading.Resize(w, h, 3);
-    layers->sky_shading.Resize(w, h, 3);
-    layers->indirect_shading.Resize(w, h, 3, 0.0f);
-    layers->visibility.Resize(w, h, 1);
-    layers->shadow_label.Resize(w, h, 1, 0.5f);
+    AllocateBoundaryLayers(w, h, layers);
     for (int y = 0; y < h; ++y)
       for (int x = 0; x < w; ++x) {
         layers->visibility.at(x, y) = matte(x);

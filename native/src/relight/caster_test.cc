@@ -339,14 +339,21 @@ TEST(Caster, GrazingSunStaysFiniteAndReproducesTheShadow) {
   ASSERT_TRUE(AllFiniteIn01(relight.Compute(lower)));
 }
 
-// A sun grazing the ground (n·ω = sin 0.02° ≈ 3.5e-4 < kGrazingSunCosine) is attached shadow, as
-// the layers have it: the labels' shadow there says nothing about a caster, so no sheet is built.
-TEST(Caster, AGrazingSunBuildsNoSheetFromAttachedShadow) {
+// The ground photographed under a sun 0.02° above it (n·ω = sin 0.02° ≈ 3.5e-4 < kGrazingSunCosine):
+// the layers call every pixel attached shadow (v = 0); the caster built from them.
+struct GrazingPlaneView {
   const Eigen::Vector3d sun = SunFrom(225.0, 0.02);
-  const Scene scene(ObliqueCamera(), Plane(20.0f), sun);
-  const Image visibility(scene.camera.width(), scene.camera.height(), 1, 0.0f);
+  const Scene scene{ObliqueCamera(), Plane(20.0f), sun};
+  const Image visibility{scene.camera.width(), scene.camera.height(), 1, 0.0f};
   const ViewCaster caster =
       BuildViewCaster({scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, sun});
+};
+
+// A grazing sun is attached shadow, as the layers have it: the labels' shadow there says nothing
+// about a caster, so no sheet is built.
+TEST(Caster, AGrazingSunBuildsNoSheetFromAttachedShadow) {
+  const GrazingPlaneView view;
+  const ViewCaster& caster = view.caster;
   EXPECT_GT(caster.counts.covered_pixels, 10000u);
   EXPECT_EQ(caster.counts.attached_pixels, caster.counts.covered_pixels);
   EXPECT_EQ(caster.counts.shadow_pixels, 0u);
@@ -357,11 +364,11 @@ TEST(Caster, AGrazingSunBuildsNoSheetFromAttachedShadow) {
 // lit by a higher sun with nothing in its way: v' = F(ω') = 1, not v + F(ω') − F(ω) = 0, which kept
 // an edge-on wall dark for every new sun. The photographed sun still returns v.
 TEST(Caster, AGrazingSunAttachedAtThePhotoIsLitByANewSun) {
-  const Eigen::Vector3d grazing = SunFrom(225.0, 0.02);
-  const Scene scene(ObliqueCamera(), Plane(20.0f), grazing);
-  const Image visibility(scene.camera.width(), scene.camera.height(), 1, 0.0f);
-  const ViewCaster caster =
-      BuildViewCaster({scene.camera, scene.lighting, visibility, Unlabelled(scene.camera), scene.tracer, grazing});
+  const GrazingPlaneView view;
+  const Eigen::Vector3d& grazing = view.sun;
+  const Scene& scene = view.scene;
+  const Image& visibility = view.visibility;
+  const ViewCaster& caster = view.caster;
   ASSERT_EQ(caster.mesh.triangle_count(), 0u);
   NewSunVisibility relight(scene.camera, scene.lighting, scene.tracer, caster.mesh, caster.shadow_mask, grazing);
   relight.SetPhotographedVisibility(visibility, grazing);

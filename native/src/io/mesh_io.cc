@@ -102,6 +102,10 @@ void CheckPlyHeader(const std::string& path) {
       if (t.size() != 3) throw bad("expected 'element NAME COUNT'");
       // Assimp reads a count out of a name that starts with digits ("4294967295vertex": 100 GB).
       if (!IsPlyName(t[1])) throw bad(Format("element name '", t[1], "' is not a name"));
+      // Assimp's PLY loader corrupts its heap on a second element of the same name (a 2-property
+      // and a 3-property 'vertex': fuzz_mesh, ASan in Assimp's ReadFile); PLY names each once.
+      for (const Element& e : elements)
+        if (e.name == t[1]) throw bad(Format("a second '", t[1], "' element"));
       Element element;
       element.name = t[1];
       if (t[2].find_first_not_of("0123456789") != std::string::npos || t[2].size() > 19)

@@ -93,6 +93,9 @@ TEST(MeshIo, BrokenFilesGiveErrorsNamingTheFile) {
   truncated.resize(truncated.size() - 20);
   EXPECT_NE(ErrorOf("trunc.ply", truncated).find("trunc.ply"), std::string::npos);
   EXPECT_NE(ErrorOf("junk.ply", "this is not a mesh").find("junk.ply"), std::string::npos);
+  std::string twice = BinaryPly(tri, {0, 1, 2});
+  twice.replace(twice.find("element vertex 3"), 16, "element vertex 3\nproperty float x\nelement vertex 3");
+  EXPECT_NE(ErrorOf("twice.ply", twice).find("a second 'vertex' element"), std::string::npos);
   EXPECT_NE(ErrorOf("m.stl", "solid").find("unsupported mesh format '.stl'"), std::string::npos);
   EXPECT_NE(ErrorOf("bad.obj", "v 0 0 0\nf 1 2 3\n").find("bad.obj"), std::string::npos);
   try {

@@ -64,6 +64,9 @@ int main(int argc, char** argv) {
   bool refine = true;
   decompose->add_flag("--refine,!--no-refine", refine,
                       "stage-7 S_env refinement and penumbra re-solve (default); --no-refine stops after stage 6");
+  bool thin_shadows = true;
+  decompose->add_flag("--thin-shadows,!--no-thin-shadows", thin_shadows,
+                      "thin partial cast shadows found by their sun/sky colour after stage 7 (default)");
   std::string unseen_sky = "atmosphere";
   decompose->add_option("--unseen-sky", unseen_sky,
                         "model of the sky no photo sees: atmosphere (single scattering, default) or preetham")
@@ -109,6 +112,7 @@ int main(int argc, char** argv) {
       options.irradiance.rays_per_vertex = rays;
       options.label_shadows = label_shadows;
       options.refine = refine;
+      options.thin_shadows = thin_shadows;
       options.environment.unseen_sky = unseen_sky == "preetham"
                                            ? sunshift::EnvMapOptions::UnseenSky::kPreetham
                                            : sunshift::EnvMapOptions::UnseenSky::kAtmosphere;

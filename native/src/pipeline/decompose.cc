@@ -135,7 +135,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   // Stage 5: shadow labels per view; the layers take the labels' visibility. The proxy-only
   // layers are written beside them as the baseline later stages are measured against.
   json views_report = json::array();
-  double labels_s = 0, layers_s = 0;
+  double labels_s = 0, layers_s = 0, thin_s = 0;
   StageTimer labels_timer;
   std::vector<ViewShadowLabels> all_labels(scene.views.size());
   for (size_t k = 0; k < scene.views.size(); ++k) {
@@ -176,6 +176,13 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
     // Stage 7: S_env from same-reflectance pairs across the boundaries, penumbra re-solved.
     RefinementResult refined;
     if (options.refine) refined = RefineLayers(view.image.rgb, pixels[k].covered, &layers.layers, options.refinement);
+    // Thin partial cast shadows the labels miss, by their colour (intrinsic/thin_shadows.h).
+    ThinShadowResult thin;
+    if (options.thin_shadows) {
+      StageTimer thin_timer;
+      thin = DetectThinShadows(view.image.rgb, view.image.valid, pixels[k], &layers.layers, options.thin);
+      thin_s += thin_timer.Lap();
+    }
     layers_s += view_timer.Lap();
     const std::string name = view.name + ".exr";
     WriteImage((out / "layers" / name).string(), PackLayers(layers.layers), LayerChannelNames(), false);
@@ -201,11 +208,14 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                            {"shadow_pixels_resolved", refined.shadow_pixels_resolved}, {"env_rounds", refined.env.rounds},
                            {"env_residual", Number(refined.env.relative_residual)},
                            {"message", options.refine ? refined.message : "skipped"}};
+    entry["thin_shadows"] = {{"ran", options.thin_shadows}, {"candidates", thin.candidates}, {"found", thin.found},
+                             {"message", options.thin_shadows ? thin.message : "skipped"}};
     views_report.push_back(entry);
   }
   progress.Report("layers", 1.0);
   timings["shadow_labels_s"] = labels_s;
   timings["pixel_layers_s"] = layers_s;
+  timings["thin_shadows_s"] = thin_s;  // part of pixel_layers_s
   timings["layers_write_s"] = timer.Lap() - labels_s - layers_s;
   double white = 1.0;
   WritePly((out / "proxy_colored.ply").string(), ColoredProxy(scene.proxy, gathered, &white));
@@ -260,7 +270,8 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   report["layers"] = {
       {"model", std::string(options.label_shadows ? "shadow labels + matted penumbra (stage 6)"
                                                   : "proxy visibility + matted penumbra (stage 6)") +
-                    (options.refine ? " + S_env refinement and penumbra re-solve (stage 7)" : "")},
+                    (options.refine ? " + S_env refinement and penumbra re-solve (stage 7)" : "") +
+                    (options.thin_shadows ? " + thin shadows by colour" : "")},
       {"shadings", options.pixel_layers.propagate_shadings ? "image-guided propagation from the vertex pixels"
                                                            : "splatted from the vertices (barycentric)"},
       {"why", "binary visibility from the labels where labelling ran, the proxy's elsewhere; penumbra by Levin "

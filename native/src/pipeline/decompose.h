@@ -11,6 +11,7 @@
 #include "intrinsic/pixel_layers.h"
 #include "intrinsic/refinement.h"
 #include "intrinsic/shadow_labels.h"
+#include "intrinsic/thin_shadows.h"
 #include "io/scene.h"
 #include "lighting/envmap.h"
 #include "lighting/gather.h"
@@ -43,6 +44,11 @@ struct DecomposeOptions {
   // adds 0.01-0.07 dB. Session 2 measured no gain (LMSE 0.0124 -> 0.0127) before those stages.
   bool refine = true;
   RefinementOptions refinement;
+  // Thin partial cast shadows (pole, post, reveal shadows 1-3 px wide) found by their sun/sky colour
+  // after stage 7 (intrinsic/thin_shadows.h). Courtyard, same run: shadow F1 0.9318 -> 0.9356 (docs/labelling.md,
+  // "Session 6").
+  bool thin_shadows = true;
+  ThinShadowOptions thin;
   CasterOptions caster;  // stage 8
 };
 

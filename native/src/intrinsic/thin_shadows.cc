@@ -72,9 +72,10 @@ ThinShadowResult DetectThinShadows(const Image& rgb, const Mask& valid, const Pi
       }
       if (!sunny) continue;
       const float* ip = rgb.pixel(x, y);
+      const float cosine = lighting.sun_cosine.values()[p];
       // The darkest of the 4 directions with both references lit.
       Eigen::Vector3f ratio = Eigen::Vector3f::Zero();
-      float darkest = 0.0f;
+      float darkest = 0.0f, cosine_change = 0.0f;
       bool any = false;
       for (const auto& step : kAcross) {
         const int ax = x + k * step[0], ay = y + k * step[1], bx = x - k * step[0], by = y - k * step[1];
@@ -95,6 +96,9 @@ ThinShadowResult DetectThinShadows(const Image& rgb, const Mask& valid, const Pi
           darkest = luminance;
           ratio = r;
           any = true;
+          const float ca = lighting.sun_cosine.values()[static_cast<size_t>(ay) * w + ax];
+          const float cb = lighting.sun_cosine.values()[static_cast<size_t>(by) * w + bx];
+          cosine_change = std::max(std::abs(ca - cosine), std::abs(cb - cosine)) / cosine;
         }
       }
       if (!any) continue;
@@ -103,7 +107,9 @@ ThinShadowResult DetectThinShadows(const Image& rgb, const Mask& valid, const Pi
       const Eigen::Vector3f loss = Eigen::Vector3f::Ones() - ratio;
       const float a = loss.dot(share) / std::max(share.squaredNorm(), 1e-12f);
       const float visibility = 1.0f - a;
-      if (!(visibility < options.max_visibility)) continue;
+      // A reference whose sun cosine differs from p's by a fraction δ darkens p by δ·s without any
+      // shadow, i.e. moves the fitted v by up to δ: the decision must hold in that worst case.
+      if (!(visibility + cosine_change < options.max_visibility)) continue;
       const float shadow_residual = (loss - a * share).norm();
       const float albedo_residual = (loss - Eigen::Vector3f::Constant(loss.mean())).norm();
       if (!(shadow_residual < options.colour_fit_ratio * albedo_residual)) continue;

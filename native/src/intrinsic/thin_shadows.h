@@ -14,9 +14,13 @@
 //               must be sun-facing and labelled light: a structure under 3 px wide has them outside
 //   shadow fit  a = ℓ·s / s·s, v̂ = 1 − a, residual r_s = |ℓ − a·s|
 //   albedo fit  b = mean ℓ, residual r_n = |ℓ − b·1|
-// p becomes shadow with v = max(0, v̂) when v̂ < max_visibility (eval's shadow is v < 0.5) and
+// p becomes shadow with v = max(0, v̂) when v̂ + δ < max_visibility (eval's shadow is v < 0.5) and
 // r_s < colour_fit_ratio · r_n (the sun/sky colour explains the darkening better than a neutral
 // albedo change by that factor); its R is re-divided by the new S_tot (the lit material again).
+// δ = max |cos_ref − cos_p| / cos_p over the two references (the proxy's sun cosines): a reference
+// on a surface turned more to the sun (a box's top face above its side) darkens p by δ·s with
+// no shadow at all, the same colour signature, so the fitted v must stay below the threshold
+// even if δ of it were the cosine's.
 // Decisions are made from the input layers only, then applied, so they do not depend on order.
 //
 // Measured before it was built (bench/thin_diag.py; docs/labelling.md "Session 6"): on the courtyard

@@ -133,6 +133,29 @@ TEST(ThinShadows, AMortarLineOfTheSameDarknessAndShapeIsNotAShadow) {
   EXPECT_EQ(g.layers.reflectance.values(), before.reflectance.values());
 }
 
+TEST(ThinShadows, AFaceTurnedFromTheSunBesideABrighterOneIsNotAShadow) {
+  // A box's side face (cosine 0.3) below its top face (0.87), no shadow anywhere: across the
+  // edge the side's pixels are darker than the mean of a top and a side reference, with the
+  // colour of lost sunlight. The proxy's cosines tell the references apart.
+  Ground g;
+  const float l_sun[3] = {g.kSun[0] / 0.64f, g.kSun[1] / 0.64f, g.kSun[2] / 0.64f};
+  g.Render();
+  for (int y = 0; y < Ground::kH; ++y)
+    for (int x = 0; x < Ground::kW; ++x) {
+      const float cosine = y < 20 ? 0.87f : 0.3f;
+      g.lighting.sun_cosine.at(x, y) = cosine;
+      const Eigen::Vector3f a = g.Albedo(x, y);
+      for (int c = 0; c < 3; ++c) {
+        g.layers.sun_shading.at(x, y, c) = l_sun[c] * cosine;
+        g.rgb.at(x, y, c) = a[c] * (l_sun[c] * cosine + g.kEnv[c]);
+      }
+    }
+  DivideReflectance(g.rgb, g.layers, &g.layers.reflectance);
+  const ThinShadowResult out = DetectThinShadows(g.rgb, g.valid, g.lighting, &g.layers);
+  EXPECT_EQ(out.found, 0) << out.message;
+  EXPECT_GT(out.candidates, Ground::kW * Ground::kH / 2);
+}
+
 TEST(ThinShadows, PhotoNoiseOfOnePercent) {
   // σ = 1 % per channel (more than the courtyard's renders): the shadows are still found, mortar
   // lines and plain paving are not taken for shadow.

@@ -16,6 +16,8 @@ flipped pixels are GT shadow (docs/labelling.md, "Session 5").
 Prints, per rule, the flipped pixels, how many are GT shadow, and eval's F1 after the flip:
   darkness alone       fitted v < 0.5 (what a grey-line detector does: the mortar trap)
   colour               fitted v < 0.5 and r_s < ratio . r_n, ratio 0.4 / 0.5 / 0.6 / 1.0
+  + cosine margin      v + delta < 0.5, delta = the references' relative sun-cosine change (the
+                       detector's rule, at ratio 0.5)
   direction            the darkest of 4 directions ("best") or the image direction of a vertical
                        caster's shadow on the proxy's plane (d = (up x w) x n, "vertical caster")
   line aggregate       the loss averaged with the 2 neighbours along the line
@@ -67,7 +69,8 @@ def load_views(scene_dir, out_dir):
         valid = covered & ~sky & np.asarray(view.valid).astype(bool)
         normal = (bary[..., :, None] * VN[F[np.where(covered, tri, 0)]]).sum(-2)
         normal /= np.maximum(np.linalg.norm(normal, axis=-1, keepdims=True), 1e-12)
-        sunward = valid & (normal @ omega > fd.GRAZING)
+        cosine = normal @ omega
+        sunward = valid & (cosine > fd.GRAZING)
         lay = bd.channels(os.path.join(out_dir, "layers", view.name + ".exr"))
         img = np.asarray(view.image)
         # image direction of a vertical caster's shadow on the pixel's proxy plane
@@ -82,7 +85,7 @@ def load_views(scene_dir, out_dir):
         p1, ok1 = view.camera.project(X + 0.02 * depth[:, None] * d)
         p0, ok0 = view.camera.project(X - 0.02 * depth[:, None] * d)
         dimg = np.where((ok0 & ok1)[:, None], p1 - p0, 0.0).reshape(h, w, 2)
-        views.append(dict(name=view.name, valid=valid, sunward=sunward, gt=gt_v < 0.5,
+        views.append(dict(name=view.name, valid=valid, sunward=sunward, gt=gt_v < 0.5, cosine=cosine,
                           img=np.where(np.isfinite(img), img, 0.0), vis=lay["visibility.V"],
                           S=bd.rgb(lay, "sun_shading"), E=bd.rgb(lay, "sky_shading") + bd.rgb(lay, "indirect_shading"),
                           dimg=dimg))
@@ -103,14 +106,17 @@ def eval_f1(views, flips, to_shadow=True):
 
 
 def fits(d, mode="best", aggregate=False, reverse=False):
-    """Per pixel: ok (a candidate), fitted v, r_s, r_n for the chosen direction."""
-    img, sunward = d["img"], d["sunward"]
+    """Per pixel: ok (a candidate), fitted v, r_s, r_n and the references' relative sun-cosine
+    change delta for the chosen direction."""
+    img, sunward, cosine = d["img"], d["sunward"], d["cosine"]
     ref_ok = sunward & ((d["vis"] < 0.5) if reverse else (d["vis"] >= 0.5))
     cand = ref_ok & (d["S"].min(-1) > 0)
-    ratios, oks = [], []
+    ratios, oks, deltas = [], [], []
     for dy, dx in ACROSS:
         a, b = shift(img, 2 * dy, 2 * dx), shift(img, -2 * dy, -2 * dx)
         ok = shift(ref_ok, 2 * dy, 2 * dx, False) & shift(ref_ok, -2 * dy, -2 * dx, False) & cand
+        deltas.append(np.maximum(np.abs(shift(cosine, 2 * dy, 2 * dx) - cosine),
+                                 np.abs(shift(cosine, -2 * dy, -2 * dx) - cosine)) / np.maximum(cosine, 1e-6))
         r = img / np.maximum(0.5 * (a + b), 1e-6)
         if aggregate:  # mean with the two neighbours along the line
             num, cnt = np.where(ok[..., None], r, 0), ok.astype(float)
@@ -120,7 +126,7 @@ def fits(d, mode="best", aggregate=False, reverse=False):
             r = np.where(ok[..., None], num / np.maximum(cnt, 1)[..., None], r)
         ratios.append(r)
         oks.append(ok)
-    ratios, oks = np.stack(ratios), np.stack(oks)
+    ratios, oks, deltas = np.stack(ratios), np.stack(oks), np.stack(deltas)
     if mode == "best":
         lum = np.where(oks, (ratios * LUM).sum(-1), -9.0 if reverse else 9.0)
         o = lum.argmax(0) if reverse else lum.argmin(0)
@@ -128,18 +134,18 @@ def fits(d, mode="best", aggregate=False, reverse=False):
         e = np.stack([-d["dimg"][..., 1], d["dimg"][..., 0]], -1)
         o = np.round(np.arctan2(e[..., 1], e[..., 0]) / (np.pi / 4)).astype(int) % 4
     iy, ix = np.indices(o.shape)
-    ratio, ok = ratios[o, iy, ix], oks[o, iy, ix]
+    ratio, ok, delta = ratios[o, iy, ix], oks[o, iy, ix], deltas[o, iy, ix]
     if reverse:  # references in shadow: I_p / I_ref = 1 + v S / S_env
         q = d["S"] / np.maximum(d["E"], 1e-6)
         gain = ratio - 1
         a = (gain * q).sum(-1) / np.maximum((q * q).sum(-1), 1e-12)
         return ok, a, np.linalg.norm(gain - a[..., None] * q, axis=-1), \
-            np.linalg.norm(gain - gain.mean(-1, keepdims=True), axis=-1)
+            np.linalg.norm(gain - gain.mean(-1, keepdims=True), axis=-1), delta
     s = d["S"] / np.maximum(d["S"] + d["E"], 1e-6)
     loss = 1 - ratio
     a = (loss * s).sum(-1) / np.maximum((s * s).sum(-1), 1e-12)
     return ok, 1 - a, np.linalg.norm(loss - a[..., None] * s, axis=-1), \
-        np.linalg.norm(loss - loss.mean(-1, keepdims=True), axis=-1)
+        np.linalg.norm(loss - loss.mean(-1, keepdims=True), axis=-1), delta
 
 
 def main():
@@ -148,6 +154,8 @@ def main():
     ap.add_argument("out")
     ap.add_argument("--json")
     args = ap.parse_args()
+    if not os.path.isfile(os.path.join(args.out, "lighting.json")):
+        sys.exit(f"bench/thin_diag: {args.out} has no lighting.json (not a decompose output)")
     with open(os.path.join(args.out, "lighting.json")) as fh:
         ran = any(v.get("thin_shadows", {}).get("ran") for v in json.load(fh)["views"])
     if ran:
@@ -171,14 +179,17 @@ def main():
             tag = f"{mode}{', line aggregate' if aggregate else ''}"
             if not aggregate:
                 print(f"\n{tag}: {sum(int(f[0].sum()) for f in fs)} candidates")
-                show(f"{tag}: darkness alone, v < 0.5", [ok & (v < 0.5) for ok, v, _, _ in fs])
+                show(f"{tag}: darkness alone, v < 0.5", [ok & (v < 0.5) for ok, v, _, _, _ in fs])
             for ratio in (0.4, 0.5, 0.6, 1.0):
                 show(f"{tag}: colour, v < 0.5, r_s < {ratio} r_n",
-                     [ok & (v < 0.5) & (rs < ratio * rn) for ok, v, rs, rn in fs])
+                     [ok & (v < 0.5) & (rs < ratio * rn) for ok, v, rs, rn, _ in fs])
+            for ratio in (0.4, 0.5, 0.6):  # intrinsic/thin_shadows.cc's rule at 0.5
+                show(f"{tag}: colour + cosine margin, v + delta < 0.5, r_s < {ratio} r_n",
+                     [ok & (v + dl < 0.5) & (rs < ratio * rn) for ok, v, rs, rn, dl in fs])
     print("\nreverse (thin lit gaps between shadow references)")
     fs = [fits(d, reverse=True) for d in views]
     for ratio in (0.3, 0.5, 0.7):
-        show(f"reverse: colour, v > 0.5, r_s < {ratio} r_n", [ok & (v > 0.5) & (rs < ratio * rn) for ok, v, rs, rn in fs],
+        show(f"reverse: colour, v > 0.5, r_s < {ratio} r_n", [ok & (v > 0.5) & (rs < ratio * rn) for ok, v, rs, rn, _ in fs],
              to_shadow=False)
     if args.json:
         with open(args.json, "w") as fh:

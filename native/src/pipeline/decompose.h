@@ -45,8 +45,9 @@ struct DecomposeOptions {
   bool refine = true;
   RefinementOptions refinement;
   // Thin partial cast shadows (pole, post, reveal shadows 1-3 px wide) found by their sun/sky colour
-  // after stage 7 (intrinsic/thin_shadows.h). Courtyard, same run: shadow F1 0.9318 -> 0.9356 (docs/labelling.md,
-  // "Session 6").
+  // after stage 7 (intrinsic/thin_shadows.h). Same session: shadow F1 0.9318 -> 0.9364 on the courtyard,
+  // 0.9505 / 0.9379 / 0.8942 -> 0.9543 / 0.9439 / 0.9048 at proxy levels 0 / 1 / 3, relit PSNR within
+  // -0.01 dB or better at every sun (docs/labelling.md, "Session 6").
   bool thin_shadows = true;
   ThinShadowOptions thin;
   CasterOptions caster;  // stage 8

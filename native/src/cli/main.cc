@@ -67,6 +67,9 @@ int main(int argc, char** argv) {
   bool thin_shadows = true;
   decompose->add_flag("--thin-shadows,!--no-thin-shadows", thin_shadows,
                       "thin partial cast shadows found by their sun/sky colour after stage 7 (default)");
+  bool lattice_lift = true;
+  decompose->add_flag("--lattice-lift,!--no-lattice-lift", lattice_lift,
+                      "after stage 7, the lit gaps of a slat lattice's shadow (default; needs stage 7)");
   std::string unseen_sky = "atmosphere";
   decompose->add_option("--unseen-sky", unseen_sky,
                         "model of the sky no photo sees: atmosphere (single scattering, default) or preetham")
@@ -113,6 +116,7 @@ int main(int argc, char** argv) {
       options.label_shadows = label_shadows;
       options.refine = refine;
       options.thin_shadows = thin_shadows;
+      options.lattice.enabled = lattice_lift;
       options.environment.unseen_sky = unseen_sky == "preetham"
                                            ? sunshift::EnvMapOptions::UnseenSky::kPreetham
                                            : sunshift::EnvMapOptions::UnseenSky::kAtmosphere;

@@ -195,6 +195,8 @@ RefinementResult RefineLayers(const Image& radiance, const Mask& covered, Intrin
           for (int k = 0; k < channels; ++k) spread = std::max(spread, std::abs(channel_v[k] - fit));
           if (!(fit > 0) || spread > o.shadow_resolve_chroma * fit) continue;
           l.visibility.at(x, y) = static_cast<float>(std::min(fit, double(o.shadow_resolve_max_visibility)));
+          if (out.shadow_fit.empty()) out.shadow_fit.Resize(w, h, 1, -1.0f);
+          out.shadow_fit.at(x, y) = static_cast<float>(std::min(fit, 1.0));
           ++out.shadow_pixels_resolved;
           continue;
         }

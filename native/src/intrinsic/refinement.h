@@ -46,6 +46,9 @@ struct RefinementResult {
   int rejected = 0;          // walks that found both sides but failed a test
   size_t penumbra_pixels = 0;  // v re-solved
   size_t shadow_pixels_resolved = 0;  // labelled-shadow pixels given 0 < v < 0.5
+  // Per pixel the v those pixels' pair fit asked for before the cap (1 ch; −1 elsewhere), read by
+  // the lattice pass (intrinsic/lattice.h). Empty when nothing was resolved.
+  Image shadow_fit;
   EnvRefinementResult env;
   std::string message;
 };

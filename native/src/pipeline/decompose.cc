@@ -176,6 +176,10 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
     // Stage 7: S_env from same-reflectance pairs across the boundaries, penumbra re-solved.
     RefinementResult refined;
     if (options.refine) refined = RefineLayers(view.image.rgb, pixels[k].covered, &layers.layers, options.refinement);
+    // The lit gaps of a slat lattice's shadow: stage 7's fit uncapped where it alternates.
+    LatticeLiftResult lattice;
+    if (options.refine) lattice = LiftLatticeShadowCap(view.image.rgb, pixels[k].covered, refined.shadow_fit,
+                                                       options.lattice, &layers.layers);
     // Thin partial cast shadows the labels miss, by their colour (intrinsic/thin_shadows.h).
     ThinShadowResult thin;
     if (options.thin_shadows) {
@@ -208,6 +212,8 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                            {"shadow_pixels_resolved", refined.shadow_pixels_resolved}, {"env_rounds", refined.env.rounds},
                            {"env_residual", Number(refined.env.relative_residual)},
                            {"message", options.refine ? refined.message : "skipped"}};
+    entry["lattice"] = {{"ran", options.refine && options.lattice.enabled}, {"lifted", lattice.lifted},
+                        {"message", options.refine ? lattice.message : "skipped (needs stage 7)"}};
     entry["thin_shadows"] = {{"ran", options.thin_shadows}, {"candidates", thin.candidates}, {"found", thin.found},
                              {"message", options.thin_shadows ? thin.message : "skipped"}};
     views_report.push_back(entry);

@@ -8,6 +8,7 @@
 
 #include "core/progress.h"
 #include "intrinsic/layers.h"
+#include "intrinsic/lattice.h"
 #include "intrinsic/pixel_layers.h"
 #include "intrinsic/refinement.h"
 #include "intrinsic/shadow_labels.h"
@@ -50,6 +51,9 @@ struct DecomposeOptions {
   // -0.01 dB or better at every sun (docs/labelling.md, "Session 6").
   bool thin_shadows = true;
   ThinShadowOptions thin;
+  // After stage 7: the lit gaps of a slat lattice's shadow (intrinsic/lattice.h), on the courtyard
+  // F1 0.9318 -> 0.9326, levels 0/1/3 +0.0008 / +0.0001 / 0, relit PSNR within 0.01 dB.
+  LatticeLiftOptions lattice;
   CasterOptions caster;  // stage 8
 };
 

@@ -30,7 +30,8 @@ struct LatticeLiftOptions {
   bool enabled = true;
   AlternationOptions alternation;
   // Only fits at or above this are lifted: a margin over the 0.5 of DESIGN.md's shadow test for the
-  // fit's per-pixel noise. On the courtyard's proxy levels 0 / 1 / 2 / 3, 0.55 against 0.5: shadow F1
+  // fit's per-pixel noise. On the courtyard's proxy levels 0 / 1 / 2 / 3 (before the thin-shadow
+  // pass), 0.55 against 0.5: shadow F1
   // 0.9513 / 0.9379 / 0.9325 / 0.8942 against 0.9513 / 0.9378 / 0.9323 / 0.8941 (docs/labelling.md,
   // "Session 6"); an upper bound (fits >= 0.9 kept capped) changed F1 by at most 0.0001.
   float min_fit = 0.55f;

@@ -51,8 +51,10 @@ struct DecomposeOptions {
   // -0.01 dB or better at every sun (docs/labelling.md, "Session 6").
   bool thin_shadows = true;
   ThinShadowOptions thin;
-  // After stage 7: the lit gaps of a slat lattice's shadow (intrinsic/lattice.h), on the courtyard
-  // F1 0.9318 -> 0.9326, levels 0/1/3 +0.0008 / +0.0001 / 0, relit PSNR within 0.01 dB.
+  // After stage 7, before the thin shadows: the lit gaps of a slat lattice's shadow
+  // (intrinsic/lattice.h). Same session: shadow F1 0.9364 -> 0.9371 on the courtyard,
+  // 0.9543 / 0.9439 / 0.9048 -> 0.9551 / 0.9440 / 0.9048 at proxy levels 0 / 1 / 3, relit PSNR within
+  // -0.001 / +0.006 dB at every sun (docs/labelling.md, "Session 6: the pergola's slat lattice").
   LatticeLiftOptions lattice;
   CasterOptions caster;  // stage 8
 };

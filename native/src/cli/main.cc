@@ -67,6 +67,11 @@ int main(int argc, char** argv) {
   bool thin_shadows = true;
   decompose->add_flag("--thin-shadows,!--no-thin-shadows", thin_shadows,
                       "thin partial cast shadows found by their sun/sky colour after stage 7 (default)");
+  int band_env_px = 0;
+  decompose->add_option("--band-env-px", band_env_px,
+                        "S_env gathered per pixel through the proxy within this many px of the shadow boundaries "
+                        "(before stage 7; 10 covers stage 7's reach); 0 (default) keeps the vertex splat")
+      ->check(CLI::Range(0, 1000))->capture_default_str();
   std::string unseen_sky = "atmosphere";
   decompose->add_option("--unseen-sky", unseen_sky,
                         "model of the sky no photo sees: atmosphere (single scattering, default) or preetham")
@@ -113,6 +118,8 @@ int main(int argc, char** argv) {
       options.label_shadows = label_shadows;
       options.refine = refine;
       options.thin_shadows = thin_shadows;
+      options.band_env.enabled = band_env_px > 0;
+      options.band_env.band_px = band_env_px;
       options.environment.unseen_sky = unseen_sky == "preetham"
                                            ? sunshift::EnvMapOptions::UnseenSky::kPreetham
                                            : sunshift::EnvMapOptions::UnseenSky::kAtmosphere;

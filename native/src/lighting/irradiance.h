@@ -40,6 +40,24 @@ VertexIrradiance ComputeVertexIrradiance(const RayTracer& tracer, const Points3f
                                          const IrradianceOptions& options = {},
                                          const Progress& progress = Progress());
 
+// Stage 3's hemisphere estimator at arbitrary points (ComputeVertexIrradiance is this at the
+// vertices; stage 6's per-pixel S_env uses it at pixels): S_sky and S_ind of each point from
+// options.rays_per_vertex cosine-weighted stratified rays through the proxy and the environment,
+// seeded by (options.seed, streams[i]) so a point's value does not depend on the batch it is in.
+// origins are already offset along the normal; a point whose normal is shorter than 0.7 gets 0.
+struct EnvShadingSamples {
+  Points3f sky_shading;       // S_sky, irradiance / pi, per point
+  Points3f indirect_shading;  // S_ind, irradiance / pi, per point
+  size_t rays_traced = 0;
+};
+EnvShadingSamples GatherEnvShading(const RayTracer& tracer, const Points3f& origins, const Points3f& normals,
+                                   const std::vector<uint64_t>& streams, const Points3f& vertex_radiance,
+                                   const std::vector<int>& view_count, const EnvironmentMap& env,
+                                   const IrradianceOptions& options = {});
+
+// The ray-origin offset of stage 3: `fraction` of the proxy's bounding-box diagonal.
+float RayOffset(const Mesh& mesh, double fraction);
+
 // Radiance leaving a proxy hit, interpolated from the vertices that were seen (unseen vertices
 // carry no information); `fallback` when none of the three was seen.
 Eigen::Vector3f HitRadiance(const Mesh& mesh, const Points3f& vertex_radiance, const std::vector<int>& view_count,

@@ -173,6 +173,11 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
     // Stage 6: penumbra matte from the binary visibility, shadings to pixels, R = I / S.
     PixelLayersResult layers = ComputePixelLayers(view, pixels[k], labels.pixel_labels, gathered.view_samples[k],
                                                         irradiance, sun_color, options.pixel_layers);
+    // S_env on the boundary band gathered per pixel (the dip next to casters), then stage 7.
+    BandEnvResult band_env;
+    if (options.band_env.enabled)
+      band_env = GatherBandEnvShading(tracer, view.image.rgb, pixels[k], gathered.median_radiance, gathered.view_count,
+                                      env, options.irradiance, k, options.band_env, &layers.layers);
     // Stage 7: S_env from same-reflectance pairs across the boundaries, penumbra re-solved.
     RefinementResult refined;
     if (options.refine) refined = RefineLayers(view.image.rgb, pixels[k].covered, &layers.layers, options.refinement);
@@ -203,6 +208,8 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                        {"matte_converged", layers.matte.alpha.empty() ? json(nullptr) : json(layers.matte.converged)},
                        {"shading_constraints", layers.constrained_pixels},
                        {"message", layers.message}};
+    entry["band_env"] = {{"ran", options.band_env.enabled}, {"pixels", band_env.pixels},
+                         {"message", options.band_env.enabled ? band_env.message : "skipped"}};
     entry["refinement"] = {{"ran", options.refine}, {"pairs", refined.pairs}, {"rejected", refined.rejected},
                            {"penumbra_pixels", refined.penumbra_pixels},
                            {"shadow_pixels_resolved", refined.shadow_pixels_resolved}, {"env_rounds", refined.env.rounds},

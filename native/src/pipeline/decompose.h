@@ -7,6 +7,7 @@
 #include <string>
 
 #include "core/progress.h"
+#include "intrinsic/band_env.h"
 #include "intrinsic/layers.h"
 #include "intrinsic/pixel_layers.h"
 #include "intrinsic/refinement.h"
@@ -50,6 +51,7 @@ struct DecomposeOptions {
   // -0.01 dB or better at every sun (docs/labelling.md, "Session 6").
   bool thin_shadows = true;
   ThinShadowOptions thin;
+  BandEnvOptions band_env;  // per-pixel S_env on the boundary band, between stages 6 and 7
   CasterOptions caster;  // stage 8
 };
 

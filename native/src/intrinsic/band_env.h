@@ -19,7 +19,8 @@ namespace sunshift {
 
 // Off by default (`decompose --band-env-px N` turns it on), from the numbers: on the courtyard
 // (same run, band 10 px) shadow F1 0.9318 -> 0.9319, reflectance LMSE 0.0108 -> 0.0107, relit PSNR
-// az+10 / az+40 / el+15 / el-15 -0.02 / -0.01 / +0.05 / -0.06 dB, decompose time x2. Its ceiling is
+// az+10 / az+40 / el+15 / el-15 -0.02 / -0.01 / +0.05 / -0.06 dB, decompose time x2; proxy levels
+// 0 / 1 / 3 LMSE 0.0094 / 0.0113 / 0.0178 -> 0.0090 / 0.0110 / 0.0178, relit within 0.07 dB. Its ceiling is
 // small too: the GT's S_env on the band (an oracle) gives F1 0.9328, LMSE 0.0097 and relit PSNR
 // within 0.05 dB; on every covered pixel 0.9331, 0.0071, within 0.06 dB (docs/solvers.md).
 struct BandEnvOptions {

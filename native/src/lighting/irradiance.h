@@ -41,7 +41,7 @@ VertexIrradiance ComputeVertexIrradiance(const RayTracer& tracer, const Points3f
                                          const Progress& progress = Progress());
 
 // Stage 3's hemisphere estimator at arbitrary points (ComputeVertexIrradiance is this at the
-// vertices; stage 6's per-pixel S_env uses it at pixels): S_sky and S_ind of each point from
+// vertices; the band S_env before stage 7, intrinsic/band_env.h, at pixels): S_sky and S_ind of each point from
 // options.rays_per_vertex cosine-weighted stratified rays through the proxy and the environment,
 // seeded by (options.seed, streams[i]) so a point's value does not depend on the batch it is in.
 // origins are already offset along the normal; a point whose normal is shorter than 0.7 gets 0.

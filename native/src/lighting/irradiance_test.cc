@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include "core/error.h"
+
 #include <cmath>
 
 namespace sunshift {
@@ -123,6 +125,44 @@ TEST(VertexIrradiance, NonSkyTexelsCountAsIndirectAndSameSeedSameResult) {
 }
 
 // Below-horizon fill: ground texels observed in one band, the rest unknown, bright sky above.
+TEST(EnvShadingGather, IsTheVertexEstimatorAndDoesNotDependOnTheBatch) {
+  // A probe in a half-open box (floor and one wall): sky and indirect both non-zero.
+  Mesh mesh;
+  mesh.vertices.resize(8, 3);
+  mesh.vertices << -1, -1, 0, 1, -1, 0, 1, 1, 0, -1, 1, 0, -1, 1, 1, 1, 1, 1, 0.2f, 0.1f, 0.01f, -0.3f, 0.5f, 0.02f;
+  mesh.triangles.resize(4, 3);
+  mesh.triangles << 0, 1, 2, 0, 2, 3, 3, 2, 5, 3, 5, 4;
+  const RayTracer tracer(mesh);
+  Points3f radiance = Points3f::Constant(8, 3, 0.3f);
+  radiance.row(4) << 0.6f, 0.5f, 0.2f;
+  const std::vector<int> seen(8, 1);
+  const Points3f normals = Normals(8, Eigen::Vector3f::UnitZ());
+  const EnvironmentMap env = ConstantEnv(Eigen::Vector3f(0.2f, 0.3f, 0.5f));
+  const VertexIrradiance vertex = ComputeVertexIrradiance(tracer, normals, radiance, seen, env, kSun);
+  const float offset = RayOffset(mesh, IrradianceOptions().ray_offset);
+  Points3f origins(2, 3);
+  origins.row(0) = mesh.vertices.row(6) + offset * normals.row(6);
+  origins.row(1) = mesh.vertices.row(7) + offset * normals.row(7);
+  const Points3f up = Normals(2, Eigen::Vector3f::UnitZ());
+  const EnvShadingSamples both = GatherEnvShading(tracer, origins, up, {6, 7}, radiance, seen, env);
+  Points3f reversed(2, 3);
+  reversed.row(0) = origins.row(1);
+  reversed.row(1) = origins.row(0);
+  const EnvShadingSamples swapped = GatherEnvShading(tracer, reversed, up, {7, 6}, radiance, seen, env);
+  EXPECT_EQ(both.rays_traced, 2u * 256u);
+  for (int c = 0; c < 3; ++c) {
+    for (int k = 0; k < 2; ++k) {  // the vertex path is this estimator with stream = vertex index
+      EXPECT_EQ(both.sky_shading(k, c), vertex.sky_shading(6 + k, c));
+      EXPECT_EQ(both.indirect_shading(k, c), vertex.indirect_shading(6 + k, c));
+      EXPECT_EQ(swapped.sky_shading(1 - k, c), both.sky_shading(k, c));
+      EXPECT_EQ(swapped.indirect_shading(1 - k, c), both.indirect_shading(k, c));
+    }
+    EXPECT_GT(both.sky_shading(0, c), 0.0f);
+    EXPECT_GT(both.indirect_shading(0, c), 0.0f);
+  }
+  EXPECT_THROW(GatherEnvShading(tracer, origins, up, {6}, radiance, seen, env), InternalError);
+}
+
 TEST(FillBelowHorizon, SkyDoesNotLeakIntoTheGround) {
   EnvironmentMap env;
   env.width = 64;

@@ -70,6 +70,11 @@ int main(int argc, char** argv) {
   bool lattice_lift = true;
   decompose->add_flag("--lattice-lift,!--no-lattice-lift", lattice_lift,
                       "after stage 7, the lit gaps of a slat lattice's shadow (default; needs stage 7)");
+  int band_env_px = 0;
+  decompose->add_option("--band-env-px", band_env_px,
+                        "S_env gathered per pixel through the proxy within this many px of the shadow boundaries "
+                        "(before stage 7; 10 covers stage 7's reach); 0 (default) keeps the vertex splat")
+      ->check(CLI::Range(0, 1000))->capture_default_str();
   std::string unseen_sky = "atmosphere";
   decompose->add_option("--unseen-sky", unseen_sky,
                         "model of the sky no photo sees: atmosphere (single scattering, default) or preetham")
@@ -117,6 +122,8 @@ int main(int argc, char** argv) {
       options.refine = refine;
       options.thin_shadows = thin_shadows;
       options.lattice.enabled = lattice_lift;
+      options.band_env.enabled = band_env_px > 0;
+      options.band_env.band_px = band_env_px;
       options.environment.unseen_sky = unseen_sky == "preetham"
                                            ? sunshift::EnvMapOptions::UnseenSky::kPreetham
                                            : sunshift::EnvMapOptions::UnseenSky::kAtmosphere;

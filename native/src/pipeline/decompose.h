@@ -7,6 +7,7 @@
 #include <string>
 
 #include "core/progress.h"
+#include "intrinsic/band_env.h"
 #include "intrinsic/layers.h"
 #include "intrinsic/lattice.h"
 #include "intrinsic/pixel_layers.h"
@@ -56,6 +57,7 @@ struct DecomposeOptions {
   // 0.9543 / 0.9439 / 0.9048 -> 0.9551 / 0.9440 / 0.9048 at proxy levels 0 / 1 / 3, relit PSNR within
   // -0.001 / +0.006 dB at every sun (docs/labelling.md, "Session 6: the pergola's slat lattice").
   LatticeLiftOptions lattice;
+  BandEnvOptions band_env;  // per-pixel S_env on the boundary band, between stages 6 and 7
   CasterOptions caster;  // stage 8
 };
 

@@ -64,6 +64,10 @@ int main(int argc, char** argv) {
   bool refine = true;
   decompose->add_flag("--refine,!--no-refine", refine,
                       "stage-7 S_env refinement and penumbra re-solve (default); --no-refine stops after stage 6");
+  bool split_terminators = sunshift::ShadowLabelOptions().split_terminators;
+  decompose->add_flag("--split-terminators,!--no-split-terminators", split_terminators,
+                      "relabel shadow at the proxy's terminator lit where the photo is above the midpoint of its "
+                      "same-material shadow and lit levels (docs/labelling.md)");
   std::string unseen_sky = "atmosphere";
   decompose->add_option("--unseen-sky", unseen_sky,
                         "model of the sky no photo sees: atmosphere (single scattering, default) or preetham")
@@ -109,6 +113,7 @@ int main(int argc, char** argv) {
       options.irradiance.rays_per_vertex = rays;
       options.label_shadows = label_shadows;
       options.refine = refine;
+      options.shadow_labels.split_terminators = split_terminators;
       options.environment.unseen_sky = unseen_sky == "preetham"
                                            ? sunshift::EnvMapOptions::UnseenSky::kPreetham
                                            : sunshift::EnvMapOptions::UnseenSky::kAtmosphere;

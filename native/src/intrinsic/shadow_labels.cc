@@ -117,6 +117,12 @@ ViewShadowLabels LabelViewShadows(const View& view, const PixelLighting& lightin
     out.pixel_labels = out.refinement.pixel_labels;
     refine_note = "; " + out.refinement.message;
   }
+  if (options.split_terminators) {
+    out.terminator_split =
+        SplitAtPhotoTerminator(view.image.rgb, mask, out.pixel_labels, lighting.sun_cosine, options.terminator_split);
+    out.pixel_labels = out.terminator_split.pixel_labels;
+    refine_note += "; " + out.terminator_split.message;
+  }
   out.why = Format("labelled ", segmentation.count, " segments (",
                    options.segmenter == ShadowLabelOptions::Segmenter::kSlic ? "SLIC" : "mean-shift", ") from ",
                    pixels.size(), options.pixel_sample_step > 0 ? " pixel" : " vertex", " samples: ", out.labelling.message, refine_note);

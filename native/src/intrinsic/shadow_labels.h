@@ -10,6 +10,7 @@
 #include "intrinsic/layers.h"
 #include "intrinsic/pixel_refine.h"
 #include "intrinsic/segmentation.h"
+#include "intrinsic/terminator_split.h"
 #include "io/scene.h"
 #include "lighting/gather.h"
 #include "lighting/irradiance.h"
@@ -46,6 +47,10 @@ struct ShadowLabelOptions {
   // Re-decide every labelled pixel by a pixel-level min cut (intrinsic/pixel_refine.h).
   bool refine_pixels = true;
   PixelRefineOptions pixel_refine;
+  // After the pixel cut: labelled shadow at the proxy's terminator turned light where the photo is
+  // above the midpoint of its same-material shadow and lit levels (intrinsic/terminator_split.h).
+  bool split_terminators = false;
+  TerminatorSplitOptions terminator_split;
 };
 
 struct ViewShadowLabels {
@@ -56,6 +61,7 @@ struct ViewShadowLabels {
   int samples = 0;
   ShadowLabelling labelling;
   PixelRefineResult refinement;  // when options.refine_pixels
+  TerminatorSplitResult terminator_split;  // when options.split_terminators
 };
 
 // confident_shadow_pixels: the stage-4 confident shadow of this view (K-means ∩ ṽ).

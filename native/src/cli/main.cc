@@ -75,6 +75,10 @@ int main(int argc, char** argv) {
                         "S_env gathered per pixel through the proxy within this many px of the shadow boundaries "
                         "(before stage 7; 10 covers stage 7's reach); 0 (default) keeps the vertex splat")
       ->check(CLI::Range(0, 1000))->capture_default_str();
+  bool split_terminators = sunshift::ShadowLabelOptions().split_terminators;
+  decompose->add_flag("--split-terminators,!--no-split-terminators", split_terminators,
+                      "relabel shadow at the proxy's terminator lit where the photo is above the midpoint of its "
+                      "same-material shadow and lit levels (docs/labelling.md)");
   std::string unseen_sky = "atmosphere";
   decompose->add_option("--unseen-sky", unseen_sky,
                         "model of the sky no photo sees: atmosphere (single scattering, default) or preetham")
@@ -124,6 +128,7 @@ int main(int argc, char** argv) {
       options.lattice.enabled = lattice_lift;
       options.band_env.enabled = band_env_px > 0;
       options.band_env.band_px = band_env_px;
+      options.shadow_labels.split_terminators = split_terminators;
       options.environment.unseen_sky = unseen_sky == "preetham"
                                            ? sunshift::EnvMapOptions::UnseenSky::kPreetham
                                            : sunshift::EnvMapOptions::UnseenSky::kAtmosphere;

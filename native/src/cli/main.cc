@@ -79,6 +79,9 @@ int main(int argc, char** argv) {
   decompose->add_flag("--split-terminators,!--no-split-terminators", split_terminators,
                       "relabel shadow at the proxy's terminator lit where the photo is above the midpoint of its "
                       "same-material shadow and lit levels (docs/labelling.md)");
+  bool vote_views = true;
+  decompose->add_flag("--vote-views,!--no-vote-views", vote_views,
+                      "multi-view vote on the stage-5 labels through the proxy (default); --no-vote-views labels each view alone");
   std::string unseen_sky = "atmosphere";
   decompose->add_option("--unseen-sky", unseen_sky,
                         "model of the sky no photo sees: atmosphere (single scattering, default) or preetham")
@@ -129,6 +132,7 @@ int main(int argc, char** argv) {
       options.band_env.enabled = band_env_px > 0;
       options.band_env.band_px = band_env_px;
       options.shadow_labels.split_terminators = split_terminators;
+      options.vote_views = vote_views;
       options.environment.unseen_sky = unseen_sky == "preetham"
                                            ? sunshift::EnvMapOptions::UnseenSky::kPreetham
                                            : sunshift::EnvMapOptions::UnseenSky::kAtmosphere;

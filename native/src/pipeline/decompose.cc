@@ -164,6 +164,21 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                                          confident_shadow.empty() ? ProxyCastShadowPixels(pixels[k]) : confident_shadow[k],
                                          options.shadow_labels, &fused[k]);
   }
+  // Multi-view vote at pixel density (intrinsic/multiview_vote.h): photo-consistent other views'
+  // labels at each pixel's proxy point replace its own where they agree.
+  std::vector<MultiViewVoteViewResult> votes(scene.views.size());
+  std::string vote_message = "off";
+  if (options.label_shadows && options.vote_views && scene.views.size() > 1) {
+    std::vector<MultiViewVoteView> inputs(scene.views.size());
+    for (size_t k = 0; k < scene.views.size(); ++k)
+      inputs[k] = {&scene.views[k].camera, &scene.views[k].image.rgb, &scene.views[k].image.valid, &maps[k],
+                   &all_labels[k].pixel_labels};
+    MultiViewVoteResult voted = VoteLabelsAcrossViews(scene.proxy, tracer, inputs, options.multiview_vote);
+    for (size_t k = 0; k < scene.views.size(); ++k)
+      if (all_labels[k].ran) all_labels[k].pixel_labels = voted.views[k].labels;
+    votes = std::move(voted.views);
+    vote_message = voted.message;
+  }
   labels_s = labels_timer.Lap();
   for (size_t k = 0; k < scene.views.size(); ++k) {
     progress.Report("layers", static_cast<double>(k) / scene.views.size());
@@ -205,6 +220,9 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                                      {"unlabelled_segments", labels.labelling.unlabelled},
                                      {"strong_edges", labels.labelling.strong_edges},
                                      {"weak_edges", labels.labelling.weak_edges}});
+    if (options.vote_views && labels.ran)
+      entry["multiview_vote"] = {{"voted", votes[k].voted}, {"to_shadow", votes[k].to_shadow},
+                                 {"to_light", votes[k].to_light}, {"consistent_voters", votes[k].consistent_voters}};
     entry["layers"] = {{"band_pixels", layers.band_pixels},
                        {"matte_iterations", layers.matte.iterations},
                        {"matte_residual", Number(layers.matte.relative_residual)},
@@ -290,6 +308,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
       {"why", "binary visibility from the labels where labelling ran, the proxy's elsewhere; penumbra by Levin "
               "matting in a band along its boundaries; R = I / S_tot (docs/solvers.md, stage 6)"}};
   report["views"] = views_report;
+  report["multiview_vote"] = {{"ran", vote_message != "off"}, {"message", vote_message}};
   report["casters"] = {{"why", "thesis 4.1.2: shadow = label shadow or v_sun < 0.8, lifted along the sun by the "
                                 "proxy distance; clusters without proxy support kept as standing occluders"},
                        {"views", casters["views"]}, {"fused", casters["fused"]}};

@@ -10,6 +10,7 @@
 #include "intrinsic/band_env.h"
 #include "intrinsic/layers.h"
 #include "intrinsic/lattice.h"
+#include "intrinsic/multiview_vote.h"
 #include "intrinsic/pixel_layers.h"
 #include "intrinsic/refinement.h"
 #include "intrinsic/shadow_labels.h"
@@ -39,6 +40,10 @@ struct DecomposeOptions {
   // Multi-view fusion: stage 5 twice, the second pass with the other views' votes at the vertices
   // (FuseLabelsAcrossViews). Off: on the courtyard F1 0.912 -> 0.911 (weight 0.5), 0.910 (0.8), +1.4 s.
   bool fuse_views = false;
+  // Multi-view vote at pixel density after stage 5 (intrinsic/multiview_vote.h): each pixel takes
+  // the photo-consistent other views' labels at its proxy point where they agree.
+  bool vote_views = true;
+  MultiViewVoteOptions multiview_vote;
   // Stage 7 (thesis 3.5), on by default since session 4: with the atmosphere sky and the delta
   // cosine its penumbra re-solve raises relit PSNR at every GT sun of proxy levels 0-3 but one
   // (level 3 az+40 -0.05 dB); courtyard +0.19/+0.08/+0.34/+0.12 dB, shadow F1 0.9311 -> 0.9291

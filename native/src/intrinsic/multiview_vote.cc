@@ -1,0 +1,158 @@
+#include "intrinsic/multiview_vote.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "core/error.h"
+
+namespace sunshift {
+namespace {
+
+bool Labelled(float label) { return std::abs(label - 0.5f) > 0.25f; }  // 0 or 1, not 0.5
+
+// A voter's sample at COLMAP pixel coordinates (u, v) (pixel x's centre at x + 0.5): the bilinear
+// label and radiance over the four surrounding pixels, all of which must be valid, proxy-covered
+// and labelled; false otherwise.
+bool SampleVoter(const MultiViewVoteView& b, double u, double v, double* label, Eigen::Vector3d* rgb) {
+  const int w = b.labels->width(), h = b.labels->height();
+  const double x = u - 0.5, y = v - 0.5;
+  if (!(x >= 0.0 && y >= 0.0)) return false;  // also rejects NaN
+  const int x0 = static_cast<int>(x), y0 = static_cast<int>(y);
+  if (x0 + 1 >= w || y0 + 1 >= h) return false;
+  const double fx = x - x0, fy = y - y0;
+  const double weight[4] = {(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy};
+  const int xs[4] = {x0, x0 + 1, x0, x0 + 1}, ys[4] = {y0, y0, y0 + 1, y0 + 1};
+  *label = 0.0;
+  rgb->setZero();
+  for (int k = 0; k < 4; ++k) {
+    const float l = b.labels->at(xs[k], ys[k]);
+    if (!b.valid->at(xs[k], ys[k]) || b.maps->triangle_id.at(xs[k], ys[k]) < 0 || !Labelled(l)) return false;
+    *label += weight[k] * l;
+    for (int c = 0; c < 3; ++c) (*rgb)[c] += weight[k] * b.rgb->at(xs[k], ys[k], c);
+  }
+  return rgb->allFinite();
+}
+
+void CheckView(const MultiViewVoteView& v, size_t index) {
+  if (!v.camera || !v.rgb || !v.valid || !v.maps || !v.labels)
+    throw Error(Format("VoteLabelsAcrossViews: view ", index, " lacks an input"));
+  if (v.labels->empty()) return;
+  const int w = v.camera->width(), h = v.camera->height();
+  const auto same = [&](int iw, int ih) { return iw == w && ih == h; };
+  if (!same(v.rgb->width(), v.rgb->height()) || v.rgb->channels() != 3 || !same(v.valid->width(), v.valid->height()) ||
+      !same(v.maps->triangle_id.width(), v.maps->triangle_id.height()) ||
+      !same(v.maps->barycentric.width(), v.maps->barycentric.height()) ||
+      !same(v.labels->width(), v.labels->height()) || v.labels->channels() != 1)
+    throw Error(Format("VoteLabelsAcrossViews: view ", index, ": image, mask, proxy maps and labels must all be ", w,
+                       "x", h, " (labels 1 channel, image 3)"));
+}
+
+}  // namespace
+
+MultiViewVoteResult VoteLabelsAcrossViews(const Mesh& proxy, const RayTracer& tracer,
+                                          const std::vector<MultiViewVoteView>& views,
+                                          const MultiViewVoteOptions& options) {
+  if (proxy.triangle_count() == 0) throw Error("VoteLabelsAcrossViews: the proxy has no triangles");
+  if (!(options.photo_tolerance >= 0.0) || !(options.margin >= 0.0 && options.margin < 0.5) ||
+      !(options.occlusion_slack > 0.0 && options.occlusion_slack < 1.0) || !(options.log_epsilon > 0.0f))
+    throw Error("VoteLabelsAcrossViews: photo_tolerance >= 0, margin in [0, 0.5), occlusion_slack in (0, 1) and "
+                "log_epsilon > 0 are required");
+  for (size_t k = 0; k < views.size(); ++k) CheckView(views[k], k);
+  const float eps = options.log_epsilon;
+  const auto log_rgb = [eps](const Eigen::Vector3d& rgb) {
+    Eigen::Vector3d out;
+    for (int c = 0; c < 3; ++c) out[c] = std::log(std::max(0.0, rgb[c]) + eps);
+    return out;
+  };
+
+  MultiViewVoteResult result;
+  result.views.resize(views.size());
+  int total_voted = 0, total_changed = 0;
+  for (size_t a = 0; a < views.size(); ++a) {
+    const MultiViewVoteView& va = views[a];
+    MultiViewVoteViewResult& out = result.views[a];
+    if (va.labels->empty()) continue;
+    out.labels = *va.labels;
+    const int w = va.camera->width(), h = va.camera->height();
+    // The pixels to vote on and their proxy points X.
+    std::vector<int> pixel;
+    std::vector<Eigen::Vector3d> point;
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        const int tri = va.maps->triangle_id.at(x, y);
+        if (tri < 0 || !va.valid->at(x, y)) continue;
+        if (static_cast<size_t>(tri) >= proxy.triangle_count())
+          throw Error(Format("VoteLabelsAcrossViews: view ", a, " names triangle ", tri, " of a ",
+                             proxy.triangle_count(), "-triangle proxy"));
+        Eigen::Vector3d X = Eigen::Vector3d::Zero();
+        for (int k = 0; k < 3; ++k)
+          X += static_cast<double>(va.maps->barycentric.at(x, y, k)) *
+               proxy.vertices.row(proxy.triangles(tri, k)).transpose().cast<double>();
+        const Eigen::Vector3d rgb(va.rgb->at(x, y, 0), va.rgb->at(x, y, 1), va.rgb->at(x, y, 2));
+        if (!X.allFinite() || !rgb.allFinite()) continue;
+        pixel.push_back(y * w + x);
+        point.push_back(X);
+      }
+    const size_t n = pixel.size();
+    std::vector<double> sum(n, 0.0);
+    std::vector<int> voters(n, 0);
+    for (size_t b = 0; b < views.size(); ++b) {
+      const MultiViewVoteView& vb = views[b];
+      if (b == a || vb.labels->empty()) continue;
+      // Projection, then one visibility ray per projected point: from B's centre towards X, the
+      // direction carrying the length so that t in [0, 1 - slack] spans the segment.
+      const Eigen::Vector3d centre = vb.camera->center_world();
+      std::vector<size_t> candidate;
+      std::vector<Eigen::Vector2d> uv;
+      for (size_t i = 0; i < n; ++i)
+        if (const auto p = vb.camera->ImageFromWorld(point[i])) {
+          if ((*p)[0] < 0.5 || (*p)[1] < 0.5 || (*p)[0] > vb.camera->width() - 0.5 || (*p)[1] > vb.camera->height() - 0.5)
+            continue;
+          candidate.push_back(i);
+          uv.push_back(*p);
+        }
+      if (candidate.empty()) continue;
+      RayBatch rays;
+      rays.origins.resize(static_cast<Eigen::Index>(candidate.size()), 3);
+      rays.directions.resize(static_cast<Eigen::Index>(candidate.size()), 3);
+      for (size_t j = 0; j < candidate.size(); ++j) {
+        rays.origins.row(static_cast<Eigen::Index>(j)) = centre.transpose().cast<float>();
+        rays.directions.row(static_cast<Eigen::Index>(j)) = (point[candidate[j]] - centre).transpose().cast<float>();
+      }
+      rays.t_near = 0.0f;
+      rays.t_far = static_cast<float>(1.0 - options.occlusion_slack);
+      const std::vector<uint8_t> occluded = tracer.Occluded(rays);
+      for (size_t j = 0; j < candidate.size(); ++j) {
+        if (occluded[j]) continue;
+        const size_t i = candidate[j];
+        double label;
+        Eigen::Vector3d rgb_b;
+        if (!SampleVoter(vb, uv[j][0], uv[j][1], &label, &rgb_b)) continue;
+        const int x = pixel[i] % w, y = pixel[i] / w;
+        const Eigen::Vector3d rgb_a(va.rgb->at(x, y, 0), va.rgb->at(x, y, 1), va.rgb->at(x, y, 2));
+        if ((log_rgb(rgb_a) - log_rgb(rgb_b)).cwiseAbs().maxCoeff() > options.photo_tolerance) continue;
+        sum[i] += label;
+        ++voters[i];
+        ++out.consistent_voters;
+      }
+    }
+    for (size_t i = 0; i < n; ++i) {
+      if (voters[i] < std::max(1, options.min_voters)) continue;
+      const double mean = sum[i] / voters[i];
+      if (std::abs(mean - 0.5) <= options.margin) continue;
+      ++out.voted;
+      const float verdict = mean < 0.5 ? 0.0f : 1.0f;
+      float& label = out.labels.values()[static_cast<size_t>(pixel[i])];
+      if (label == verdict) continue;
+      (verdict == 0.0f ? out.to_shadow : out.to_light) += 1;
+      label = verdict;
+    }
+    total_voted += out.voted;
+    total_changed += out.to_shadow + out.to_light;
+  }
+  result.message = Format("multi-view vote: ", total_voted, " pixels with a confident photo-consistent vote, ",
+                          total_changed, " changed");
+  return result;
+}
+
+}  // namespace sunshift

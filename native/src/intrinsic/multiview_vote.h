@@ -1,0 +1,76 @@
+// Multi-view shadow-label votes at pixel density (beyond the thesis; issue #5 item 5).
+//
+// The thesis labels each view alone. Here every labelled pixel p of view A takes its proxy point X
+// (the hit triangle's vertices weighted by the pixel's barycentrics), and every other labelled view
+// B that sees X votes with its stage-5 label at X's projection (bilinear over the four pixels
+// around it). B sees X when X projects inside B, in front of it, and the segment from B's centre
+// to X crosses no proxy surface (it stops `occlusion_slack` short of X, so X's own surface does not
+// count). The proxy is approximate: X is often not on the true surface (fattened posts, blob
+// canopies, noisy vertices), and B then looks at another point. A vote therefore counts only where
+// the two photos agree on X's radiance — a diffuse point has the same radiance in every view
+// (photo-consistency, the test of multi-view stereo): max over channels of |ln I_A(p) − ln I_B(x_B)|
+// ≤ `photo_tolerance`. A lit and a shadowed sample of one material differ by ln(1 + S_sun/S_env)
+// (≈ 1.6 on the courtyard), far above the tolerance, so a consistent voter shares p's visibility.
+// Where at least `min_voters` consistent voters' mean label is farther than `margin` from ½, p
+// takes it; everywhere else A's own label stays. Votes come from the first-pass labels of every
+// view, so the result does not depend on the order of the views.
+//
+// Measured before it was built (bench/mview_oracle.py, courtyard and proxy levels 0–3): without
+// the photo test, even the other views' GT visibility voted this way LOWERS F1 (0.9318 → 0.9270):
+// reprojected through the L2 proxy, a single GT voter contradicts A's GT on 6 % of the pixels near
+// the proxy's terminator and 22 % of the facing-away ones of views 6–10, worse than our labels.
+// With it, our own labels' votes raise F1 at every level (docs/labelling.md, "Session 6").
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "core/image.h"
+#include "geometry/camera.h"
+#include "geometry/mesh.h"
+#include "geometry/raytracer.h"
+#include "geometry/view_maps.h"
+
+namespace sunshift {
+
+struct MultiViewVoteOptions {
+  // Largest ln-radiance difference (max over RGB) between p and a voter's sample: above the
+  // rendering / sensor noise and resampling error, far below a lit/shadow ratio's log (≈ 1.6).
+  double photo_tolerance = 0.2;
+  // p takes the vote when |mean voter label − ½| > margin (0.3: the voters' mean is below 0.2 or
+  // above 0.8, so one wrong voter among several cannot decide).
+  double margin = 0.3;
+  int min_voters = 1;             // consistent voters needed
+  double occlusion_slack = 0.005; // the visibility ray from B stops this fraction of |X − c_B| short of X
+  float log_epsilon = 1e-3f;      // ε of ln(I + ε), radiance units (the labelling's ε)
+};
+
+// One view's inputs. `labels` is stage 5's pixel image (0 shadow, 1 light, 0.5 unlabelled), or
+// empty for a view that was not labelled (it neither votes nor is voted on).
+struct MultiViewVoteView {
+  const Camera* camera = nullptr;
+  const Image* rgb = nullptr;     // linear radiance, 3 channels
+  const Mask* valid = nullptr;    // photo pixels usable (not clipped, finite)
+  const ViewMaps* maps = nullptr; // the proxy seen by the camera (triangle id, barycentrics)
+  const Image* labels = nullptr;
+};
+
+struct MultiViewVoteViewResult {
+  Image labels;        // the view's labels after the vote (a copy of the input where nothing changed)
+  int voted = 0;       // labelled pixels with a confident vote
+  int to_shadow = 0;   // ... that the vote moved from light (or unlabelled) to shadow
+  int to_light = 0;    // ... from shadow (or unlabelled) to light
+  int consistent_voters = 0;  // (pixel, voter) pairs that passed visibility and photo-consistency
+};
+
+struct MultiViewVoteResult {
+  std::vector<MultiViewVoteViewResult> views;  // one per input view, same order
+  std::string message;                         // one line
+};
+
+// Throws Error when the per-view inputs disagree in size or the proxy has no triangles.
+MultiViewVoteResult VoteLabelsAcrossViews(const Mesh& proxy, const RayTracer& tracer,
+                                          const std::vector<MultiViewVoteView>& views,
+                                          const MultiViewVoteOptions& options = {});
+
+}  // namespace sunshift

@@ -141,7 +141,7 @@ def gather_votes(views, tracer, scale):
         a["votes"] = votes
 
 
-def apply_rule(views, source, n_min, margin, zone=None, weight=None, bd_min=0, photo_max=None):
+def apply_rule(views, source, n_min, margin, zone=None, weight=None, bd_min=0, photo_max=None, self_weight=0.0):
     """Per view, est (v < 0.5) with the confident votes applied; returns per-view (tp, fp, fn)."""
     counts = []
     for a in views:
@@ -164,6 +164,10 @@ def apply_rule(views, source, n_min, margin, zone=None, weight=None, bd_min=0, p
             num += w * np.where(np.isfinite(val), val, 0.0)
             den += w
             cnt += w > 0
+        if self_weight > 0:  # the view's own label (or v) as one more voter
+            own = a["label" if source == "label" else "our_v"][a["idx"]]
+            num = num + self_weight * own * (cnt > 0)
+            den = den + self_weight * (cnt > 0)
         mean = np.where(den > 0, num / np.maximum(den, 1e-12), 0.5)
         conf = (cnt >= n_min) & (np.abs(mean - 0.5) > margin)
         if zone is not None:

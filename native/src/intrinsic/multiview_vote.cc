@@ -76,7 +76,7 @@ MultiViewVoteResult VoteLabelsAcrossViews(const Mesh& proxy, const RayTracer& tr
     const int w = va.camera->width(), h = va.camera->height();
     // The pixels to vote on and their proxy points X.
     std::vector<int> pixel;
-    std::vector<Eigen::Vector3d> point;
+    std::vector<Eigen::Vector3d> point, front;
     for (int y = 0; y < h; ++y)
       for (int x = 0; x < w; ++x) {
         const int tri = va.maps->triangle_id.at(x, y);
@@ -90,8 +90,15 @@ MultiViewVoteResult VoteLabelsAcrossViews(const Mesh& proxy, const RayTracer& tr
                proxy.vertices.row(proxy.triangles(tri, k)).transpose().cast<double>();
         const Eigen::Vector3d rgb(va.rgb->at(x, y, 0), va.rgb->at(x, y, 1), va.rgb->at(x, y, 2));
         if (!X.allFinite() || !rgb.allFinite()) continue;
+        // The side of the triangle A sees: a voter must see the same side (a thin proxy wall's two
+        // faces are two real surfaces).
+        const Eigen::Vector3d v0 = proxy.vertices.row(proxy.triangles(tri, 0)).transpose().cast<double>();
+        const Eigen::Vector3d n = (proxy.vertices.row(proxy.triangles(tri, 1)).transpose().cast<double>() - v0)
+                                      .cross(proxy.vertices.row(proxy.triangles(tri, 2)).transpose().cast<double>() - v0);
+        const Eigen::Vector3d facing = (X - va.camera->center_world()).dot(n) < 0.0 ? n : Eigen::Vector3d(-n);
         pixel.push_back(y * w + x);
         point.push_back(X);
+        front.push_back(facing);  // points towards A's side
       }
     const size_t n = pixel.size();
     std::vector<double> sum(n, 0.0);
@@ -104,13 +111,15 @@ MultiViewVoteResult VoteLabelsAcrossViews(const Mesh& proxy, const RayTracer& tr
       const Eigen::Vector3d centre = vb.camera->center_world();
       std::vector<size_t> candidate;
       std::vector<Eigen::Vector2d> uv;
-      for (size_t i = 0; i < n; ++i)
+      for (size_t i = 0; i < n; ++i) {
+        if (front[i].dot(centre - point[i]) <= 0.0) continue;  // B is behind the surface A sees
         if (const auto p = vb.camera->ImageFromWorld(point[i])) {
           if ((*p)[0] < 0.5 || (*p)[1] < 0.5 || (*p)[0] > vb.camera->width() - 0.5 || (*p)[1] > vb.camera->height() - 0.5)
             continue;
           candidate.push_back(i);
           uv.push_back(*p);
         }
+      }
       if (candidate.empty()) continue;
       RayBatch rays;
       rays.origins.resize(static_cast<Eigen::Index>(candidate.size()), 3);
@@ -138,11 +147,14 @@ MultiViewVoteResult VoteLabelsAcrossViews(const Mesh& proxy, const RayTracer& tr
     }
     for (size_t i = 0; i < n; ++i) {
       if (voters[i] < std::max(1, options.min_voters)) continue;
-      const double mean = sum[i] / voters[i];
+      // The pixel's own label is one more voter: two views that disagree keep their labels (no
+      // swap), and a pixel changes only where most of the views that see it disagree with it.
+      float& label = out.labels.values()[static_cast<size_t>(pixel[i])];
+      const bool own = Labelled(label);
+      const double mean = (sum[i] + (own ? label : 0.0)) / (voters[i] + (own ? 1 : 0));
       if (std::abs(mean - 0.5) <= options.margin) continue;
       ++out.voted;
       const float verdict = mean < 0.5 ? 0.0f : 1.0f;
-      float& label = out.labels.values()[static_cast<size_t>(pixel[i])];
       if (label == verdict) continue;
       (verdict == 0.0f ? out.to_shadow : out.to_light) += 1;
       label = verdict;

@@ -3,16 +3,18 @@
 // The thesis labels each view alone. Here every labelled pixel p of view A takes its proxy point X
 // (the hit triangle's vertices weighted by the pixel's barycentrics), and every other labelled view
 // B that sees X votes with its stage-5 label at X's projection (bilinear over the four pixels
-// around it). B sees X when X projects inside B, in front of it, and the segment from B's centre
-// to X crosses no proxy surface (it stops `occlusion_slack` short of X, so X's own surface does not
-// count). The proxy is approximate: X is often not on the true surface (fattened posts, blob
+// around it). B sees X when X projects inside B, in front of it, B is on the side of X's triangle
+// that A sees, and the segment from B's centre to X crosses no proxy surface (it stops
+// `occlusion_slack` short of X, so X's own surface does not count). The proxy is approximate: X is often not on the true surface (fattened posts, blob
 // canopies, noisy vertices), and B then looks at another point. A vote therefore counts only where
 // the two photos agree on X's radiance — a diffuse point has the same radiance in every view
 // (photo-consistency, the test of multi-view stereo): max over channels of |ln I_A(p) − ln I_B(x_B)|
 // ≤ `photo_tolerance`. A lit and a shadowed sample of one material differ by ln(1 + S_sun/S_env)
 // (≈ 1.6 on the courtyard), far above the tolerance, so a consistent voter shares p's visibility.
-// Where at least `min_voters` consistent voters' mean label is farther than `margin` from ½, p
-// takes it; everywhere else A's own label stays. Votes come from the first-pass labels of every
+// Where p has at least `min_voters` consistent voters, p's own label joins them as one more
+// voter, and p takes their mean label where it is farther than `margin` from ½: a majority of
+// the views that see the point decides, and two views that disagree both keep their labels.
+// Votes come from the first-pass labels of every
 // view, so the result does not depend on the order of the views.
 //
 // Measured before it was built (bench/mview_oracle.py, courtyard and proxy levels 0–3): without
@@ -37,9 +39,11 @@ struct MultiViewVoteOptions {
   // Largest ln-radiance difference (max over RGB) between p and a voter's sample: above the
   // rendering / sensor noise and resampling error, far below a lit/shadow ratio's log (≈ 1.6).
   double photo_tolerance = 0.2;
-  // p takes the vote when |mean voter label − ½| > margin (0.3: the voters' mean is below 0.2 or
-  // above 0.8, so one wrong voter among several cannot decide).
-  double margin = 0.3;
+  // p takes the vote when |mean label − ½| > margin, its own label counted: with itself and
+  // two voters against it, 2/3 > 0.6 flips it; one voter against it and one for it, or one
+  // against it alone, does not. The margin also discounts voters sampled across their own
+  // boundary (a bilinear label near ½).
+  double margin = 0.1;
   int min_voters = 1;             // consistent voters needed
   double occlusion_slack = 0.005; // the visibility ray from B stops this fraction of |X − c_B| short of X
   float log_epsilon = 1e-3f;      // ε of ln(I + ε), radiance units (the labelling's ε)

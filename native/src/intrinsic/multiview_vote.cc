@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include <tbb/parallel_for.h>
+
 #include "core/error.h"
 
 namespace sunshift {
@@ -67,11 +69,12 @@ MultiViewVoteResult VoteLabelsAcrossViews(const Mesh& proxy, const RayTracer& tr
 
   MultiViewVoteResult result;
   result.views.resize(views.size());
-  int total_voted = 0, total_changed = 0;
-  for (size_t a = 0; a < views.size(); ++a) {
+  // Views in parallel: each writes only its own result and reads the inputs, so the output does
+  // not depend on scheduling.
+  tbb::parallel_for(size_t{0}, views.size(), [&](size_t a) {
     const MultiViewVoteView& va = views[a];
     MultiViewVoteViewResult& out = result.views[a];
-    if (va.labels->empty()) continue;
+    if (va.labels->empty()) return;
     out.labels = *va.labels;
     const int w = va.camera->width(), h = va.camera->height();
     // The pixels to vote on and their proxy points X.
@@ -159,6 +162,9 @@ MultiViewVoteResult VoteLabelsAcrossViews(const Mesh& proxy, const RayTracer& tr
       (verdict == 0.0f ? out.to_shadow : out.to_light) += 1;
       label = verdict;
     }
+  });
+  int total_voted = 0, total_changed = 0;
+  for (const MultiViewVoteViewResult& out : result.views) {
     total_voted += out.voted;
     total_changed += out.to_shadow + out.to_light;
   }

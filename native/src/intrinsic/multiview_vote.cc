@@ -12,10 +12,13 @@ namespace {
 
 bool Labelled(float label) { return std::abs(label - 0.5f) > 0.25f; }  // 0 or 1, not 0.5
 
-// A voter's sample at COLMAP pixel coordinates (u, v) (pixel x's centre at x + 0.5): the bilinear
-// label and radiance over the four surrounding pixels, all of which must be valid, proxy-covered
-// and labelled; false otherwise.
-bool SampleVoter(const MultiViewVoteView& b, double u, double v, double* label, Eigen::Vector3d* rgb) {
+// A voter's sample at COLMAP pixel coordinates (u, v) (pixel x's centre at x + 0.5) of a point at
+// camera depth z: the bilinear label and radiance over the four surrounding pixels, all of which
+// must be valid, proxy-covered and labelled, and whose bilinear proxy depth must be z within the
+// relative slack (the z-buffer test: an occluded point lies behind the surface B sees; four pixels
+// straddling a depth edge interpolate to neither side); false otherwise.
+bool SampleVoter(const MultiViewVoteView& b, double u, double v, double z, double slack, double* label,
+                 Eigen::Vector3d* rgb) {
   const int w = b.labels->width(), h = b.labels->height();
   const double x = u - 0.5, y = v - 0.5;
   if (!(x >= 0.0 && y >= 0.0)) return false;  // also rejects NaN
@@ -26,6 +29,9 @@ bool SampleVoter(const MultiViewVoteView& b, double u, double v, double* label, 
   const int xs[4] = {x0, x0 + 1, x0, x0 + 1}, ys[4] = {y0, y0, y0 + 1, y0 + 1};
   *label = 0.0;
   rgb->setZero();
+  double depth = 0.0;
+  for (int k = 0; k < 4; ++k) depth += weight[k] * b.maps->depth_m.at(xs[k], ys[k]);
+  if (!(std::abs(z - depth) <= slack * z)) return false;
   for (int k = 0; k < 4; ++k) {
     const float l = b.labels->at(xs[k], ys[k]);
     if (!b.valid->at(xs[k], ys[k]) || b.maps->triangle_id.at(xs[k], ys[k]) < 0 || !Labelled(l)) return false;
@@ -44,6 +50,7 @@ void CheckView(const MultiViewVoteView& v, size_t index) {
   if (!same(v.rgb->width(), v.rgb->height()) || v.rgb->channels() != 3 || !same(v.valid->width(), v.valid->height()) ||
       !same(v.maps->triangle_id.width(), v.maps->triangle_id.height()) ||
       !same(v.maps->barycentric.width(), v.maps->barycentric.height()) ||
+      !same(v.maps->depth_m.width(), v.maps->depth_m.height()) ||
       !same(v.labels->width(), v.labels->height()) || v.labels->channels() != 1)
     throw Error(Format("VoteLabelsAcrossViews: view ", index, ": image, mask, proxy maps and labels must all be ", w,
                        "x", h, " (labels 1 channel, image 3)"));
@@ -51,13 +58,12 @@ void CheckView(const MultiViewVoteView& v, size_t index) {
 
 }  // namespace
 
-MultiViewVoteResult VoteLabelsAcrossViews(const Mesh& proxy, const RayTracer& tracer,
-                                          const std::vector<MultiViewVoteView>& views,
+MultiViewVoteResult VoteLabelsAcrossViews(const Mesh& proxy, const std::vector<MultiViewVoteView>& views,
                                           const MultiViewVoteOptions& options) {
   if (proxy.triangle_count() == 0) throw Error("VoteLabelsAcrossViews: the proxy has no triangles");
   if (!(options.photo_tolerance >= 0.0) || !(options.margin >= 0.0 && options.margin < 0.5) ||
-      !(options.occlusion_slack > 0.0 && options.occlusion_slack < 1.0) || !(options.log_epsilon > 0.0f))
-    throw Error("VoteLabelsAcrossViews: photo_tolerance >= 0, margin in [0, 0.5), occlusion_slack in (0, 1) and "
+      !(options.depth_slack > 0.0 && options.depth_slack < 1.0) || !(options.log_epsilon > 0.0f))
+    throw Error("VoteLabelsAcrossViews: photo_tolerance >= 0, margin in [0, 0.5), depth_slack in (0, 1) and "
                 "log_epsilon > 0 are required");
   for (size_t k = 0; k < views.size(); ++k) CheckView(views[k], k);
   const float eps = options.log_epsilon;
@@ -109,37 +115,17 @@ MultiViewVoteResult VoteLabelsAcrossViews(const Mesh& proxy, const RayTracer& tr
     for (size_t b = 0; b < views.size(); ++b) {
       const MultiViewVoteView& vb = views[b];
       if (b == a || vb.labels->empty()) continue;
-      // Projection, then one visibility ray per projected point: from B's centre towards X, the
-      // direction carrying the length so that t in [0, 1 - slack] spans the segment.
       const Eigen::Vector3d centre = vb.camera->center_world();
-      std::vector<size_t> candidate;
-      std::vector<Eigen::Vector2d> uv;
+      const Eigen::Matrix3d rotation = vb.camera->camera_from_world_rotation();
+      const Eigen::Vector3d translation = vb.camera->camera_from_world_translation();
       for (size_t i = 0; i < n; ++i) {
         if (front[i].dot(centre - point[i]) <= 0.0) continue;  // B is behind the surface A sees
-        if (const auto p = vb.camera->ImageFromWorld(point[i])) {
-          if ((*p)[0] < 0.5 || (*p)[1] < 0.5 || (*p)[0] > vb.camera->width() - 0.5 || (*p)[1] > vb.camera->height() - 0.5)
-            continue;
-          candidate.push_back(i);
-          uv.push_back(*p);
-        }
-      }
-      if (candidate.empty()) continue;
-      RayBatch rays;
-      rays.origins.resize(static_cast<Eigen::Index>(candidate.size()), 3);
-      rays.directions.resize(static_cast<Eigen::Index>(candidate.size()), 3);
-      for (size_t j = 0; j < candidate.size(); ++j) {
-        rays.origins.row(static_cast<Eigen::Index>(j)) = centre.transpose().cast<float>();
-        rays.directions.row(static_cast<Eigen::Index>(j)) = (point[candidate[j]] - centre).transpose().cast<float>();
-      }
-      rays.t_near = 0.0f;
-      rays.t_far = static_cast<float>(1.0 - options.occlusion_slack);
-      const std::vector<uint8_t> occluded = tracer.Occluded(rays);
-      for (size_t j = 0; j < candidate.size(); ++j) {
-        if (occluded[j]) continue;
-        const size_t i = candidate[j];
+        const auto p = vb.camera->ImageFromWorld(point[i]);
+        if (!p) continue;
+        const double z = (rotation * point[i] + translation).z();
         double label;
         Eigen::Vector3d rgb_b;
-        if (!SampleVoter(vb, uv[j][0], uv[j][1], &label, &rgb_b)) continue;
+        if (!SampleVoter(vb, (*p)[0], (*p)[1], z, options.depth_slack, &label, &rgb_b)) continue;
         const int x = pixel[i] % w, y = pixel[i] / w;
         const Eigen::Vector3d rgb_a(va.rgb->at(x, y, 0), va.rgb->at(x, y, 1), va.rgb->at(x, y, 2));
         if ((log_rgb(rgb_a) - log_rgb(rgb_b)).cwiseAbs().maxCoeff() > options.photo_tolerance) continue;

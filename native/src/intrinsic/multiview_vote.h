@@ -4,8 +4,8 @@
 // (the hit triangle's vertices weighted by the pixel's barycentrics), and every other labelled view
 // B that sees X votes with its stage-5 label at X's projection (bilinear over the four pixels
 // around it). B sees X when X projects inside B, in front of it, B is on the side of X's triangle
-// that A sees, and the segment from B's centre to X crosses no proxy surface (it stops
-// `occlusion_slack` short of X, so X's own surface does not count). The proxy is approximate: X is often not on the true surface (fattened posts, blob
+// that A sees, and X's depth in B is within `depth_slack` of B's proxy depth interpolated at the
+// projection (a z-buffer test: an occluded X lies behind what B sees there). The proxy is approximate: X is often not on the true surface (fattened posts, blob
 // canopies, noisy vertices), and B then looks at another point. A vote therefore counts only where
 // the two photos agree on X's radiance — a diffuse point has the same radiance in every view
 // (photo-consistency, the test of multi-view stereo): max over channels of |ln I_A(p) − ln I_B(x_B)|
@@ -30,7 +30,6 @@
 #include "core/image.h"
 #include "geometry/camera.h"
 #include "geometry/mesh.h"
-#include "geometry/raytracer.h"
 #include "geometry/view_maps.h"
 
 namespace sunshift {
@@ -45,7 +44,7 @@ struct MultiViewVoteOptions {
   // boundary (a bilinear label near ½).
   double margin = 0.1;
   int min_voters = 1;             // consistent voters needed
-  double occlusion_slack = 0.005; // the visibility ray from B stops this fraction of |X − c_B| short of X
+  double depth_slack = 0.005;     // relative depth tolerance of the z-buffer test (0.5 %: 2.5 cm at 5 m)
   float log_epsilon = 1e-3f;      // ε of ln(I + ε), radiance units (the labelling's ε)
 };
 
@@ -55,7 +54,7 @@ struct MultiViewVoteView {
   const Camera* camera = nullptr;
   const Image* rgb = nullptr;     // linear radiance, 3 channels
   const Mask* valid = nullptr;    // photo pixels usable (not clipped, finite)
-  const ViewMaps* maps = nullptr; // the proxy seen by the camera (triangle id, barycentrics)
+  const ViewMaps* maps = nullptr; // the proxy seen by the camera (depth, triangle id, barycentrics)
   const Image* labels = nullptr;
 };
 
@@ -73,8 +72,7 @@ struct MultiViewVoteResult {
 };
 
 // Throws Error when the per-view inputs disagree in size or the proxy has no triangles.
-MultiViewVoteResult VoteLabelsAcrossViews(const Mesh& proxy, const RayTracer& tracer,
-                                          const std::vector<MultiViewVoteView>& views,
+MultiViewVoteResult VoteLabelsAcrossViews(const Mesh& proxy, const std::vector<MultiViewVoteView>& views,
                                           const MultiViewVoteOptions& options = {});
 
 }  // namespace sunshift

@@ -121,7 +121,7 @@ TEST(VoteLabelsAcrossViews, AViewLabelledWrongNearTheBoundaryIsReconciled) {
   ASSERT_EQ(Wrong(a.labels, a.truth), mislabelled);
   std::vector<MultiViewVoteView> inputs;
   for (const TestView& v : views) inputs.push_back(v.Input());
-  const MultiViewVoteResult out = VoteLabelsAcrossViews(mesh, tracer, inputs);
+  const MultiViewVoteResult out = VoteLabelsAcrossViews(mesh, inputs);
   ASSERT_EQ(out.views.size(), 3u);
   EXPECT_EQ(Wrong(out.views[0].labels, a.truth), 0) << out.message;
   EXPECT_EQ(out.views[0].to_light, mislabelled);
@@ -141,7 +141,7 @@ TEST(VoteLabelsAcrossViews, TwoViewsThatDisagreeKeepTheirLabels) {
   TestView a(cams[0], tracer, mesh), b(cams[1], tracer, mesh);
   for (float& l : a.labels.values())
     if (l == 1.0f) l = 0.0f;  // view 0 calls everything shadow
-  const MultiViewVoteResult out = VoteLabelsAcrossViews(mesh, tracer, {a.Input(), b.Input()});
+  const MultiViewVoteResult out = VoteLabelsAcrossViews(mesh, {a.Input(), b.Input()});
   EXPECT_EQ(out.views[0].to_light + out.views[0].to_shadow, 0);
   EXPECT_EQ(out.views[1].to_light + out.views[1].to_shadow, 0);
   EXPECT_EQ(Wrong(out.views[1].labels, b.truth), 0);
@@ -159,7 +159,7 @@ TEST(VoteLabelsAcrossViews, PhotoInconsistentVotersAreNotUsed) {
   for (float& i : views[0].rgb.values()) i *= 2.0f;
   std::vector<MultiViewVoteView> inputs;
   for (const TestView& v : views) inputs.push_back(v.Input());
-  const MultiViewVoteResult out = VoteLabelsAcrossViews(mesh, tracer, inputs);
+  const MultiViewVoteResult out = VoteLabelsAcrossViews(mesh, inputs);
   // Only a voter's sample straddling its own shadow boundary (a mix of lit and shadow radiance)
   // can match the doubled radiance, by coincidence: a handful of (pixel, voter) pairs.
   EXPECT_LT(out.views[0].consistent_voters, 10);
@@ -167,7 +167,7 @@ TEST(VoteLabelsAcrossViews, PhotoInconsistentVotersAreNotUsed) {
   // With the tolerance above ln 2 they count again, and fix it.
   MultiViewVoteOptions loose;
   loose.photo_tolerance = 0.8;
-  const MultiViewVoteResult fixed = VoteLabelsAcrossViews(mesh, tracer, inputs, loose);
+  const MultiViewVoteResult fixed = VoteLabelsAcrossViews(mesh, inputs, loose);
   EXPECT_EQ(fixed.views[0].to_light, mislabelled);
   EXPECT_EQ(Wrong(fixed.views[0].labels, views[0].truth), 0);
 }
@@ -199,8 +199,8 @@ TEST(VoteLabelsAcrossViews, OccludedAndBackFacingProjectionsDoNotVote) {
   geometry_only.photo_tolerance = 100.0;
   std::vector<MultiViewVoteView> inputs;
   for (const TestView& v : views) inputs.push_back(v.Input());
-  const MultiViewVoteResult out = VoteLabelsAcrossViews(mesh, tracer, inputs, geometry_only);
-  // Only ground points within occlusion_slack (0.5 % of ~5 m) of the wall's foot pass, on the
+  const MultiViewVoteResult out = VoteLabelsAcrossViews(mesh, inputs, geometry_only);
+  // Only ground points within depth_slack (0.5 % of ~5 m) of the wall's foot pass, on the
   // contact line: a few pairs, against thousands without the wall (previous tests).
   EXPECT_LT(out.views[0].consistent_voters, own_ground / 100);
   EXPECT_EQ(out.views[0].to_light + out.views[0].to_shadow, 0);
@@ -224,27 +224,27 @@ TEST(VoteLabelsAcrossViews, HardCasesStayFiniteOrAreRefused) {
   for (int x = 0; x < 80; ++x) b.rgb.at(x, 20, 2) = 0.0f;
   for (int x = 0; x < 80; ++x) b.labels.at(x, 25) = 0.5f;
   c.labels = Image();
-  const MultiViewVoteResult out = VoteLabelsAcrossViews(mesh, tracer, {a.Input(), b.Input(), c.Input()});
+  const MultiViewVoteResult out = VoteLabelsAcrossViews(mesh, {a.Input(), b.Input(), c.Input()});
   ASSERT_EQ(out.views.size(), 3u);
   EXPECT_TRUE(out.views[2].labels.empty());
   for (int k = 0; k < 2; ++k)
     for (float l : out.views[k].labels.values()) EXPECT_TRUE(l == 0.0f || l == 0.5f || l == 1.0f);
   EXPECT_EQ(out.views[0].labels.at(40, 30), a.labels.at(40, 30));  // the NaN pixel is not voted on
   // A single view: nothing to vote with.
-  const MultiViewVoteResult alone = VoteLabelsAcrossViews(mesh, tracer, {a.Input()});
+  const MultiViewVoteResult alone = VoteLabelsAcrossViews(mesh, {a.Input()});
   EXPECT_EQ(alone.views[0].voted, 0);
   // Mismatched sizes, a proxy without triangles and bad options are refused with an Error.
   Image small(10, 10, 1, 1.0f);
   MultiViewVoteView bad = b.Input();
   bad.labels = &small;
-  EXPECT_THROW(VoteLabelsAcrossViews(mesh, tracer, {a.Input(), bad}), Error);
+  EXPECT_THROW(VoteLabelsAcrossViews(mesh, {a.Input(), bad}), Error);
   Mesh empty;
   empty.vertices.resize(0, 3);
   empty.triangles.resize(0, 3);
-  EXPECT_THROW(VoteLabelsAcrossViews(empty, tracer, {a.Input(), b.Input()}), Error);
+  EXPECT_THROW(VoteLabelsAcrossViews(empty, {a.Input(), b.Input()}), Error);
   MultiViewVoteOptions nan_margin;
   nan_margin.margin = std::numeric_limits<double>::quiet_NaN();
-  EXPECT_THROW(VoteLabelsAcrossViews(mesh, tracer, {a.Input(), b.Input()}, nan_margin), Error);
+  EXPECT_THROW(VoteLabelsAcrossViews(mesh, {a.Input(), b.Input()}, nan_margin), Error);
 }
 
 }  // namespace

@@ -173,7 +173,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
     for (size_t k = 0; k < scene.views.size(); ++k)
       inputs[k] = {&scene.views[k].camera, &scene.views[k].image.rgb, &scene.views[k].image.valid, &maps[k],
                    &all_labels[k].pixel_labels};
-    MultiViewVoteResult voted = VoteLabelsAcrossViews(scene.proxy, tracer, inputs, options.multiview_vote);
+    MultiViewVoteResult voted = VoteLabelsAcrossViews(scene.proxy, inputs, options.multiview_vote);
     for (size_t k = 0; k < scene.views.size(); ++k)
       if (all_labels[k].ran) all_labels[k].pixel_labels = voted.views[k].labels;
     votes = std::move(voted.views);

@@ -7,18 +7,25 @@ For every valid pixel p of view A (eval's valid: proxy-covered, non-sky, unclipp
 point X (the hit triangle's vertices weighted by the barycentrics of render_view_maps), projected
 into every other view B. B votes if X projects inside B, is not occluded from B's centre by the
 proxy (ray from the centre to X, stopping 0.5 % short of X) and the four pixels around the
-projection are valid in B; its vote is B's visibility sampled bilinearly there. Two sources:
-  GT   B's GT visibility (an oracle: what the views would say if their labels were right)
-  OUR  B's visibility in OUT's layers (what a pipeline has)
+projection are valid in B; its vote is B's visibility sampled bilinearly there. Three sources:
+  GT     B's GT visibility (an oracle: what the views would say if their labels were right)
+  OUR    B's visibility in OUT's layers (what a pipeline has)
+  LABEL  B's shadow_label in OUT's layers (stage 5's labels, what decompose's vote uses)
+Photo-consistency (optional per rule): B counts only where max over RGB |ln I_A(p) - ln I_B| <= t
+(a diffuse point has one radiance in every view; where the proxy puts X off the true surface,
+B sees another point and usually another radiance).
 p takes the vote's verdict (mean < 0.5 = shadow) where the vote is confident: at least `n` voters
 and |weighted mean - 0.5| > `margin`. Confidence weights for OUR votes (products):
   conf   |v_B - 0.5| * 2 (B's own certainty)
   bd     B's sample lies >= k px (Chebyshev) from B's own v < 0.5 boundary (else weight 0)
   angle  cosine between X's proxy normal and the direction to B's centre (grazing views blur)
+  own    (labels only) the view's own label joins the voters with weight 1 (decompose's rule)
 F1 is eval's (mean over views of per-view F1, v < 0.5 vs GT v < 0.5). Each rule is applied
 everywhere, or only in one zone (FA: proxy normal faces away, n.w <= 1e-3; TERM: sun-facing
 <= 9 px from a FA pixel; SUN: the rest, as bench/f1_map.py), and scored on all views and on
-views 6-10 (the mean of their F1s).
+views 6-10 (the mean of their F1s). The vote replaces OUT's final v (decompose's vote replaces
+the stage-5 labels before stage 6 instead, and tests visibility by the proxy's z-buffer: its F1
+is lower, see docs/multiview_vote.md).
 """
 import argparse
 import itertools
@@ -241,6 +248,10 @@ def main():
             for z in ZONES:
                 row(f"our n>=2 margin 0.3 voter >= 2 px zone {z}",
                     summarise(views, apply_rule(views, source, 2, 0.3, zone=z, bd_min=2)))
+    print("\n--- votes from OUR stage-5 labels (what decompose's vote uses), photo-consistent (<= 0.2)")
+    for sw, n_min, margin in ((0.0, 1, 0.3), (1.0, 1, 0.1)):
+        row(f"label n>={n_min} margin {margin}" + (" own label votes" if sw else " leave-one-out"),
+            summarise(views, apply_rule(views, "label", n_min, margin, photo_max=0.2, self_weight=sw)))
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(report, fh, indent=1)

@@ -21,7 +21,7 @@
 // the photo test, even the other views' GT visibility voted this way LOWERS F1 (0.9318 → 0.9270):
 // reprojected through the L2 proxy, a single GT voter contradicts A's GT on 6 % of the pixels near
 // the proxy's terminator and 22 % of the facing-away ones of views 6–10, worse than our labels.
-// With it, our own labels' votes raise F1 at every level (docs/labelling.md, "Session 6").
+// With it, our own labels' votes raise F1 at every proxy level 0–3 (docs/multiview_vote.md).
 #pragma once
 
 #include <string>

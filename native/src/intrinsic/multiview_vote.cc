@@ -21,9 +21,8 @@ bool SampleVoter(const MultiViewVoteView& b, double u, double v, double z, doubl
                  Eigen::Vector3d* rgb) {
   const int w = b.labels->width(), h = b.labels->height();
   const double x = u - 0.5, y = v - 0.5;
-  if (!(x >= 0.0 && y >= 0.0)) return false;  // also rejects NaN
+  if (!(x >= 0.0 && y >= 0.0 && x < w - 1 && y < h - 1)) return false;  // before the cast; rejects NaN
   const int x0 = static_cast<int>(x), y0 = static_cast<int>(y);
-  if (x0 + 1 >= w || y0 + 1 >= h) return false;
   const double fx = x - x0, fy = y - y0;
   const double weight[4] = {(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy};
   const int xs[4] = {x0, x0 + 1, x0, x0 + 1}, ys[4] = {y0, y0, y0 + 1, y0 + 1};

@@ -164,8 +164,8 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                                          confident_shadow.empty() ? ProxyCastShadowPixels(pixels[k]) : confident_shadow[k],
                                          options.shadow_labels, &fused[k]);
   }
-  // Multi-view vote at pixel density (intrinsic/multiview_vote.h): photo-consistent other views'
-  // labels at each pixel's proxy point replace its own where they agree.
+  // Multi-view vote at pixel density (intrinsic/multiview_vote.h): at each pixel's proxy point, the
+  // labels of the other views that see it with the same radiance and its own; the majority decides.
   std::vector<MultiViewVoteViewResult> votes(scene.views.size());
   std::string vote_message = "off";
   if (options.label_shadows && options.vote_views && scene.views.size() > 1) {

@@ -42,8 +42,8 @@ struct DecomposeOptions {
   bool fuse_views = false;
   // Multi-view vote at pixel density after stage 5 (intrinsic/multiview_vote.h): each pixel takes
   // the majority of its own label and the photo-consistent other views' labels at its proxy point.
-  // Courtyard (with thin_shadows) F1 0.9364 -> 0.9383, LMSE 0.0105 -> 0.0103, relit PSNR +0.00 to
-  // +0.03 dB; F1 gains at proxy levels 0, 1, 3 too (docs/multiview_vote.md).
+  // Courtyard F1 0.9371 -> 0.9387, LMSE 0.0106 -> 0.0104, relit PSNR -0.001 to +0.03 dB; F1 gains
+  // at proxy levels 0, 1, 3 too (+0.003 to +0.005; docs/multiview_vote.md).
   bool vote_views = true;
   MultiViewVoteOptions multiview_vote;
   // Stage 7 (thesis 3.5), on by default since session 4: with the atmosphere sky and the delta

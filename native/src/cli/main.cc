@@ -82,6 +82,10 @@ int main(int argc, char** argv) {
   bool vote_views = true;
   decompose->add_flag("--vote-views,!--no-vote-views", vote_views,
                       "multi-view vote on the stage-5 labels through the proxy (default); --no-vote-views labels each view alone");
+  bool vote_final_v = true;
+  decompose->add_flag("--vote-final-v,!--no-vote-final-v", vote_final_v,
+                      "after every pass, the multi-view vote again with the views' final v (default); "
+                      "--no-vote-final-v keeps each view's v");
   std::string unseen_sky = "atmosphere";
   decompose->add_option("--unseen-sky", unseen_sky,
                         "model of the sky no photo sees: atmosphere (single scattering, default) or preetham")
@@ -133,6 +137,7 @@ int main(int argc, char** argv) {
       options.band_env.band_px = band_env_px;
       options.shadow_labels.split_terminators = split_terminators;
       options.vote_views = vote_views;
+      options.vote_final_v = vote_final_v;
       options.environment.unseen_sky = unseen_sky == "preetham"
                                            ? sunshift::EnvMapOptions::UnseenSky::kPreetham
                                            : sunshift::EnvMapOptions::UnseenSky::kAtmosphere;

@@ -17,7 +17,8 @@ bool Labelled(float label) { return std::abs(label - 0.5f) > 0.25f; }  // 0 or 1
 // must be valid, proxy-covered and labelled, and whose bilinear proxy depth must be z within the
 // relative slack (the z-buffer test: an occluded point lies behind the surface B sees; four pixels
 // straddling a depth edge interpolate to neither side); false otherwise.
-bool SampleVoter(const MultiViewVoteView& b, double u, double v, double z, double slack, double* label,
+// `final_v`: the values are final visibilities (any finite v in [0, 1] votes) instead of labels.
+bool SampleVoter(const MultiViewVoteView& b, double u, double v, double z, double slack, bool final_v, double* label,
                  Eigen::Vector3d* rgb) {
   const int w = b.labels->width(), h = b.labels->height();
   const double x = u - 0.5, y = v - 0.5;
@@ -33,7 +34,8 @@ bool SampleVoter(const MultiViewVoteView& b, double u, double v, double z, doubl
   if (!(std::abs(z - depth) <= slack * z)) return false;
   for (int k = 0; k < 4; ++k) {
     const float l = b.labels->at(xs[k], ys[k]);
-    if (!b.valid->at(xs[k], ys[k]) || b.maps->triangle_id.at(xs[k], ys[k]) < 0 || !Labelled(l)) return false;
+    const bool usable = final_v ? (l >= 0.0f && l <= 1.0f) : Labelled(l);  // false for NaN
+    if (!b.valid->at(xs[k], ys[k]) || b.maps->triangle_id.at(xs[k], ys[k]) < 0 || !usable) return false;
     *label += weight[k] * l;
     for (int c = 0; c < 3; ++c) (*rgb)[c] += weight[k] * b.rgb->at(xs[k], ys[k], c);
   }
@@ -55,22 +57,95 @@ void CheckView(const MultiViewVoteView& v, size_t index) {
                        "x", h, " (labels 1 channel, image 3)"));
 }
 
-}  // namespace
 
-MultiViewVoteResult VoteLabelsAcrossViews(const Mesh& proxy, const std::vector<MultiViewVoteView>& views,
-                                          const MultiViewVoteOptions& options) {
-  if (proxy.triangle_count() == 0) throw Error("VoteLabelsAcrossViews: the proxy has no triangles");
-  if (!(options.photo_tolerance >= 0.0) || !(options.margin >= 0.0 && options.margin < 0.5) ||
-      !(options.depth_slack > 0.0 && options.depth_slack < 1.0) || !(options.log_epsilon > 0.0f))
-    throw Error("VoteLabelsAcrossViews: photo_tolerance >= 0, margin in [0, 0.5), depth_slack in (0, 1) and "
-                "log_epsilon > 0 are required");
-  for (size_t k = 0; k < views.size(); ++k) CheckView(views[k], k);
+// The photo-consistent votes on view a's proxy-covered, valid pixels: their indices, the sum of the
+// voters' values (labels, or final v) and the voter count per pixel; the consistent (pixel, voter)
+// pairs are counted in *pairs.
+struct Votes {
+  std::vector<int> pixel;
+  std::vector<double> sum;
+  std::vector<int> voters;
+  int pairs = 0;
+};
+
+Votes GatherVotes(const Mesh& proxy, const std::vector<MultiViewVoteView>& views, size_t a, bool final_v,
+                  const MultiViewVoteOptions& options) {
   const float eps = options.log_epsilon;
   const auto log_rgb = [eps](const Eigen::Vector3d& rgb) {
     Eigen::Vector3d out;
     for (int c = 0; c < 3; ++c) out[c] = std::log(std::max(0.0, rgb[c]) + eps);
     return out;
   };
+  const MultiViewVoteView& va = views[a];
+  const int w = va.camera->width(), h = va.camera->height();
+  Votes votes;
+  // The pixels to vote on and their proxy points X.
+  std::vector<Eigen::Vector3d> point, front;
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      const int tri = va.maps->triangle_id.at(x, y);
+      if (tri < 0 || !va.valid->at(x, y)) continue;
+      if (static_cast<size_t>(tri) >= proxy.triangle_count())
+        throw Error(Format("VoteLabelsAcrossViews: view ", a, " names triangle ", tri, " of a ",
+                           proxy.triangle_count(), "-triangle proxy"));
+      Eigen::Vector3d X = Eigen::Vector3d::Zero();
+      for (int k = 0; k < 3; ++k)
+        X += static_cast<double>(va.maps->barycentric.at(x, y, k)) *
+             proxy.vertices.row(proxy.triangles(tri, k)).transpose().cast<double>();
+      const Eigen::Vector3d rgb(va.rgb->at(x, y, 0), va.rgb->at(x, y, 1), va.rgb->at(x, y, 2));
+      if (!X.allFinite() || !rgb.allFinite()) continue;
+      // The side of the triangle A sees: a voter must see the same side (a thin proxy wall's two
+      // faces are two real surfaces).
+      const Eigen::Vector3d v0 = proxy.vertices.row(proxy.triangles(tri, 0)).transpose().cast<double>();
+      const Eigen::Vector3d n = (proxy.vertices.row(proxy.triangles(tri, 1)).transpose().cast<double>() - v0)
+                                    .cross(proxy.vertices.row(proxy.triangles(tri, 2)).transpose().cast<double>() - v0);
+      const Eigen::Vector3d facing = (X - va.camera->center_world()).dot(n) < 0.0 ? n : Eigen::Vector3d(-n);
+      votes.pixel.push_back(y * w + x);
+      point.push_back(X);
+      front.push_back(facing);  // points towards A's side
+    }
+  const size_t n = votes.pixel.size();
+  votes.sum.assign(n, 0.0);
+  votes.voters.assign(n, 0);
+  for (size_t b = 0; b < views.size(); ++b) {
+    const MultiViewVoteView& vb = views[b];
+    if (b == a || vb.labels->empty()) continue;
+    const Eigen::Vector3d centre = vb.camera->center_world();
+    const Eigen::Matrix3d rotation = vb.camera->camera_from_world_rotation();
+    const Eigen::Vector3d translation = vb.camera->camera_from_world_translation();
+    for (size_t i = 0; i < n; ++i) {
+      if (front[i].dot(centre - point[i]) <= 0.0) continue;  // B is behind the surface A sees
+      const auto p = vb.camera->ImageFromWorld(point[i]);
+      if (!p) continue;
+      const double z = (rotation * point[i] + translation).z();
+      double label;
+      Eigen::Vector3d rgb_b;
+      if (!SampleVoter(vb, (*p)[0], (*p)[1], z, options.depth_slack, final_v, &label, &rgb_b)) continue;
+      const int x = votes.pixel[i] % w, y = votes.pixel[i] / w;
+      const Eigen::Vector3d rgb_a(va.rgb->at(x, y, 0), va.rgb->at(x, y, 1), va.rgb->at(x, y, 2));
+      if ((log_rgb(rgb_a) - log_rgb(rgb_b)).cwiseAbs().maxCoeff() > options.photo_tolerance) continue;
+      votes.sum[i] += label;
+      ++votes.voters[i];
+      ++votes.pairs;
+    }
+  }
+  return votes;
+}
+
+void CheckOptions(const char* who, const MultiViewVoteOptions& options) {
+  if (!(options.photo_tolerance >= 0.0) || !(options.margin >= 0.0 && options.margin < 0.5) ||
+      !(options.depth_slack > 0.0 && options.depth_slack < 1.0) || !(options.log_epsilon > 0.0f))
+    throw Error(Format(who, ": photo_tolerance >= 0, margin in [0, 0.5), depth_slack in (0, 1) and "
+                       "log_epsilon > 0 are required"));
+}
+
+}  // namespace
+
+MultiViewVoteResult VoteLabelsAcrossViews(const Mesh& proxy, const std::vector<MultiViewVoteView>& views,
+                                          const MultiViewVoteOptions& options) {
+  if (proxy.triangle_count() == 0) throw Error("VoteLabelsAcrossViews: the proxy has no triangles");
+  CheckOptions("VoteLabelsAcrossViews", options);
+  for (size_t k = 0; k < views.size(); ++k) CheckView(views[k], k);
 
   MultiViewVoteResult result;
   result.views.resize(views.size());
@@ -81,65 +156,15 @@ MultiViewVoteResult VoteLabelsAcrossViews(const Mesh& proxy, const std::vector<M
     MultiViewVoteViewResult& out = result.views[a];
     if (va.labels->empty()) return;
     out.labels = *va.labels;
-    const int w = va.camera->width(), h = va.camera->height();
-    // The pixels to vote on and their proxy points X.
-    std::vector<int> pixel;
-    std::vector<Eigen::Vector3d> point, front;
-    for (int y = 0; y < h; ++y)
-      for (int x = 0; x < w; ++x) {
-        const int tri = va.maps->triangle_id.at(x, y);
-        if (tri < 0 || !va.valid->at(x, y)) continue;
-        if (static_cast<size_t>(tri) >= proxy.triangle_count())
-          throw Error(Format("VoteLabelsAcrossViews: view ", a, " names triangle ", tri, " of a ",
-                             proxy.triangle_count(), "-triangle proxy"));
-        Eigen::Vector3d X = Eigen::Vector3d::Zero();
-        for (int k = 0; k < 3; ++k)
-          X += static_cast<double>(va.maps->barycentric.at(x, y, k)) *
-               proxy.vertices.row(proxy.triangles(tri, k)).transpose().cast<double>();
-        const Eigen::Vector3d rgb(va.rgb->at(x, y, 0), va.rgb->at(x, y, 1), va.rgb->at(x, y, 2));
-        if (!X.allFinite() || !rgb.allFinite()) continue;
-        // The side of the triangle A sees: a voter must see the same side (a thin proxy wall's two
-        // faces are two real surfaces).
-        const Eigen::Vector3d v0 = proxy.vertices.row(proxy.triangles(tri, 0)).transpose().cast<double>();
-        const Eigen::Vector3d n = (proxy.vertices.row(proxy.triangles(tri, 1)).transpose().cast<double>() - v0)
-                                      .cross(proxy.vertices.row(proxy.triangles(tri, 2)).transpose().cast<double>() - v0);
-        const Eigen::Vector3d facing = (X - va.camera->center_world()).dot(n) < 0.0 ? n : Eigen::Vector3d(-n);
-        pixel.push_back(y * w + x);
-        point.push_back(X);
-        front.push_back(facing);  // points towards A's side
-      }
-    const size_t n = pixel.size();
-    std::vector<double> sum(n, 0.0);
-    std::vector<int> voters(n, 0);
-    for (size_t b = 0; b < views.size(); ++b) {
-      const MultiViewVoteView& vb = views[b];
-      if (b == a || vb.labels->empty()) continue;
-      const Eigen::Vector3d centre = vb.camera->center_world();
-      const Eigen::Matrix3d rotation = vb.camera->camera_from_world_rotation();
-      const Eigen::Vector3d translation = vb.camera->camera_from_world_translation();
-      for (size_t i = 0; i < n; ++i) {
-        if (front[i].dot(centre - point[i]) <= 0.0) continue;  // B is behind the surface A sees
-        const auto p = vb.camera->ImageFromWorld(point[i]);
-        if (!p) continue;
-        const double z = (rotation * point[i] + translation).z();
-        double label;
-        Eigen::Vector3d rgb_b;
-        if (!SampleVoter(vb, (*p)[0], (*p)[1], z, options.depth_slack, &label, &rgb_b)) continue;
-        const int x = pixel[i] % w, y = pixel[i] / w;
-        const Eigen::Vector3d rgb_a(va.rgb->at(x, y, 0), va.rgb->at(x, y, 1), va.rgb->at(x, y, 2));
-        if ((log_rgb(rgb_a) - log_rgb(rgb_b)).cwiseAbs().maxCoeff() > options.photo_tolerance) continue;
-        sum[i] += label;
-        ++voters[i];
-        ++out.consistent_voters;
-      }
-    }
-    for (size_t i = 0; i < n; ++i) {
-      if (voters[i] < std::max(1, options.min_voters)) continue;
+    const Votes votes = GatherVotes(proxy, views, a, false, options);
+    out.consistent_voters = votes.pairs;
+    for (size_t i = 0; i < votes.pixel.size(); ++i) {
+      if (votes.voters[i] < std::max(1, options.min_voters)) continue;
       // The pixel's own label is one more voter: two views that disagree keep their labels (no
       // swap), and a pixel changes only where most of the views that see it disagree with it.
-      float& label = out.labels.values()[static_cast<size_t>(pixel[i])];
+      float& label = out.labels.values()[static_cast<size_t>(votes.pixel[i])];
       const bool own = Labelled(label);
-      const double mean = (sum[i] + (own ? label : 0.0)) / (voters[i] + (own ? 1 : 0));
+      const double mean = (votes.sum[i] + (own ? label : 0.0)) / (votes.voters[i] + (own ? 1 : 0));
       if (std::abs(mean - 0.5) <= options.margin) continue;
       ++out.voted;
       const float verdict = mean < 0.5 ? 0.0f : 1.0f;
@@ -156,6 +181,71 @@ MultiViewVoteResult VoteLabelsAcrossViews(const Mesh& proxy, const std::vector<M
   result.message = Format("multi-view vote: ", total_voted, " pixels with a confident photo-consistent vote, ",
                           total_changed, " changed");
   return result;
+}
+
+MultiViewVoteResult VoteFinalVisibilityAcrossViews(const Mesh& proxy, const std::vector<MultiViewVoteView>& views,
+                                                   const MultiViewVoteOptions& options) {
+  if (proxy.triangle_count() == 0) throw Error("VoteFinalVisibilityAcrossViews: the proxy has no triangles");
+  CheckOptions("VoteFinalVisibilityAcrossViews", options);
+  for (size_t k = 0; k < views.size(); ++k) CheckView(views[k], k);
+
+  MultiViewVoteResult result;
+  result.views.resize(views.size());
+  tbb::parallel_for(size_t{0}, views.size(), [&](size_t a) {
+    const MultiViewVoteView& va = views[a];
+    MultiViewVoteViewResult& out = result.views[a];
+    if (va.labels->empty()) return;
+    out.labels = *va.labels;
+    const Votes votes = GatherVotes(proxy, views, a, true, options);
+    out.consistent_voters = votes.pairs;
+    for (size_t i = 0; i < votes.pixel.size(); ++i) {
+      if (votes.voters[i] < std::max(1, options.min_voters)) continue;
+      float& v = out.labels.values()[static_cast<size_t>(votes.pixel[i])];
+      if (!(v >= 0.0f && v <= 1.0f)) continue;  // no usable own v (NaN): left alone
+      // The pixel's own v is one more voter; it moves only where the mean is confidently on the
+      // other side of ½, and then to that mean (a soft value: a penumbra's vote stays soft).
+      const double mean = (votes.sum[i] + v) / (votes.voters[i] + 1);
+      if (std::abs(mean - 0.5) <= options.margin) continue;
+      ++out.voted;
+      const bool shadow = mean < 0.5;
+      if (shadow == (v < 0.5f)) continue;
+      (shadow ? out.to_shadow : out.to_light) += 1;
+      v = static_cast<float>(mean);
+    }
+  });
+  int total_voted = 0, total_changed = 0;
+  for (const MultiViewVoteViewResult& out : result.views) {
+    total_voted += out.voted;
+    total_changed += out.to_shadow + out.to_light;
+  }
+  result.message = Format("final-v vote: ", total_voted, " pixels with a confident photo-consistent vote, ",
+                          total_changed, " moved across v = 0.5");
+  return result;
+}
+
+int ApplyVotedVisibility(const Image& rgb, const Image& voted, IntrinsicLayers* layers) {
+  SUNSHIFT_CHECK(layers != nullptr);
+  IntrinsicLayers& l = *layers;
+  if (rgb.channels() != 3 || !voted.SameSize(rgb) || voted.channels() != 1 || !l.visibility.SameSize(rgb) ||
+      !l.shadow_label.SameSize(rgb) || !l.sun_shading.SameSize(rgb) || !l.sky_shading.SameSize(rgb) ||
+      !l.indirect_shading.SameSize(rgb) || !l.reflectance.SameSize(rgb))
+    throw InternalError("ApplyVotedVisibility: photo, voted v and layers must share one size");
+  int changed = 0;
+  for (size_t p = 0; p < rgb.pixel_count(); ++p) {
+    const float v = voted.values()[p];
+    if (v == l.visibility.values()[p] || !(v >= 0.0f && v <= 1.0f)) continue;
+    ++changed;
+    l.visibility.values()[p] = v;
+    l.shadow_label.values()[p] = v < 0.5f ? 0.0f : 1.0f;
+    for (int c = 0; c < 3; ++c) {
+      // R = I / S_tot as DivideReflectance: guarded, clamped.
+      const size_t i = p * 3 + c;
+      const float total = v * l.sun_shading.values()[i] + l.sky_shading.values()[i] + l.indirect_shading.values()[i];
+      const float r = total > 1e-6f ? rgb.values()[i] / total : 0.0f;
+      l.reflectance.values()[i] = std::isfinite(r) ? std::clamp(r, 0.0f, kMaxReflectance) : 0.0f;
+    }
+  }
+  return changed;
 }
 
 }  // namespace sunshift

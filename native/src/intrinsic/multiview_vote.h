@@ -31,6 +31,7 @@
 #include "geometry/camera.h"
 #include "geometry/mesh.h"
 #include "geometry/view_maps.h"
+#include "intrinsic/layers.h"
 
 namespace sunshift {
 
@@ -74,5 +75,17 @@ struct MultiViewVoteResult {
 // Throws Error when the per-view inputs disagree in size or the proxy has no triangles.
 MultiViewVoteResult VoteLabelsAcrossViews(const Mesh& proxy, const std::vector<MultiViewVoteView>& views,
                                           const MultiViewVoteOptions& options = {});
+
+// The same vote after all the passes (stages 6-7, lattice, thin shadows), with the views' FINAL v
+// as `labels` (1 channel in [0, 1]): the same projection, side, z-buffer and photo-consistency
+// tests; any finite v in [0, 1] votes. p's own v joins its consistent voters; where their mean is
+// farther than `margin` from ½ on the other side of ½ from p's v, p's v becomes that mean. The
+// result's `labels` are the voted v images; `to_shadow` / `to_light` count the pixels moved across ½.
+MultiViewVoteResult VoteFinalVisibilityAcrossViews(const Mesh& proxy, const std::vector<MultiViewVoteView>& views,
+                                                   const MultiViewVoteOptions& options = {});
+
+// Writes a voted v into the layers where it differs: v, the label (v < ½ shadow) and R = I / S_tot
+// re-divided (guarded, clamped, as DivideReflectance). Returns the pixels changed.
+int ApplyVotedVisibility(const Image& rgb, const Image& voted, IntrinsicLayers* layers);
 
 }  // namespace sunshift

@@ -247,5 +247,74 @@ TEST(VoteLabelsAcrossViews, HardCasesStayFiniteOrAreRefused) {
   EXPECT_THROW(VoteLabelsAcrossViews(mesh, {a.Input(), b.Input()}, nan_margin), Error);
 }
 
+TEST(VoteFinalVisibilityAcrossViews, AViewWhoseVIsAcrossHalfNearTheBoundaryIsMovedAndRedivided) {
+  // The views' final v: the truth, except view 0's lit strip near the boundary (world x in
+  // [0.25, 0.6]) at v = 0.3, the wrong side of ½ (its label may be right: stage 6-7's v is not).
+  const Mesh mesh = Ground(false);
+  const RayTracer tracer(mesh);
+  std::vector<TestView> views;
+  for (const Camera& c : ThreeCameras()) views.emplace_back(c, tracer, mesh);
+  const int wrong = Relabel(views[0], mesh, 0.25, 0.6, 0.3f);
+  ASSERT_GT(wrong, 40);
+  ASSERT_EQ(Wrong(views[0].labels, views[0].truth), wrong);
+  std::vector<MultiViewVoteView> inputs;
+  for (const TestView& v : views) inputs.push_back(v.Input());
+  const MultiViewVoteResult out = VoteFinalVisibilityAcrossViews(mesh, inputs);
+  ASSERT_EQ(out.views.size(), 3u);
+  EXPECT_EQ(out.views[0].to_light, wrong) << out.message;
+  EXPECT_EQ(out.views[0].to_shadow, 0);
+  EXPECT_EQ(Wrong(out.views[0].labels, views[0].truth), 0);
+  for (int k = 1; k < 3; ++k) EXPECT_EQ(out.views[k].to_light + out.views[k].to_shadow, 0) << "view " << k;
+  // A moved pixel takes the mean of its v and its voters' (1 where both see it lit): in (0.5, 1).
+  int moved_mean = 0;
+  for (size_t p = 0; p < views[0].labels.pixel_count(); ++p)
+    if (views[0].labels.values()[p] == 0.3f) {
+      const float v = out.views[0].labels.values()[p];
+      EXPECT_GT(v, 0.5f);
+      EXPECT_LE(v, 1.0f);
+      moved_mean += std::abs(v - (0.3f + 2.0f) / 3.0f) < 1e-4f;
+    }
+  EXPECT_GT(moved_mean, wrong / 2);
+
+  // The layers take the voted v, its label and R = I / (v·S_sun + S_env) re-divided, finite.
+  const TestView& a = views[0];
+  IntrinsicLayers layers;
+  layers.visibility = a.labels;
+  layers.shadow_label = a.truth;
+  layers.reflectance.Resize(80, 60, 3, 0.5f);
+  layers.sun_shading.Resize(80, 60, 3, 0.0f);
+  layers.sky_shading.Resize(80, 60, 3, 0.0f);
+  layers.indirect_shading.Resize(80, 60, 3, 0.0f);
+  for (size_t p = 0; p < a.rgb.pixel_count(); ++p)
+    for (int c = 0; c < 3; ++c) {
+      layers.sun_shading.values()[p * 3 + c] = static_cast<float>(kSun[c]);
+      layers.sky_shading.values()[p * 3 + c] = static_cast<float>(kEnv[c]);
+    }
+  EXPECT_EQ(ApplyVotedVisibility(a.rgb, out.views[0].labels, &layers), wrong);
+  for (size_t p = 0; p < a.rgb.pixel_count(); ++p) {
+    const float v = layers.visibility.values()[p];
+    EXPECT_EQ(v, out.views[0].labels.values()[p]);
+    if (a.labels.values()[p] != 0.3f) continue;
+    EXPECT_EQ(layers.shadow_label.values()[p], 1.0f);
+    for (int c = 0; c < 3; ++c) {
+      const float r = layers.reflectance.values()[p * 3 + c];
+      ASSERT_TRUE(std::isfinite(r));
+      EXPECT_NEAR(r, a.rgb.values()[p * 3 + c] / (v * kSun[c] + kEnv[c]), 1e-5);
+    }
+  }
+
+  // Photo-inconsistent voters (view 0 exposed 2x: ln 2 > photo_tolerance) are not used.
+  for (float& i : views[0].rgb.values()) i *= 2.0f;
+  const MultiViewVoteResult inconsistent = VoteFinalVisibilityAcrossViews(mesh, inputs);
+  EXPECT_LT(inconsistent.views[0].consistent_voters, 10);
+  EXPECT_EQ(inconsistent.views[0].to_light + inconsistent.views[0].to_shadow, 0);
+  // NaN v neither votes nor is voted on; every output finite.
+  views[1].labels.at(40, 30) = std::numeric_limits<float>::quiet_NaN();
+  const MultiViewVoteResult with_nan = VoteFinalVisibilityAcrossViews(mesh, inputs);
+  EXPECT_TRUE(std::isnan(with_nan.views[1].labels.at(40, 30)));
+  for (int k : {0, 2})
+    for (float v : with_nan.views[k].labels.values()) EXPECT_TRUE(v >= 0.0f && v <= 1.0f);
+}
+
 }  // namespace
 }  // namespace sunshift

@@ -180,6 +180,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
     vote_message = voted.message;
   }
   labels_s = labels_timer.Lap();
+  std::vector<IntrinsicLayers> final_layers(scene.views.size());  // written after the final-v vote
   for (size_t k = 0; k < scene.views.size(); ++k) {
     progress.Report("layers", static_cast<double>(k) / scene.views.size());
     StageTimer view_timer;
@@ -209,7 +210,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
     }
     layers_s += view_timer.Lap();
     const std::string name = view.name + ".exr";
-    WriteImage((out / "layers" / name).string(), PackLayers(layers.layers), LayerChannelNames(), false);
+    final_layers[k] = std::move(layers.layers);
     WriteImage((out / "baselines" / "proxy_only" / name).string(), PackLayers(ProxyOnlyLayers(view, pixels[k], sun_color)),
                LayerChannelNames(), false);
     json entry = {{"name", view.name}, {"shadow_labels", {{"ran", labels.ran}, {"why", labels.why}}}};
@@ -243,6 +244,27 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                              {"message", options.thin_shadows ? thin.message : "skipped"}};
     views_report.push_back(entry);
   }
+  // The multi-view vote again on the final v (intrinsic/multiview_vote.h), then the layers written.
+  std::string final_vote_message = "off";
+  if (options.label_shadows && options.vote_final_v && scene.views.size() > 1) {
+    std::vector<MultiViewVoteView> inputs(scene.views.size());
+    const Image none;
+    for (size_t k = 0; k < scene.views.size(); ++k)
+      inputs[k] = {&scene.views[k].camera, &scene.views[k].image.rgb, &scene.views[k].image.valid, &maps[k],
+                   all_labels[k].ran ? &final_layers[k].visibility : &none};
+    const MultiViewVoteResult voted = VoteFinalVisibilityAcrossViews(scene.proxy, inputs, options.final_v_vote);
+    for (size_t k = 0; k < scene.views.size(); ++k) {
+      if (!all_labels[k].ran) continue;
+      const int changed = ApplyVotedVisibility(scene.views[k].image.rgb, voted.views[k].labels, &final_layers[k]);
+      views_report[k]["final_v_vote"] = {{"voted", voted.views[k].voted}, {"to_shadow", voted.views[k].to_shadow},
+                                         {"to_light", voted.views[k].to_light}, {"changed", changed},
+                                         {"consistent_voters", voted.views[k].consistent_voters}};
+    }
+    final_vote_message = voted.message;
+  }
+  for (size_t k = 0; k < scene.views.size(); ++k)
+    WriteImage((out / "layers" / (scene.views[k].name + ".exr")).string(), PackLayers(final_layers[k]),
+               LayerChannelNames(), false);
   progress.Report("layers", 1.0);
   timings["shadow_labels_s"] = labels_s;
   timings["pixel_layers_s"] = layers_s;
@@ -309,6 +331,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
               "matting in a band along its boundaries; R = I / S_tot (docs/solvers.md, stage 6)"}};
   report["views"] = views_report;
   report["multiview_vote"] = {{"ran", vote_message != "off"}, {"message", vote_message}};
+  report["final_v_vote"] = {{"ran", final_vote_message != "off"}, {"message", final_vote_message}};
   report["casters"] = {{"why", "thesis 4.1.2: shadow = label shadow or v_sun < 0.8, lifted along the sun by the "
                                 "proxy distance; clusters without proxy support kept as standing occluders"},
                        {"views", casters["views"]}, {"fused", casters["fused"]}};

@@ -46,6 +46,12 @@ struct DecomposeOptions {
   // at proxy levels 0, 1, 3 too (+0.003 to +0.005; docs/multiview_vote.md).
   bool vote_views = true;
   MultiViewVoteOptions multiview_vote;
+  // The same vote after every pass, with the views' final v (VoteFinalVisibilityAcrossViews): a
+  // pixel whose v the photo-consistent voters and itself put confidently across ½ takes their mean v.
+  // Same session: courtyard F1 0.9387 -> 0.9410 (P 0.9114 -> 0.9148, R 0.9694 -> 0.9702), relit PSNR
+  // within -0.002 / +0.007 dB; levels 0 / 1 / 3 +0.0009 / +0.0028 / -0.0004 (docs/multiview_vote.md).
+  bool vote_final_v = true;
+  MultiViewVoteOptions final_v_vote;
   // Stage 7 (thesis 3.5), on by default since session 4: with the atmosphere sky and the delta
   // cosine its penumbra re-solve raises relit PSNR at every GT sun of proxy levels 0-3 but one
   // (level 3 az+40 -0.05 dB); courtyard +0.19/+0.08/+0.34/+0.12 dB, shadow F1 0.9311 -> 0.9291

@@ -32,13 +32,11 @@ import boundary_diag as bd  # noqa: E402
 import facing_diag as fd  # noqa: E402
 
 _native = bd._native
-GRAZING = fd.GRAZING
 ZONES = ("FA", "TERM", "SUN")
 RINGS = ("thin", "r0", "r1", "r23", "far")
 
 
-def f1(tp, fp, fn):
-    return 1.0 if tp + fp + fn == 0 else 2 * tp / (2 * tp + fp + fn)
+f1 = fd.f1_of  # eval's shadow F1
 
 
 def prf(tp, fp, fn):
@@ -85,34 +83,16 @@ def main():
     ap.add_argument("--json")
     ap.add_argument("--overlay")
     args = ap.parse_args()
-    scene = _native.load_scene(args.scene)
-    V, F = np.asarray(scene.proxy.vertices, np.float64), np.asarray(scene.proxy.triangles)
-    VN = fd.vertex_normals(V, F)
-    omega = np.asarray(scene.sun_direction, np.float64)
-    tracer = _native.RayTracer(scene.proxy)
+    proxy = fd.load_proxy(args.scene)
+    scene = proxy["scene"]
     views = []
     for view in scene.views:
-        gt_dir = os.path.join(args.scene, "gt", view.name)
-        gt_v = next(iter(bd.channels(os.path.join(gt_dir, "visibility.exr")).values()))
-        sky = next(iter(bd.channels(os.path.join(gt_dir, "sky_mask.exr")).values())) > 0.5
-        maps = _native.render_view_maps(tracer, view.camera)
-        tri, bary = maps["triangle_id"], maps["barycentric"]
-        covered = tri >= 0
-        valid = covered & ~sky & np.asarray(view.valid).astype(bool)
-        vid = F[np.where(covered, tri, 0)]
-        normal = (bary[..., :, None] * VN[vid]).sum(-2)
-        normal /= np.maximum(np.linalg.norm(normal, axis=-1, keepdims=True), 1e-12)
-        cos = normal @ omega
+        g = fd.view_geometry(args.scene, proxy, view)
+        gt_dir, gt_v, sky, valid, cos = g["gt_dir"], g["gt_v"], g["sky"], g["valid"], g["cos"]
         lay = bd.channels(os.path.join(args.out, "layers", view.name + ".exr"))
         vis = lay["visibility.V"]
         est, gt = vis < 0.5, gt_v < 0.5
-        facing = valid & (cos <= GRAZING)
-        sunward = valid & (cos > GRAZING)
-        to_term = fd.distance_to(facing, 10)
-        zone = np.full(est.shape, -1, np.int8)
-        zone[facing] = 0
-        zone[sunward & (to_term <= 9)] = 1
-        zone[sunward & (to_term >= 10)] = 2
+        zone, _, sunward = fd.proxy_zones(valid, cos)
         ring_d = bd.boundary_distance_masked(gt, ~sky, max_d=6)
         thin = thin_of(gt, ~sky) | thin_of(~gt, ~sky)
         ring = np.full(est.shape, 4, np.int8)

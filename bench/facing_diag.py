@@ -61,6 +61,47 @@ def vertex_normals(v, f):
     return np.where(n > 1e-20, s / np.maximum(n, 1e-30), 0.0)
 
 
+def load_proxy(scene_dir):
+    """The scene, its proxy (V float64, F), area-weighted vertex normals VN, sun direction omega and
+    a RayTracer: what view_geometry needs, loaded once per scene."""
+    scene = _native.load_scene(scene_dir)
+    V, F = np.asarray(scene.proxy.vertices, np.float64), np.asarray(scene.proxy.triangles)
+    return dict(scene=scene, V=V, F=F, VN=vertex_normals(V, F),
+                omega=np.asarray(scene.sun_direction, np.float64), tracer=_native.RayTracer(scene.proxy))
+
+
+def view_geometry(scene_dir, proxy, view):
+    """One view as `sunshift eval` scores it: GT v (gt_v) and sky mask (sky), the view maps (maps),
+    proxy coverage (covered), valid = covered, non-sky and unclipped, the proxy vertices of each
+    pixel's triangle (vid), the interpolated proxy normal (normal, unit) and its sun cosine (cos)."""
+    gt_dir = os.path.join(scene_dir, "gt", view.name)
+    gt_v = next(iter(bd.channels(os.path.join(gt_dir, "visibility.exr")).values()))
+    sky = next(iter(bd.channels(os.path.join(gt_dir, "sky_mask.exr")).values())) > 0.5
+    maps = _native.render_view_maps(proxy["tracer"], view.camera)
+    tri, bary = maps["triangle_id"], maps["barycentric"]
+    covered = tri >= 0
+    valid = covered & ~sky & np.asarray(view.valid).astype(bool)
+    vid = proxy["F"][np.where(covered, tri, 0)]
+    normal = (bary[..., :, None] * proxy["VN"][vid]).sum(-2)
+    normal /= np.maximum(np.linalg.norm(normal, axis=-1, keepdims=True), 1e-12)
+    return dict(gt_dir=gt_dir, gt_v=gt_v, sky=sky, maps=maps, covered=covered, valid=valid, vid=vid,
+                normal=normal, cos=normal @ proxy["omega"])
+
+
+def proxy_zones(valid, cos):
+    """bench/f1_map.py's geometry zones: 0 FA (facing away, n.w <= GRAZING), 1 TERM (sun-facing,
+    <= 9 px Chebyshev from a facing-away pixel), 2 SUN (farther), -1 not valid. Returns
+    (zone, facing, sunward)."""
+    facing = valid & (cos <= GRAZING)
+    sunward = valid & (cos > GRAZING)
+    to_term = distance_to(facing, 10)
+    zone = np.full(valid.shape, -1, np.int8)
+    zone[facing] = 0
+    zone[sunward & (to_term <= 9)] = 1
+    zone[sunward & (to_term >= 10)] = 2
+    return zone, facing, sunward
+
+
 def box_sum(a, r):
     """Sum of a (H,W[,C]) over the (2r+1)^2 window clipped to the image."""
     h, w = a.shape[:2]

@@ -24,33 +24,8 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "blender_addon"))
 from sunshift import _native  # noqa: E402
-
-
-def gt_at_vertices(scene, view_samples, n, layers):
-    """Per vertex, the median over the views that see it (non-sky pixels) of each GT layer."""
-    acc = {layer: [[] for _ in range(n)] for layer in layers}
-    for view, (vertex, pixel) in zip(scene.views, view_samples):
-        gt_dir = os.path.join(scene.gt_path, view.name)
-        sky_mask, _ = _native.read_channels(os.path.join(gt_dir, "sky_mask.exr"))
-        xy = np.floor(pixel).astype(int)
-        ok = (xy[:, 0] >= 0) & (xy[:, 1] >= 0) & (xy[:, 0] < sky_mask.shape[1]) & (xy[:, 1] < sky_mask.shape[0])
-        vertex, xy = vertex[ok], xy[ok]
-        keep = sky_mask[xy[:, 1], xy[:, 0], 0] < 0.5
-        vertex, xy = vertex[keep], xy[keep]
-        for layer in layers:
-            gt, _ = _native.read_channels(os.path.join(gt_dir, layer + ".exr"))
-            values = gt[xy[:, 1], xy[:, 0], :3] if gt.shape[2] >= 3 else gt[xy[:, 1], xy[:, 0], :1]
-            for v, value in zip(vertex, values):
-                acc[layer][v].append(value)
-    out = {}
-    for layer, lists in acc.items():
-        width = 3 if layer != "visibility" else 1
-        arr = np.full((n, width), np.nan)
-        for v, values in enumerate(lists):
-            if values:
-                arr[v] = np.median(np.array(values), axis=0)
-        out[layer] = arr
-    return out
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from lighting import gt_at_vertices  # noqa: E402  (bench/lighting.py)
 
 
 def texel_index(directions, frame, w, h):

@@ -56,9 +56,10 @@ def sample_latlong(image, directions):
             ay * ((1 - ax) * image[y1, x0w] + ax * image[y1, x1w]))
 
 
-def gt_at_vertices(scene, view_samples, n):
-    """Per vertex, the median over the views that see it of the GT sky and indirect shading."""
-    acc = {"sky_shading": [[] for _ in range(n)], "indirect_shading": [[] for _ in range(n)]}
+def gt_at_vertices(scene, view_samples, n, layers=("sky_shading", "indirect_shading")):
+    """Per vertex, the median over the views that see it (non-sky pixels) of each GT layer (RGB;
+    "visibility" one channel): by default the GT sky and indirect shading."""
+    acc = {layer: [[] for _ in range(n)] for layer in layers}
     for view, (vertex, pixel) in zip(scene.views, view_samples):
         gt_dir = os.path.join(scene.gt_path, view.name)
         sky_mask, _ = _native.read_channels(os.path.join(gt_dir, "sky_mask.exr"))
@@ -67,14 +68,15 @@ def gt_at_vertices(scene, view_samples, n):
         vertex, xy = vertex[ok], xy[ok]
         keep = sky_mask[xy[:, 1], xy[:, 0], 0] < 0.5
         vertex, xy = vertex[keep], xy[keep]
-        for layer in acc:
+        for layer in layers:
             gt, _ = _native.read_channels(os.path.join(gt_dir, layer + ".exr"))
-            values = gt[xy[:, 1], xy[:, 0], :3]
+            values = gt[xy[:, 1], xy[:, 0], :3] if gt.shape[2] >= 3 else gt[xy[:, 1], xy[:, 0], :1]
             for v, value in zip(vertex, values):
                 acc[layer][v].append(value)
     out = {}
     for layer, lists in acc.items():
-        arr = np.full((n, 3), np.nan)
+        width = 3 if layer != "visibility" else 1
+        arr = np.full((n, width), np.nan)
         for v, values in enumerate(lists):
             if values:
                 arr[v] = np.median(np.array(values), axis=0)

@@ -40,13 +40,11 @@ import boundary_diag as bd  # noqa: E402
 import facing_diag as fd  # noqa: E402
 
 _native = bd._native
-GRAZING = fd.GRAZING
 ZONES = ("FA", "TERM", "SUN")
 HARD_VIEWS = {f"view_{k:03d}" for k in range(6, 11)}
 
 
-def f1(tp, fp, fn):
-    return 1.0 if tp + fp + fn == 0 else 2 * tp / (2 * tp + fp + fn)
+f1 = fd.f1_of  # eval's shadow F1
 
 
 def prf(tp, fp, fn):
@@ -58,32 +56,14 @@ def prf(tp, fp, fn):
 
 
 def load_views(scene_dir, out_dir):
-    scene = _native.load_scene(scene_dir)
-    V, F = np.asarray(scene.proxy.vertices, np.float64), np.asarray(scene.proxy.triangles)
-    VN = fd.vertex_normals(V, F)
-    omega = np.asarray(scene.sun_direction, np.float64)
-    tracer = _native.RayTracer(scene.proxy)
+    proxy = fd.load_proxy(scene_dir)
+    scene, V, tracer = proxy["scene"], proxy["V"], proxy["tracer"]
     views = []
     for view in scene.views:
-        gt_dir = os.path.join(scene_dir, "gt", view.name)
-        gt_v = next(iter(bd.channels(os.path.join(gt_dir, "visibility.exr")).values()))
-        sky = next(iter(bd.channels(os.path.join(gt_dir, "sky_mask.exr")).values())) > 0.5
-        maps = _native.render_view_maps(tracer, view.camera)
-        tri, bary = maps["triangle_id"], maps["barycentric"]
-        covered = tri >= 0
-        valid = covered & ~sky & np.asarray(view.valid).astype(bool)
-        vid = F[np.where(covered, tri, 0)]
-        X = (bary[..., :, None] * V[vid]).sum(-2)
-        normal = (bary[..., :, None] * VN[vid]).sum(-2)
-        normal /= np.maximum(np.linalg.norm(normal, axis=-1, keepdims=True), 1e-12)
-        cos = normal @ omega
-        facing = valid & (cos <= GRAZING)
-        sunward = valid & (cos > GRAZING)
-        to_term = fd.distance_to(facing, 10)
-        zone = np.full(valid.shape, -1, np.int8)
-        zone[facing] = 0
-        zone[sunward & (to_term <= 9)] = 1
-        zone[sunward & (to_term >= 10)] = 2
+        g = fd.view_geometry(scene_dir, proxy, view)
+        gt_v, valid, normal, cos = g["gt_v"], g["valid"], g["normal"], g["cos"]
+        X = (g["maps"]["barycentric"][..., :, None] * V[g["vid"]]).sum(-2)
+        zone, _, _ = fd.proxy_zones(valid, cos)
         our_v = bd.channels(os.path.join(out_dir, "layers", view.name + ".exr"))["visibility.V"]
         our_v = np.where(np.isfinite(our_v), our_v, 0.5)
         label = bd.channels(os.path.join(out_dir, "layers", view.name + ".exr"))["shadow_label.V"]

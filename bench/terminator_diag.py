@@ -31,8 +31,7 @@ _native = bd._native
 BINS = [-np.inf, 0.0, 0.1, 0.25, 0.5, 0.75, np.inf]
 
 
-def f1(tp, fp, fn):
-    return 1.0 if tp + fp + fn == 0 else 2 * tp / (2 * tp + fp + fn)
+f1 = fd.f1_of  # eval's shadow F1
 
 
 def main():
@@ -43,23 +42,11 @@ def main():
     ap.add_argument("--chroma", type=float, default=0.15)
     ap.add_argument("--json")
     args = ap.parse_args()
-    scene = _native.load_scene(args.scene)
-    V, F = np.asarray(scene.proxy.vertices, np.float64), np.asarray(scene.proxy.triangles)
-    VN = fd.vertex_normals(V, F)
-    omega = np.asarray(scene.sun_direction, np.float64)
-    tracer = _native.RayTracer(scene.proxy)
+    proxy = fd.load_proxy(args.scene)
     views, rows = [], []
-    for k, view in enumerate(scene.views):
-        gt_dir = os.path.join(args.scene, "gt", view.name)
-        gt_v = next(iter(bd.channels(os.path.join(gt_dir, "visibility.exr")).values()))
-        sky = next(iter(bd.channels(os.path.join(gt_dir, "sky_mask.exr")).values())) > 0.5
-        maps = _native.render_view_maps(tracer, view.camera)
-        tri, bary = maps["triangle_id"], maps["barycentric"]
-        covered = tri >= 0
-        valid = covered & ~sky & np.asarray(view.valid).astype(bool)
-        normal = (bary[..., :, None] * VN[F[np.where(covered, tri, 0)]]).sum(-2)
-        normal /= np.maximum(np.linalg.norm(normal, axis=-1, keepdims=True), 1e-12)
-        cos = normal @ omega
+    for k, view in enumerate(proxy["scene"].views):
+        g = fd.view_geometry(args.scene, proxy, view)
+        gt_v, valid, cos = g["gt_v"], g["valid"], g["cos"]
         lay = bd.channels(os.path.join(args.out, "layers", view.name + ".exr"))
         est, label = lay["visibility.V"] < 0.5, lay["shadow_label.V"]
         img = np.asarray(view.image)

@@ -51,25 +51,14 @@ def shift(a, dy, dx, fill=0):
 
 
 def load_views(scene_dir, out_dir):
-    scene = _native.load_scene(scene_dir)
-    V, F = np.asarray(scene.proxy.vertices, np.float64), np.asarray(scene.proxy.triangles)
-    VN = fd.vertex_normals(V, F)
-    omega = np.asarray(scene.sun_direction, np.float64)
+    proxy = fd.load_proxy(scene_dir)
+    scene, omega = proxy["scene"], proxy["omega"]
     up = np.array(scene.up, np.float64)
     up = up / np.linalg.norm(up)
-    tracer = _native.RayTracer(scene.proxy)
     views = []
     for view in scene.views:
-        gt_dir = os.path.join(scene_dir, "gt", view.name)
-        gt_v = next(iter(bd.channels(os.path.join(gt_dir, "visibility.exr")).values()))
-        sky = next(iter(bd.channels(os.path.join(gt_dir, "sky_mask.exr")).values())) > 0.5
-        maps = _native.render_view_maps(tracer, view.camera)
-        tri, bary = maps["triangle_id"], maps["barycentric"]
-        covered = tri >= 0
-        valid = covered & ~sky & np.asarray(view.valid).astype(bool)
-        normal = (bary[..., :, None] * VN[F[np.where(covered, tri, 0)]]).sum(-2)
-        normal /= np.maximum(np.linalg.norm(normal, axis=-1, keepdims=True), 1e-12)
-        cosine = normal @ omega
+        g = fd.view_geometry(scene_dir, proxy, view)
+        gt_v, maps, valid, cosine = g["gt_v"], g["maps"], g["valid"], g["cos"]
         sunward = valid & (cosine > fd.GRAZING)
         lay = bd.channels(os.path.join(out_dir, "layers", view.name + ".exr"))
         img = np.asarray(view.image)
@@ -92,8 +81,7 @@ def load_views(scene_dir, out_dir):
     return views
 
 
-def f1(tp, fp, fn):
-    return 1.0 if tp + fp + fn == 0 else 2 * tp / (2 * tp + fp + fn)
+f1 = fd.f1_of  # eval's shadow F1
 
 
 def eval_f1(views, flips, to_shadow=True):

@@ -5,9 +5,12 @@
 #include <cmath>
 
 #include "intrinsic/refinement.h"
+#include "testing/env.h"
 
 namespace sunshift {
 namespace {
+
+using testing::ConstantEnv;
 
 // A long wall (x = 0, |y| <= 100, 0 <= z <= kWallHeight) beside the pixels' ground strip, which is
 // not part of the mesh (rays from the ground leave upwards). The wall's vertices are seen with zero
@@ -27,21 +30,6 @@ Mesh Wall() {
   mesh.triangles.resize(2, 3);
   mesh.triangles << 0, 1, 2, 0, 2, 3;
   return mesh;
-}
-
-EnvironmentMap ConstantSky(const Eigen::Vector3f& radiance, bool sky) {
-  EnvironmentMap env;
-  env.width = 64;
-  env.height = 32;
-  env.radiance.Resize(env.width, env.height, 3);
-  env.sky.Resize(env.width, env.height, 1, 0);
-  env.observed.Resize(env.width, env.height, 1, 1);
-  for (int y = 0; y < env.height; ++y)
-    for (int x = 0; x < env.width; ++x) {
-      for (int c = 0; c < 3; ++c) env.radiance.at(x, y, c) = radiance[c];
-      env.sky.at(x, y) = sky && env.Direction(x, y).z() > 0.0;
-    }
-  return env;
 }
 
 // The ground strip as one view's pixel lighting: column x at distance Distance(x) from the wall.
@@ -120,7 +108,7 @@ TEST(BandEnv, TheBandsSkyShadingDipsWithTheWallsOcclusion) {
   IrradianceOptions rays;
   rays.rays_per_vertex = 4096;  // 64 x 64 strata: the estimator within 1 % of the analytic dip
   const BandEnvResult out = GatherBandEnvShading(scene.tracer, s.photo, Strip(), scene.radiance, scene.seen,
-                                                 ConstantSky(kSky, true), rays, 0, options, &s.layers);
+                                                 ConstantEnv(kSky, true), rays, 0, options, &s.layers);
   // The boundary pixels sit at columns 11-12 (either side of v = 0.5); the band reaches 10 steps.
   EXPECT_EQ(out.pixels, static_cast<size_t>(kHeight) * 22);  // columns 1..22
   for (int y = 0; y < kHeight; ++y)
@@ -157,7 +145,7 @@ TEST(BandEnv, StageSevenOnTheGatheredShadingIsUnbiasedAndTheShadowSidesReflectan
   auto run = [&](bool gather) {
     StripView s = MakeStripView(28);
     if (gather)
-      GatherBandEnvShading(scene.tracer, s.photo, Strip(), scene.radiance, scene.seen, ConstantSky(kSky, true),
+      GatherBandEnvShading(scene.tracer, s.photo, Strip(), scene.radiance, scene.seen, ConstantEnv(kSky, true),
                            IrradianceOptions(), 0, BandEnvOptions(), &s.layers);
     Outcome o{0, s.layers.reflectance.at(22, 2, 1) / kAlbedo[1], 0};
     const Mask covered(kWidth, kHeight, 1, 1);
@@ -194,7 +182,7 @@ TEST(BandEnv, NoSkyAndACavityStayFinite) {
   {
     StripView s = MakeStripView(12);
     GatherBandEnvShading(scene.tracer, s.photo, Strip(), scene.radiance, scene.seen,
-                         ConstantSky(kSky, false), IrradianceOptions(), 0, BandEnvOptions(), &s.layers);
+                         ConstantEnv(kSky, false), IrradianceOptions(), 0, BandEnvOptions(), &s.layers);
     for (int x = 4; x <= 19; ++x)  // fully gathered (<= 7 steps from the boundary)
       for (int c = 0; c < 3; ++c) {
         EXPECT_EQ(s.layers.sky_shading.at(x, 0, c), 0.0f);
@@ -215,7 +203,7 @@ TEST(BandEnv, NoSkyAndACavityStayFinite) {
     const RayTracer tracer(box);
     StripView s = MakeStripView(12);
     const BandEnvResult out = GatherBandEnvShading(tracer, s.photo, Strip(), Points3f::Zero(8, 3), std::vector<int>(8, 1),
-                                                   ConstantSky(kSky, true), IrradianceOptions(), 0, BandEnvOptions(),
+                                                   ConstantEnv(kSky, true), IrradianceOptions(), 0, BandEnvOptions(),
                                                    &s.layers);
     EXPECT_GT(out.pixels, 0u);
     EXPECT_EQ(out.mean_log_ratio.norm(), 0.0);
@@ -236,14 +224,14 @@ TEST(BandEnv, BoundaryFreeViewIsUntouchedAndBadOptionsAreRefused) {
   StripView s = MakeStripView(-10);  // all lit: no boundary
   const Image before = s.layers.sky_shading;
   const BandEnvResult out = GatherBandEnvShading(scene.tracer, s.photo, Strip(), scene.radiance, scene.seen,
-                                                 ConstantSky(kSky, true), IrradianceOptions(), 0, BandEnvOptions(),
+                                                 ConstantEnv(kSky, true), IrradianceOptions(), 0, BandEnvOptions(),
                                                  &s.layers);
   EXPECT_EQ(out.pixels, 0u);
   EXPECT_EQ(s.layers.sky_shading.values(), before.values());
   BandEnvOptions bad;
   bad.band_px = -1;
   EXPECT_THROW(GatherBandEnvShading(scene.tracer, s.photo, Strip(), scene.radiance, scene.seen,
-                                    ConstantSky(kSky, true), IrradianceOptions(), 0, bad, &s.layers),
+                                    ConstantEnv(kSky, true), IrradianceOptions(), 0, bad, &s.layers),
                Error);
 }
 

@@ -10,6 +10,7 @@
 #include <utility>
 
 #include "core/error.h"
+#include "core/median.h"
 
 // GCC 12 reports a false -Wmaybe-uninitialized inside Boost.Graph's edge iterator (boost::optional).
 #pragma GCC diagnostic push
@@ -19,21 +20,6 @@
 #pragma GCC diagnostic pop
 
 namespace sunshift {
-
-namespace {
-
-// Median of v (reordered); the mean of the two middle values for an even count.
-float Median(std::vector<float>* v) {
-  SUNSHIFT_CHECK(!v->empty());
-  const size_t mid = v->size() / 2;
-  std::nth_element(v->begin(), v->begin() + mid, v->end());
-  const float upper = (*v)[mid];
-  if (v->size() % 2 == 1) return upper;
-  const float lower = *std::max_element(v->begin(), v->begin() + mid);
-  return 0.5f * (lower + upper);
-}
-
-}  // namespace
 
 SegmentReflectances AggregateSamples(const Segmentation& segmentation,
                                      const std::vector<Eigen::Vector2i>& sample_pixels,

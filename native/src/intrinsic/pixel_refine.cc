@@ -7,21 +7,10 @@
 #include <Eigen/Core>
 
 #include "core/error.h"
+#include "core/median.h"
 #include "intrinsic/labelling.h"
 
 namespace sunshift {
-
-namespace {
-
-float Median(std::vector<float>* v) {
-  const size_t mid = v->size() / 2;
-  std::nth_element(v->begin(), v->begin() + mid, v->end());
-  const float upper = (*v)[mid];
-  if (v->size() % 2 == 1) return upper;
-  return 0.5f * (upper + *std::max_element(v->begin(), v->begin() + mid));
-}
-
-}  // namespace
 
 PixelRefineResult RefinePixelLabels(const Image& rgb, const Segmentation& segmentation, const Image& segment_labels,
                                     const Image& env_shading, const Image& sun_shading,

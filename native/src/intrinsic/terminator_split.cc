@@ -6,18 +6,10 @@
 #include <vector>
 
 #include "core/error.h"
+#include "core/median.h"
 
 namespace sunshift {
 namespace {
-
-// Median with the mean of the two middle values for an even count (numpy's convention).
-float Median(std::vector<float>* v) {
-  const size_t mid = v->size() / 2;
-  std::nth_element(v->begin(), v->begin() + mid, v->end());
-  const float upper = (*v)[mid];
-  if (v->size() % 2 == 1) return upper;
-  return 0.5f * (upper + *std::max_element(v->begin(), v->begin() + mid));
-}
 
 // Pixels within radius (Chebyshev) of a set pixel: separable running dilation, rows then columns.
 Mask Dilate(const Mask& set, int radius) {

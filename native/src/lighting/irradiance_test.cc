@@ -3,28 +3,14 @@
 #include <gtest/gtest.h>
 
 #include "core/error.h"
+#include "testing/env.h"
 
 #include <cmath>
 
 namespace sunshift {
 namespace {
 
-// A lat-long map (64 x 32, frame = identity, up = +z) of constant radiance; `sky_above` marks
-// the texels above the horizon as sky, the rest as observed non-sky.
-EnvironmentMap ConstantEnv(const Eigen::Vector3f& radiance, bool sky_above = true) {
-  EnvironmentMap env;
-  env.width = 64;
-  env.height = 32;
-  env.radiance.Resize(env.width, env.height, 3);
-  env.sky.Resize(env.width, env.height, 1, 0);
-  env.observed.Resize(env.width, env.height, 1, 1);
-  for (int y = 0; y < env.height; ++y)
-    for (int x = 0; x < env.width; ++x) {
-      for (int c = 0; c < 3; ++c) env.radiance.at(x, y, c) = radiance[c];
-      env.sky.at(x, y) = sky_above && env.Direction(x, y).z() > 0.0;
-    }
-  return env;
-}
+using testing::ConstantEnv;
 
 // The six faces of the cube [-1, 1]^3 (12 triangles, 8 vertices) plus one unreferenced probe
 // vertex at `probe`; the probe's normal is given to the irradiance stage directly.

@@ -139,88 +139,77 @@ void CheckOptions(const char* who, const MultiViewVoteOptions& options) {
                        "log_epsilon > 0 are required"));
 }
 
+// The scaffolding both votes share: checks, one GatherVotes per view in parallel (each view writes
+// only its own result and reads the inputs, so the output does not depend on scheduling), then the
+// totals. decide(votes, i, &value, &out) applies the vote at the i-th gathered pixel.
+template <typename Decide>
+MultiViewVoteResult VoteAcrossViews(const char* who, const Mesh& proxy, const std::vector<MultiViewVoteView>& views,
+                                    bool final_v, const MultiViewVoteOptions& options, const char* change,
+                                    Decide decide) {
+  if (proxy.triangle_count() == 0) throw Error(Format(who, ": the proxy has no triangles"));
+  CheckOptions(who, options);
+  for (size_t k = 0; k < views.size(); ++k) CheckView(views[k], k);
+
+  MultiViewVoteResult result;
+  result.views.resize(views.size());
+  tbb::parallel_for(size_t{0}, views.size(), [&](size_t a) {
+    const MultiViewVoteView& va = views[a];
+    MultiViewVoteViewResult& out = result.views[a];
+    if (va.labels->empty()) return;
+    out.labels = *va.labels;
+    const Votes votes = GatherVotes(proxy, views, a, final_v, options);
+    out.consistent_voters = votes.pairs;
+    for (size_t i = 0; i < votes.pixel.size(); ++i) {
+      if (votes.voters[i] < std::max(1, options.min_voters)) continue;
+      decide(votes, i, &out.labels.values()[static_cast<size_t>(votes.pixel[i])], &out);
+    }
+  });
+  int total_voted = 0, total_changed = 0;
+  for (const MultiViewVoteViewResult& out : result.views) {
+    total_voted += out.voted;
+    total_changed += out.to_shadow + out.to_light;
+  }
+  result.message = Format(final_v ? "final-v vote: " : "multi-view vote: ", total_voted,
+                          " pixels with a confident photo-consistent vote, ", total_changed, change);
+  return result;
+}
+
 }  // namespace
 
 MultiViewVoteResult VoteLabelsAcrossViews(const Mesh& proxy, const std::vector<MultiViewVoteView>& views,
                                           const MultiViewVoteOptions& options) {
-  if (proxy.triangle_count() == 0) throw Error("VoteLabelsAcrossViews: the proxy has no triangles");
-  CheckOptions("VoteLabelsAcrossViews", options);
-  for (size_t k = 0; k < views.size(); ++k) CheckView(views[k], k);
-
-  MultiViewVoteResult result;
-  result.views.resize(views.size());
-  // Views in parallel: each writes only its own result and reads the inputs, so the output does
-  // not depend on scheduling.
-  tbb::parallel_for(size_t{0}, views.size(), [&](size_t a) {
-    const MultiViewVoteView& va = views[a];
-    MultiViewVoteViewResult& out = result.views[a];
-    if (va.labels->empty()) return;
-    out.labels = *va.labels;
-    const Votes votes = GatherVotes(proxy, views, a, false, options);
-    out.consistent_voters = votes.pairs;
-    for (size_t i = 0; i < votes.pixel.size(); ++i) {
-      if (votes.voters[i] < std::max(1, options.min_voters)) continue;
-      // The pixel's own label is one more voter: two views that disagree keep their labels (no
-      // swap), and a pixel changes only where most of the views that see it disagree with it.
-      float& label = out.labels.values()[static_cast<size_t>(votes.pixel[i])];
-      const bool own = Labelled(label);
-      const double mean = (votes.sum[i] + (own ? label : 0.0)) / (votes.voters[i] + (own ? 1 : 0));
-      if (std::abs(mean - 0.5) <= options.margin) continue;
-      ++out.voted;
-      const float verdict = mean < 0.5 ? 0.0f : 1.0f;
-      if (label == verdict) continue;
-      (verdict == 0.0f ? out.to_shadow : out.to_light) += 1;
-      label = verdict;
-    }
-  });
-  int total_voted = 0, total_changed = 0;
-  for (const MultiViewVoteViewResult& out : result.views) {
-    total_voted += out.voted;
-    total_changed += out.to_shadow + out.to_light;
-  }
-  result.message = Format("multi-view vote: ", total_voted, " pixels with a confident photo-consistent vote, ",
-                          total_changed, " changed");
-  return result;
+  return VoteAcrossViews(
+      "VoteLabelsAcrossViews", proxy, views, false, options, " changed",
+      [&](const Votes& votes, size_t i, float* label, MultiViewVoteViewResult* out) {
+        // The pixel's own label is one more voter: two views that disagree keep their labels (no
+        // swap), and a pixel changes only where most of the views that see it disagree with it.
+        const bool own = Labelled(*label);
+        const double mean = (votes.sum[i] + (own ? *label : 0.0)) / (votes.voters[i] + (own ? 1 : 0));
+        if (std::abs(mean - 0.5) <= options.margin) return;
+        ++out->voted;
+        const float verdict = mean < 0.5 ? 0.0f : 1.0f;
+        if (*label == verdict) return;
+        (verdict == 0.0f ? out->to_shadow : out->to_light) += 1;
+        *label = verdict;
+      });
 }
 
 MultiViewVoteResult VoteFinalVisibilityAcrossViews(const Mesh& proxy, const std::vector<MultiViewVoteView>& views,
                                                    const MultiViewVoteOptions& options) {
-  if (proxy.triangle_count() == 0) throw Error("VoteFinalVisibilityAcrossViews: the proxy has no triangles");
-  CheckOptions("VoteFinalVisibilityAcrossViews", options);
-  for (size_t k = 0; k < views.size(); ++k) CheckView(views[k], k);
-
-  MultiViewVoteResult result;
-  result.views.resize(views.size());
-  tbb::parallel_for(size_t{0}, views.size(), [&](size_t a) {
-    const MultiViewVoteView& va = views[a];
-    MultiViewVoteViewResult& out = result.views[a];
-    if (va.labels->empty()) return;
-    out.labels = *va.labels;
-    const Votes votes = GatherVotes(proxy, views, a, true, options);
-    out.consistent_voters = votes.pairs;
-    for (size_t i = 0; i < votes.pixel.size(); ++i) {
-      if (votes.voters[i] < std::max(1, options.min_voters)) continue;
-      float& v = out.labels.values()[static_cast<size_t>(votes.pixel[i])];
-      if (!(v >= 0.0f && v <= 1.0f)) continue;  // no usable own v (NaN): left alone
-      // The pixel's own v is one more voter; it moves only where the mean is confidently on the
-      // other side of ½, and then to that mean (a soft value: a penumbra's vote stays soft).
-      const double mean = (votes.sum[i] + v) / (votes.voters[i] + 1);
-      if (std::abs(mean - 0.5) <= options.margin) continue;
-      ++out.voted;
-      const bool shadow = mean < 0.5;
-      if (shadow == (v < 0.5f)) continue;
-      (shadow ? out.to_shadow : out.to_light) += 1;
-      v = static_cast<float>(mean);
-    }
-  });
-  int total_voted = 0, total_changed = 0;
-  for (const MultiViewVoteViewResult& out : result.views) {
-    total_voted += out.voted;
-    total_changed += out.to_shadow + out.to_light;
-  }
-  result.message = Format("final-v vote: ", total_voted, " pixels with a confident photo-consistent vote, ",
-                          total_changed, " moved across v = 0.5");
-  return result;
+  return VoteAcrossViews(
+      "VoteFinalVisibilityAcrossViews", proxy, views, true, options, " moved across v = 0.5",
+      [&](const Votes& votes, size_t i, float* v, MultiViewVoteViewResult* out) {
+        if (!(*v >= 0.0f && *v <= 1.0f)) return;  // no usable own v (NaN): left alone
+        // The pixel's own v is one more voter; it moves only where the mean is confidently on the
+        // other side of ½, and then to that mean (a soft value: a penumbra's vote stays soft).
+        const double mean = (votes.sum[i] + *v) / (votes.voters[i] + 1);
+        if (std::abs(mean - 0.5) <= options.margin) return;
+        ++out->voted;
+        const bool shadow = mean < 0.5;
+        if (shadow == (*v < 0.5f)) return;
+        (shadow ? out->to_shadow : out->to_light) += 1;
+        *v = static_cast<float>(mean);
+      });
 }
 
 int ApplyVotedVisibility(const Image& rgb, const Image& voted, IntrinsicLayers* layers) {

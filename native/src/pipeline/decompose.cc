@@ -246,6 +246,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   }
   // The multi-view vote again on the final v (intrinsic/multiview_vote.h), then the layers written.
   std::string final_vote_message = "off";
+  StageTimer final_vote_timer;
   if (options.label_shadows && options.vote_final_v && scene.views.size() > 1) {
     std::vector<MultiViewVoteView> inputs(scene.views.size());
     const Image none;
@@ -262,6 +263,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
     }
     final_vote_message = voted.message;
   }
+  const double final_vote_s = final_vote_timer.Lap();
   for (size_t k = 0; k < scene.views.size(); ++k)
     WriteImage((out / "layers" / (scene.views[k].name + ".exr")).string(), PackLayers(final_layers[k]),
                LayerChannelNames(), false);
@@ -269,7 +271,8 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   timings["shadow_labels_s"] = labels_s;
   timings["pixel_layers_s"] = layers_s;
   timings["thin_shadows_s"] = thin_s;  // part of pixel_layers_s
-  timings["layers_write_s"] = timer.Lap() - labels_s - layers_s;
+  timings["final_v_vote_s"] = final_vote_s;
+  timings["layers_write_s"] = timer.Lap() - labels_s - layers_s - final_vote_s;
   double white = 1.0;
   WritePly((out / "proxy_colored.ply").string(), ColoredProxy(scene.proxy, gathered, &white));
   WriteImage((out / "envmap.exr").string(), env.radiance, {}, false);

@@ -70,6 +70,9 @@ int main(int argc, char** argv) {
   bool lattice_lift = true;
   decompose->add_flag("--lattice-lift,!--no-lattice-lift", lattice_lift,
                       "after stage 7, the lit gaps of a slat lattice's shadow (default; needs stage 7)");
+  bool window_shadows = true;
+  decompose->add_flag("--window-shadows,!--no-window-shadows", window_shadows,
+                      "the reveal's shadow on a window's dark back face, from its own lit level (default)");
   int band_env_px = 0;
   decompose->add_option("--band-env-px", band_env_px,
                         "S_env gathered per pixel through the proxy within this many px of the shadow boundaries "
@@ -133,6 +136,7 @@ int main(int argc, char** argv) {
       options.refine = refine;
       options.thin_shadows = thin_shadows;
       options.lattice.enabled = lattice_lift;
+      options.window_shadows.enabled = window_shadows;
       options.band_env.enabled = band_env_px > 0;
       options.band_env.band_px = band_env_px;
       options.shadow_labels.split_terminators = split_terminators;

@@ -208,6 +208,10 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
       thin = DetectThinShadows(view.image.rgb, view.image.valid, pixels[k], &layers.layers, options.thin);
       thin_s += thin_timer.Lap();
     }
+    // Window-reveal shadows on the back faces the proxy closes (intrinsic/window_shadows.h).
+    WindowShadowResult windows;
+    if (options.window_shadows.enabled)
+      windows = DetectWindowShadows(view.image.rgb, view.image.valid, pixels[k], &layers.layers, options.window_shadows);
     layers_s += view_timer.Lap();
     const std::string name = view.name + ".exr";
     final_layers[k] = std::move(layers.layers);
@@ -242,6 +246,9 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                         {"message", options.refine ? lattice.message : "skipped (needs stage 7)"}};
     entry["thin_shadows"] = {{"ran", options.thin_shadows}, {"candidates", thin.candidates}, {"found", thin.found},
                              {"message", options.thin_shadows ? thin.message : "skipped"}};
+    entry["window_shadows"] = {{"ran", options.window_shadows.enabled}, {"windows", windows.windows},
+                               {"used", windows.used}, {"to_shadow", windows.to_shadow}, {"to_light", windows.to_light},
+                               {"message", options.window_shadows.enabled ? windows.message : "skipped"}};
     views_report.push_back(entry);
   }
   // The multi-view vote again on the final v (intrinsic/multiview_vote.h), then the layers written.

@@ -15,6 +15,7 @@
 #include "intrinsic/refinement.h"
 #include "intrinsic/shadow_labels.h"
 #include "intrinsic/thin_shadows.h"
+#include "intrinsic/window_shadows.h"
 #include "io/scene.h"
 #include "lighting/envmap.h"
 #include "lighting/gather.h"
@@ -70,6 +71,9 @@ struct DecomposeOptions {
   // 0.9543 / 0.9439 / 0.9048 -> 0.9551 / 0.9440 / 0.9048 at proxy levels 0 / 1 / 3, relit PSNR within
   // -0.001 / +0.006 dB at every sun (docs/labelling.md, "Session 6: the pergola's slat lattice").
   LatticeLiftOptions lattice;
+  // After the thin shadows: the reveal's shadow on a window's dark back face, from the back face's
+  // own lit level (intrinsic/window_shadows.h; docs/labelling.md, "Session 7: window-reveal shadows").
+  WindowShadowOptions window_shadows;
   BandEnvOptions band_env;  // per-pixel S_env on the boundary band, between stages 6 and 7
   CasterOptions caster;  // stage 8
 };

@@ -8,6 +8,7 @@
 #include <Eigen/Core>
 
 #include "core/error.h"
+#include "core/median.h"
 
 namespace sunshift {
 
@@ -17,14 +18,6 @@ struct Decision {
   size_t pixel;
   float visibility;
 };
-
-// Median of a non-empty vector (the upper one of an even count); reorders it.
-float Median(std::vector<float>* values) {
-  SUNSHIFT_CHECK(!values->empty());
-  auto mid = values->begin() + values->size() / 2;
-  std::nth_element(values->begin(), mid, values->end());
-  return *mid;
-}
 
 }  // namespace
 

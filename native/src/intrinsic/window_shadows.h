@@ -6,7 +6,7 @@
 // albedo anyway, so R_0 and R_1 both look like "a dark material". The thin-shadow test
 // (intrinsic/thin_shadows.h) cannot take these pixels: its references 2 px away fall on the wall,
 // another material, and inside the recess the shadow is not bluer than lit (the recess hides most
-// of the sky: the measured loss on the courtyard's back faces is (0.80, 0.78, 0.80), neutral).
+// of the sky: on a courtyard back face the measured loss is (0.80, 0.78, 0.80), neutral).
 // What the photo does give is the back face's own lit level, next to the shadow. So, per window:
 //   window      a 4-connected region of sun-facing pixels whose R is below darkness_ratio of the
 //               mean R of the sun-facing pixels within surround_radius_px (a dark material in a

@@ -72,7 +72,9 @@ struct DecomposeOptions {
   // -0.001 / +0.006 dB at every sun (docs/labelling.md, "Session 6: the pergola's slat lattice").
   LatticeLiftOptions lattice;
   // After the thin shadows: the reveal's shadow on a window's dark back face, from the back face's
-  // own lit level (intrinsic/window_shadows.h; docs/labelling.md, "Session 7: window-reveal shadows").
+  // own lit level (intrinsic/window_shadows.h). Same session: shadow F1 0.9410 -> 0.9426 on the courtyard,
+  // 0.9588 / 0.9510 / 0.9089 -> 0.9601 / 0.9527 / 0.9102 at proxy levels 0 / 1 / 3, relit PSNR within
+  // -0.001 / +0.005 dB at every sun (docs/labelling.md, "Session 7: window-reveal shadows").
   WindowShadowOptions window_shadows;
   BandEnvOptions band_env;  // per-pixel S_env on the boundary band, between stages 6 and 7
   CasterOptions caster;  // stage 8

@@ -135,7 +135,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   // Stage 5: shadow labels per view; the layers take the labels' visibility. The proxy-only
   // layers are written beside them as the baseline later stages are measured against.
   json views_report = json::array();
-  double labels_s = 0, layers_s = 0, thin_s = 0;
+  double labels_s = 0, layers_s = 0, thin_s = 0, window_s = 0;
   StageTimer labels_timer;
   std::vector<ViewShadowLabels> all_labels(scene.views.size());
   for (size_t k = 0; k < scene.views.size(); ++k) {
@@ -210,8 +210,11 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
     }
     // Window-reveal shadows on the back faces the proxy closes (intrinsic/window_shadows.h).
     WindowShadowResult windows;
-    if (options.window_shadows.enabled)
+    if (options.window_shadows.enabled) {
+      StageTimer window_timer;
       windows = DetectWindowShadows(view.image.rgb, view.image.valid, pixels[k], &layers.layers, options.window_shadows);
+      window_s += window_timer.Lap();
+    }
     layers_s += view_timer.Lap();
     const std::string name = view.name + ".exr";
     final_layers[k] = std::move(layers.layers);
@@ -278,6 +281,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   timings["shadow_labels_s"] = labels_s;
   timings["pixel_layers_s"] = layers_s;
   timings["thin_shadows_s"] = thin_s;  // part of pixel_layers_s
+  timings["window_shadows_s"] = window_s;  // part of pixel_layers_s
   timings["final_v_vote_s"] = final_vote_s;
   timings["layers_write_s"] = timer.Lap() - labels_s - layers_s - final_vote_s;
   double white = 1.0;
@@ -334,7 +338,8 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
       {"model", std::string(options.label_shadows ? "shadow labels + matted penumbra (stage 6)"
                                                   : "proxy visibility + matted penumbra (stage 6)") +
                     (options.refine ? " + S_env refinement and penumbra re-solve (stage 7)" : "") +
-                    (options.thin_shadows ? " + thin shadows by colour" : "")},
+                    (options.thin_shadows ? " + thin shadows by colour" : "") +
+                    (options.window_shadows.enabled ? " + window-reveal shadows" : "")},
       {"shadings", options.pixel_layers.propagate_shadings ? "image-guided propagation from the vertex pixels"
                                                            : "splatted from the vertices (barycentric)"},
       {"why", "binary visibility from the labels where labelling ran, the proxy's elsewhere; penumbra by Levin "

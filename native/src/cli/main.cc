@@ -73,6 +73,11 @@ int main(int argc, char** argv) {
   bool window_shadows = true;
   decompose->add_flag("--window-shadows,!--no-window-shadows", window_shadows,
                       "the reveal's shadow on a window's dark back face, from its own lit level (default)");
+  int normal_filter = sunshift::NormalFilterOptions().iterations;
+  decompose->add_option("--normal-filter", normal_filter,
+                        "iterations of bilateral filtering of the proxy's triangle normals before its vertex normals "
+                        "(geometry/normal_filter.h; decompose, casters and relight use them); 0 = off")
+      ->check(CLI::Range(0, 1000))->capture_default_str();
   int band_env_px = 0;
   decompose->add_option("--band-env-px", band_env_px,
                         "S_env gathered per pixel through the proxy within this many px of the shadow boundaries "
@@ -139,6 +144,7 @@ int main(int argc, char** argv) {
       options.window_shadows.enabled = window_shadows;
       options.band_env.enabled = band_env_px > 0;
       options.band_env.band_px = band_env_px;
+      options.gather.normal_filter.iterations = normal_filter;
       options.shadow_labels.split_terminators = split_terminators;
       options.vote_views = vote_views;
       options.vote_final_v = vote_final_v;

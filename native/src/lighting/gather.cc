@@ -9,24 +9,6 @@
 
 namespace sunshift {
 
-Points3f VertexNormals(const Mesh& mesh) {
-  Eigen::MatrixXd sum = Eigen::MatrixXd::Zero(mesh.vertices.rows(), 3);
-  for (Eigen::Index f = 0; f < mesh.triangles.rows(); ++f) {
-    const Eigen::Vector3d a = mesh.vertices.row(mesh.triangles(f, 0)).cast<double>();
-    const Eigen::Vector3d b = mesh.vertices.row(mesh.triangles(f, 1)).cast<double>();
-    const Eigen::Vector3d c = mesh.vertices.row(mesh.triangles(f, 2)).cast<double>();
-    const Eigen::Vector3d area_normal = (b - a).cross(c - a);  // length = 2 area: area weighting
-    for (int k = 0; k < 3; ++k) sum.row(mesh.triangles(f, k)) += area_normal.transpose();
-  }
-  Points3f normals(mesh.vertices.rows(), 3);
-  for (Eigen::Index i = 0; i < sum.rows(); ++i) {
-    const double length = sum.row(i).norm();
-    normals.row(i) = length > 1e-20 ? Eigen::RowVector3f((sum.row(i) / length).cast<float>())
-                                    : Eigen::RowVector3f::Zero();
-  }
-  return normals;
-}
-
 namespace {
 
 // Bilinear sample of a 3-channel image at continuous pixel coordinates (COLMAP convention:
@@ -72,7 +54,7 @@ VertexRadiance GatherVertexRadiance(const Mesh& mesh, const std::vector<View>& v
   if (views.size() != maps.size()) throw InternalError("one ViewMaps per view expected");
   const Eigen::Index n = mesh.vertices.rows();
   VertexRadiance out;
-  out.normals = VertexNormals(mesh);
+  out.normals = VertexNormals(mesh, options.normal_filter, &out.normal_filter);
   out.median_radiance = Points3f::Zero(n, 3);
   out.view_count.assign(static_cast<size_t>(n), 0);
 

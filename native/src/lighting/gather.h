@@ -7,6 +7,7 @@
 #include "core/image.h"
 #include "core/progress.h"
 #include "geometry/mesh.h"
+#include "geometry/normal_filter.h"
 #include "geometry/view_maps.h"
 #include "io/scene.h"
 
@@ -21,6 +22,9 @@ struct GatherOptions {
   // Reject samples next to a depth discontinuity of the proxy (3x3 max/min depth ratio above
   // 1 + this): an inaccurate proxy reprojects there onto the wrong surface.
   double discontinuity_ratio = 0.05;
+  // The proxy's vertex normals (geometry/normal_filter.h; off by default): every later stage, the
+  // casters and relight use these normals (relight reads the options back from lighting.json).
+  NormalFilterOptions normal_filter;
 };
 
 // A vertex that a view really sees, and where (pixel coordinates, COLMAP convention).
@@ -30,15 +34,13 @@ struct ViewSample {
 };
 
 struct VertexRadiance {
-  Points3f normals;             // area-weighted unit vertex normals (0 for unreferenced vertices)
+  Points3f normals;             // VertexNormals(mesh, options.normal_filter)
+  NormalFilterReport normal_filter;
   Points3f median_radiance;     // per-channel median over the views that see the vertex; 0 if none
   std::vector<int> view_count;  // how many views see the vertex
   size_t seen_vertices = 0;     // vertices seen by at least one view
   std::vector<std::vector<ViewSample>> view_samples;  // per view, in vertex order
 };
-
-// Area-weighted vertex normals from the triangle normals.
-Points3f VertexNormals(const Mesh& mesh);
 
 VertexRadiance GatherVertexRadiance(const Mesh& mesh, const std::vector<View>& views,
                                     const std::vector<ViewMaps>& maps,

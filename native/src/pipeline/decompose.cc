@@ -331,6 +331,14 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                                {"frame", {Vec(env.frame.col(0)), Vec(env.frame.col(1)), Vec(env.frame.col(2))}}};
   report["gather"] = {{"vertices", scene.proxy.vertex_count()}, {"seen_vertices", gathered.seen_vertices},
                       {"proxy_colored_white", white}};
+  // Relight reads these back to compute the same normals (geometry/normal_filter.h).
+  const NormalFilterOptions& nf = options.gather.normal_filter;
+  report["proxy_normals"] = {{"filter_iterations", nf.iterations}, {"range_sigma_deg", nf.range_sigma_deg},
+                             {"spatial_sigma_scale", nf.spatial_sigma_scale}, {"tolerance_deg", nf.tolerance_deg},
+                             {"iterations_run", gathered.normal_filter.iterations},
+                             {"converged", gathered.normal_filter.converged},
+                             {"last_change_deg", gathered.normal_filter.last_change_deg},
+                             {"spatial_sigma_m", gathered.normal_filter.spatial_sigma_m}};
   report["irradiance"] = {{"rays_per_vertex", options.irradiance.rays_per_vertex},
                           {"rays_traced", irradiance.rays_traced}, {"seed", options.irradiance.seed},
                           {"indirect", options.irradiance.compute_indirect}};

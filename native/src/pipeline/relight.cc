@@ -88,6 +88,24 @@ LightingModel ReadLightingModel(const std::string& path, std::string* scene_root
     if (!(std::isfinite(model.turbidity) && model.turbidity >= 1.7 && model.turbidity <= 10.0))
       throw Error(Format(path, ": 'sky.turbidity' ", model.turbidity, " is outside [1.7, 10]"));
   }
+  // Absent in outputs written before the normal filter: those used the raw normals (iterations 0).
+  if (doc.contains("proxy_normals")) {
+    const json& n = doc["proxy_normals"];
+    if (!n.is_object() || !n.value("filter_iterations", json()).is_number_integer() ||
+        !n.value("range_sigma_deg", json()).is_number() || !n.value("spatial_sigma_scale", json()).is_number() ||
+        !n.value("tolerance_deg", json()).is_number())
+      throw Error(Format(path, ": 'proxy_normals' needs integer filter_iterations and numeric range_sigma_deg, "
+                               "spatial_sigma_scale and tolerance_deg"));
+    model.proxy_normals.iterations = n["filter_iterations"].get<int>();
+    model.proxy_normals.range_sigma_deg = n["range_sigma_deg"].get<double>();
+    model.proxy_normals.spatial_sigma_scale = n["spatial_sigma_scale"].get<double>();
+    model.proxy_normals.tolerance_deg = n["tolerance_deg"].get<double>();
+    if (model.proxy_normals.iterations < 0 || model.proxy_normals.iterations > 1000 ||
+        !(model.proxy_normals.range_sigma_deg > 0 && model.proxy_normals.range_sigma_deg < 180) ||
+        !(model.proxy_normals.spatial_sigma_scale > 0) || !(model.proxy_normals.tolerance_deg >= 0))
+      throw Error(Format(path, ": 'proxy_normals' out of range (filter_iterations 0-1000, range_sigma_deg in "
+                               "(0, 180), spatial_sigma_scale > 0, tolerance_deg >= 0)"));
+  }
   if (scene_root) *scene_root = Field(doc, {"scene"}, path).get<std::string>();
   return model;
 }
@@ -141,13 +159,14 @@ namespace {
 
 // The pixels' points and normals, as decompose computed them (interpolated vertex normals).
 std::shared_ptr<PixelLighting> ViewGeometry(const View& view, const Mesh& proxy_mesh, const RayTracer& proxy,
-                                            const Eigen::Vector3d& sun_direction) {
+                                            const LightingModel& model) {
   const ViewMaps maps = RenderViewMaps(proxy, view.camera);
   VertexIrradiance no_irradiance;
   no_irradiance.sky_shading = Points3f::Zero(proxy_mesh.vertices.rows(), 3);
   no_irradiance.indirect_shading = no_irradiance.sky_shading;
   return std::make_shared<PixelLighting>(
-      SplatVertexLighting(proxy, view.camera, maps, VertexNormals(proxy_mesh), no_irradiance, sun_direction));
+      SplatVertexLighting(proxy, view.camera, maps, VertexNormals(proxy_mesh, model.proxy_normals), no_irradiance,
+                          model.sun_direction));
 }
 
 // Stage 8's caster, rebuilt from the layers exactly as decompose built out/casters/<view>.ply,
@@ -168,7 +187,7 @@ ViewRelighter MakeViewRelighter(const View& view, const Mesh& proxy_mesh, std::s
     throw InternalError("MakeViewRelighter needs the view's photo loaded");
   std::optional<IntrinsicLayers> layers = ReadLayersFile(layers_path, w, h);
   if (!layers) throw Error(Format(layers_path, ": not found (run `sunshift decompose` first)"));
-  const std::shared_ptr<PixelLighting> geometry = ViewGeometry(view, proxy_mesh, *proxy, model.sun_direction);
+  const std::shared_ptr<PixelLighting> geometry = ViewGeometry(view, proxy_mesh, *proxy, model);
 
   VisibilityFunction visibility;
   if (shadows == ShadowSource::kCaster) {
@@ -208,7 +227,7 @@ std::shared_ptr<const Mesh> BuildFusedCaster(const Scene& scene, std::shared_ptr
     const std::string path = (fs::path(layers_dir) / (view.name + ".exr")).string();
     const std::optional<IntrinsicLayers> layers = ReadLayersFile(path, view.camera.width(), view.camera.height());
     if (!layers) throw Error(Format(path, ": not found (run `sunshift decompose` first)"));
-    geometry.push_back(ViewGeometry(view, scene.proxy, *proxy, model.sun_direction));
+    geometry.push_back(ViewGeometry(view, scene.proxy, *proxy, model));
     casters.push_back(RelightCaster(view, *geometry.back(), *layers, *proxy, model));
   }
   std::vector<const ViewCaster*> pointers;

@@ -18,6 +18,7 @@
 #include "core/progress.h"
 #include "geometry/camera.h"
 #include "geometry/mesh.h"
+#include "geometry/normal_filter.h"
 #include "geometry/raytracer.h"
 #include "geometry/view_maps.h"
 #include "io/image_io.h"
@@ -325,6 +326,12 @@ PYBIND11_MODULE(_native, m) {
       .def_property_readonly("color_space", [](const Scene& s) {
         return s.integer_color_space == ColorSpace::kSrgb ? "srgb" : "linear";
       }, "how PNG/JPEG/TIFF photos are decoded (EXR is always linear)");
+  m.def("proxy_vertex_normals", [](const Mesh& mesh, int filter_iterations) {
+          NormalFilterOptions options;
+          options.iterations = filter_iterations;
+          return VertexNormals(mesh, options);
+        }, py::arg("mesh"), py::arg("filter_iterations") = 0,
+        "the proxy's vertex normals as decompose computes them (geometry/normal_filter.h), (N, 3) float32");
   m.def("solar_position", [](double latitude, double longitude, const std::string& time, double pressure_mbar,
                              double temperature_c) {
           const SolarPosition p = ComputeSolarPosition(latitude, longitude, time, pressure_mbar, temperature_c);

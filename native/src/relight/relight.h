@@ -40,6 +40,7 @@
 #include <vector>
 
 #include "core/image.h"
+#include "geometry/normal_filter.h"
 #include "intrinsic/layers.h"
 
 namespace sunshift {
@@ -58,6 +59,7 @@ struct LightingModel {
   bool sky_fitted = false;                                   // false: constant-sky fallback
   double turbidity = 3.5;
   Eigen::Vector3d sky_scale = Eigen::Vector3d::Zero();       // k: sky radiance = k ⊙ PreethamSkyRgb
+  NormalFilterOptions proxy_normals;                         // how decompose computed the proxy's normals
 };
 
 // How the sun's own radiance follows its elevation.

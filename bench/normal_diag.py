@@ -95,6 +95,7 @@ def main():
             facing, true_facing = cos > fd.GRAZING, b["cos_true"] > fd.GRAZING
             render_facing = b["cos_gt"] > fd.GRAZING
             ang = np.degrees(np.arccos(np.clip((n * b["tn"]).sum(-1), -1, 1)))
+            ang = np.where(b["same"], ang, np.inf)
             for c in CLASSES:
                 m = b["klass"][c]
                 per[c]["angles"].append(ang[m])
@@ -107,11 +108,22 @@ def main():
                 lay = bd.channels(os.path.join(args.out, "layers", b["view"].name + ".exr"))
                 est, gt, valid = lay["visibility.V"] < 0.5, g["gt_v"] < 0.5, g["valid"]
                 wrong_sign = valid & (facing != render_facing)
-                est_o = np.where(wrong_sign, gt, est)
-                f = [fd.f1_of(int((e & gt & valid).sum()), int((e & ~gt & valid).sum()), int((~e & gt & valid).sum()))
-                     for e in (est, est_o)]
-                oracle.append(dict(view=b["view"].name, f1=f[0], f1_oracle=f[1], wrong_sign_px=int(wrong_sign.sum()),
-                                   wrong_px_there=int((wrong_sign & (est != gt)).sum())))
+                # Why the sign is wrong: the true surface is edge-on to the sun (|cos| < 0.02, ~1°: no
+                # normal estimate gets that sign right), the normal is off by a little (< 15°: noise a
+                # filter can reduce) or by a lot (the proxy's shape differs: fattened posts, crowns).
+                near = b["same"] & (ang < 15)
+                parts = {"all": wrong_sign, "edge_on": wrong_sign & (np.abs(b["cos_gt"]) < 0.02),
+                         "small_angle": wrong_sign & (np.abs(b["cos_gt"]) >= 0.02) & near,
+                         "large_angle_or_other_surface": wrong_sign & (np.abs(b["cos_gt"]) >= 0.02) & ~near}
+                o = dict(view=b["view"].name)
+                for key, m in parts.items():
+                    e2 = np.where(m, gt, est)
+                    o[key] = dict(px=int(m.sum()), wrong_px=int((m & (est != gt)).sum()),
+                                  f1=fd.f1_of(int((e2 & gt & valid).sum()), int((e2 & ~gt & valid).sum()),
+                                              int((~e2 & gt & valid).sum())))
+                o["f1"] = fd.f1_of(int((est & gt & valid).sum()), int((est & ~gt & valid).sum()),
+                                   int((~est & gt & valid).sum()))
+                oracle.append(o)
         r = {}
         print(f"\nfilter iterations {iters}")
         for c in CLASSES:
@@ -126,10 +138,13 @@ def main():
                   f"{100 * s['sign_flip_rate']:.2f} % (vs render cos {100 * s['sign_flip_rate_vs_render']:.2f} %);  "
                   f"|dcos| sunward {s['mean_abs_cos_err_sunward'] or 0:.4f}")
         if oracle:
-            f1, f1o = np.mean([o["f1"] for o in oracle]), np.mean([o["f1_oracle"] for o in oracle])
-            r["oracle"] = dict(f1=float(f1), f1_gt_v_on_wrong_sign=float(f1o), views=oracle)
-            print(f"  oracle: F1 {f1:.4f} -> {f1o:.4f} with GT v where our facing sign is wrong "
-                  f"({sum(o['wrong_sign_px'] for o in oracle)} px, {sum(o['wrong_px_there'] for o in oracle)} wrong there)")
+            r["oracle"] = dict(f1=float(np.mean([o["f1"] for o in oracle])), views=oracle)
+            print(f"  oracle, GT v where our facing sign is wrong: F1 {r['oracle']['f1']:.4f} ->")
+            for key in ("all", "edge_on", "small_angle", "large_angle_or_other_surface"):
+                f1o = float(np.mean([o[key]["f1"] for o in oracle]))
+                r["oracle"][key] = f1o
+                print(f"    {key:30s} {f1o:.4f}  ({sum(o[key]['px'] for o in oracle)} px, "
+                      f"{sum(o[key]['wrong_px'] for o in oracle)} of them wrong)")
         report[str(iters)] = r
     if args.json:
         with open(args.json, "w") as fh:

@@ -62,10 +62,12 @@ double MeanAdjacentCentroidDistance(const Mesh& mesh, const Eigen::MatrixXd& cen
 
 Points3f FilteredTriangleNormals(const Mesh& mesh, const NormalFilterOptions& options, NormalFilterReport* report) {
   if (options.iterations < 0) throw Error(Format("normal filter: iterations ", options.iterations, " is negative"));
-  if (!(options.range_sigma_deg > 0.0 && options.range_sigma_deg < 180.0) || !(options.spatial_sigma_scale > 0.0) ||
+  if (!(options.range_sigma_deg > 0.0 && options.range_sigma_deg < 180.0) ||
+      !(options.range_cutoff_deg > 0.0 && options.range_cutoff_deg <= 180.0) || !(options.spatial_sigma_scale > 0.0) ||
       !(options.tolerance_deg >= 0.0))
-    throw Error(Format("normal filter: range sigma ", options.range_sigma_deg, "° must be in (0, 180), spatial scale ",
-                       options.spatial_sigma_scale, " and tolerance ", options.tolerance_deg, "° positive"));
+    throw Error(Format("normal filter: range sigma ", options.range_sigma_deg, "° must be in (0, 180), cutoff ",
+                       options.range_cutoff_deg, "° in (0, 180], spatial scale ", options.spatial_sigma_scale,
+                       " and tolerance ", options.tolerance_deg, "° positive"));
   NormalFilterReport local;
   NormalFilterReport& r = report ? *report : local;
   r = NormalFilterReport();
@@ -88,6 +90,8 @@ Points3f FilteredTriangleNormals(const Mesh& mesh, const NormalFilterOptions& op
   r.spatial_sigma_m = options.spatial_sigma_scale * MeanAdjacentCentroidDistance(mesh, centroid, start, list);
   const double chord = 2.0 * std::sin(0.5 * options.range_sigma_deg * kPi / 180.0);
   const double inv_range = 1.0 / (2.0 * chord * chord);
+  const double cutoff_chord = 2.0 * std::sin(0.5 * options.range_cutoff_deg * kPi / 180.0);
+  const double cutoff2 = options.range_cutoff_deg >= 180.0 ? 4.0 + 1e-9 : cutoff_chord * cutoff_chord;
   // A mesh whose faces all cancel has no spacing; its spatial kernel is then flat (1).
   const double inv_spatial = r.spatial_sigma_m > 0.0 ? 1.0 / (2.0 * r.spatial_sigma_m * r.spatial_sigma_m) : 0.0;
   const double tolerance_cos = std::cos(options.tolerance_deg * kPi / 180.0);
@@ -109,6 +113,7 @@ Points3f FilteredTriangleNormals(const Mesh& mesh, const NormalFilterOptions& op
         if (area[g] == 0.0) continue;
         const double ds = (centroid.row(f) - centroid.row(g)).squaredNorm();
         const double dr = (n.row(f) - n.row(g)).squaredNorm();
+        if (dr > cutoff2) continue;
         sum += area[g] * std::exp(-ds * inv_spatial - dr * inv_range) * n.row(g);
       }
       const double length = sum.norm();

@@ -20,6 +20,12 @@ struct NormalFilterOptions {
   // this angle: faces turned much more than it (a box corner's 90°) hardly mix. Zheng et al. use
   // σ_r in 0.2-0.6 (12-35°).
   double range_sigma_deg = 25.0;
+  // Faces turned more than this from face i get weight 0 instead of the Gaussian's tail (at 90°,
+  // e^-5.4 ≈ 0.005 per face, times the area ratio of a wall triangle to a post's): a corner's other
+  // side is another surface, not noise. Without the cut, a flat wall next to a corner tilted by
+  // ~0.2° in 5 iterations, enough to turn an edge-on wall (n·ω = 0) sun-facing (kGrazingSunCosine
+  // is 0.06°). 2σ_r: the level-2 proxy's per-triangle noise (~15-20°) stays well inside.
+  double range_cutoff_deg = 50.0;
   // Spatial kernel exp(-|c_i - c_j|² / 2σ_s²) over the faces sharing a vertex with face i, with
   // σ_s = this × the mean distance between the centroids of edge-adjacent faces (Zheng et al.'s σ_c).
   double spatial_sigma_scale = 1.0;

@@ -163,10 +163,17 @@ TEST(NormalFilter, IterationCapToleranceAndReport) {
   EXPECT_TRUE(report.converged);
   EXPECT_EQ(report.iterations, 1);
   EXPECT_LE(report.last_change_deg, 0.01);
-  // A clean box's 90° edges hardly mix (range weight e^-5.4 at σ_r 25°): after 10 iterations the
-  // triangles along them are within a degree of their side's normal (0.75° measured).
+  // A clean box's 90° edges do not mix at all (beyond the 50° range cutoff); with the Gaussian's
+  // tail alone (cutoff 180°) 10 iterations tilted the triangles along them by 0.75°.
   options.iterations = 10;
-  EXPECT_LT(MeanErrorDeg(FilteredTriangleNormals(clean.mesh, options), clean, true), 1.0);
+  EXPECT_LT(MeanErrorDeg(FilteredTriangleNormals(clean.mesh, options), clean, true), 1e-3);
+  options.range_cutoff_deg = 180.0;
+  const double tail = MeanErrorDeg(FilteredTriangleNormals(clean.mesh, options), clean, true);
+  EXPECT_GT(tail, 0.3);
+  EXPECT_LT(tail, 1.0);
+  options.range_cutoff_deg = 0.0;
+  EXPECT_THROW(FilteredTriangleNormals(clean.mesh, options), Error);
+  options.range_cutoff_deg = 50.0;
   options.iterations = -1;
   EXPECT_THROW(FilteredTriangleNormals(clean.mesh, options), Error);
   options.iterations = 1;

@@ -334,6 +334,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   // Relight reads these back to compute the same normals (geometry/normal_filter.h).
   const NormalFilterOptions& nf = options.gather.normal_filter;
   report["proxy_normals"] = {{"filter_iterations", nf.iterations}, {"range_sigma_deg", nf.range_sigma_deg},
+                             {"range_cutoff_deg", nf.range_cutoff_deg},
                              {"spatial_sigma_scale", nf.spatial_sigma_scale}, {"tolerance_deg", nf.tolerance_deg},
                              {"iterations_run", gathered.normal_filter.iterations},
                              {"converged", gathered.normal_filter.converged},

@@ -92,19 +92,22 @@ LightingModel ReadLightingModel(const std::string& path, std::string* scene_root
   if (doc.contains("proxy_normals")) {
     const json& n = doc["proxy_normals"];
     if (!n.is_object() || !n.value("filter_iterations", json()).is_number_integer() ||
-        !n.value("range_sigma_deg", json()).is_number() || !n.value("spatial_sigma_scale", json()).is_number() ||
+        !n.value("range_sigma_deg", json()).is_number() || !n.value("range_cutoff_deg", json()).is_number() ||
+        !n.value("spatial_sigma_scale", json()).is_number() ||
         !n.value("tolerance_deg", json()).is_number())
       throw Error(Format(path, ": 'proxy_normals' needs integer filter_iterations and numeric range_sigma_deg, "
-                               "spatial_sigma_scale and tolerance_deg"));
+                               "range_cutoff_deg, spatial_sigma_scale and tolerance_deg"));
     model.proxy_normals.iterations = n["filter_iterations"].get<int>();
     model.proxy_normals.range_sigma_deg = n["range_sigma_deg"].get<double>();
+    model.proxy_normals.range_cutoff_deg = n["range_cutoff_deg"].get<double>();
     model.proxy_normals.spatial_sigma_scale = n["spatial_sigma_scale"].get<double>();
     model.proxy_normals.tolerance_deg = n["tolerance_deg"].get<double>();
     if (model.proxy_normals.iterations < 0 || model.proxy_normals.iterations > 1000 ||
         !(model.proxy_normals.range_sigma_deg > 0 && model.proxy_normals.range_sigma_deg < 180) ||
+        !(model.proxy_normals.range_cutoff_deg > 0 && model.proxy_normals.range_cutoff_deg <= 180) ||
         !(model.proxy_normals.spatial_sigma_scale > 0) || !(model.proxy_normals.tolerance_deg >= 0))
       throw Error(Format(path, ": 'proxy_normals' out of range (filter_iterations 0-1000, range_sigma_deg in "
-                               "(0, 180), spatial_sigma_scale > 0, tolerance_deg >= 0)"));
+                               "(0, 180), range_cutoff_deg in (0, 180], spatial_sigma_scale > 0, tolerance_deg >= 0)"));
   }
   if (scene_root) *scene_root = Field(doc, {"scene"}, path).get<std::string>();
   return model;

@@ -89,3 +89,57 @@ def test_eval_needs_ground_truth(cli, fixture_scene, tmp_path):
     assert r.returncode == 1 and "no 'gt' folder" in r.stderr
     r = cli("-q", "eval", FIXTURE_SCENE, tmp_path / "missing")
     assert r.returncode == 1 and "output folder not found" in r.stderr
+
+
+def _darken_lit_block(native, layers_path, size=6):
+    """Sets the size × size block of fully lit pixels nearest the image centre to cast shadow."""
+    data, names = native.read_channels(str(layers_path))
+    v = data[..., names.index("visibility.V")]
+    h, w = v.shape
+    blocks = [(abs(y + size / 2 - h / 2) + abs(x + size / 2 - w / 2), y, x)
+              for y in range(h - size + 1) for x in range(w - size + 1) if (v[y:y + size, x:x + size] >= 0.99).all()]
+    assert blocks, f"{layers_path}: no fully lit {size}x{size} block"
+    _, y, x = min(blocks)
+    data[y:y + size, x:x + size, names.index("visibility.V")] = 0.0
+    data[y:y + size, x:x + size, names.index("shadow_label.V")] = 0.0
+    native.write_image(str(layers_path), data, names, half=False)
+
+
+def test_eval_casters_from_swaps_only_the_casters(cli, native, decomposed_fixture, tmp_path):
+    """`eval --casters-from` relights OUT's layers through another output's casters: the layer
+    figures stay OUT's, the relit ones follow the casters (bench/caster_swap.py's measurement)."""
+    import shutil
+    changed = tmp_path / "changed"
+    shutil.copytree(decomposed_fixture, changed)
+    _darken_lit_block(native, changed / "layers" / "front.exr")
+
+    def report(out, casters=None):
+        args = ["-q", "eval", FIXTURE_SCENE, out, "--json", tmp_path / "r.json"]
+        if casters is not None:
+            args += ["--casters-from", casters]
+        r = cli(*args)
+        assert r.returncode == 0, r.stderr
+        return json.loads((tmp_path / "r.json").read_text())
+
+    def relit(rep):
+        return [v["relit"]["alt"]["psnr_linear"]["sunshift"] for v in rep["views"]]
+
+    own = report(decomposed_fixture)
+    same = report(decomposed_fixture, decomposed_fixture)
+    assert relit(same) == relit(own) and same["relit_casters_from"] == str(decomposed_fixture)
+    assert "relit_casters_from" not in own
+    # The front view's extra shadow cluster is a caster the original does not have: the fused
+    # caster the relight used is the other folder's (the fixture's GT sun turns 60° or more in
+    # azimuth, so v' is the proxy's alone there and the relit figures cannot show it).
+    through_changed = report(decomposed_fixture, changed)
+    changed_own = report(changed)
+    assert changed_own["caster_fusion"]["triangles_in"] > own["caster_fusion"]["triangles_in"]
+    assert through_changed["caster_fusion"]["triangles_in"] == changed_own["caster_fusion"]["triangles_in"]
+    assert report(changed, decomposed_fixture)["caster_fusion"] == own["caster_fusion"]
+    # The layers are OUT's: every layer figure is unchanged.
+    for key in ("reflectance", "shading", "shadow"):
+        assert through_changed["summary"][key] == own["summary"][key]
+    assert all(np.isfinite(relit(through_changed)))
+
+    r = cli("-q", "eval", FIXTURE_SCENE, decomposed_fixture, "--casters-from", tmp_path / "nowhere")
+    assert r.returncode == 1 and "layers folder of the casters not found" in r.stderr

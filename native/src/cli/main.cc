@@ -117,6 +117,9 @@ int main(int argc, char** argv) {
   eval->add_option("--json", report_path, "write the report here");
   eval->add_flag("--per-view-casters", per_view_casters,
                  "relight the method with each view's own caster (default: one fused caster)");
+  std::string casters_from;
+  eval->add_option("--casters-from", casters_from,
+                   "relight OUT's layers through the casters of another decompose's output (default: OUT's own)");
 
   CLI11_PARSE(app, argc, argv);
 
@@ -179,6 +182,7 @@ int main(int argc, char** argv) {
       sunshift::EvaluateOptions options;
       options.out_dir = out_dir;
       options.fused_casters = !per_view_casters;
+      options.casters_from = casters_from;
       const nlohmann::json report = sunshift::Evaluate(scene, options, StderrProgress(quiet));
       if (!report_path.empty()) sunshift::WriteTextAtomically(report_path, report.dump(2) + "\n");
       std::cout << sunshift::FormatEvaluationTable(report);

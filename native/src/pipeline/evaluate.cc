@@ -302,11 +302,14 @@ json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress
     }
   }
   const json pending_proxy = fs::exists(out_dir / "baselines" / "proxy_only") ? json(kMissing) : json(kPendingProxyOnly);
+  const fs::path caster_dir = options.casters_from.empty() ? out_dir : fs::path(options.casters_from);
+  if (!options.casters_from.empty() && !fs::is_directory(caster_dir / "layers", ec))
+    throw Error(Format((caster_dir / "layers").string(), ": layers folder of the casters not found"));
   std::shared_ptr<const Mesh> fused_caster;
   FusionCounts fusion_counts;
   std::string fusion_source;
   if (options.fused_casters && model)
-    fused_caster = LoadOrBuildFusedCaster(scene, tracer_ptr, *model, out_dir.string(), &fusion_counts, &fusion_source);
+    fused_caster = LoadOrBuildFusedCaster(scene, tracer_ptr, *model, caster_dir.string(), &fusion_counts, &fusion_source);
   // For the agreement between views: per view, the vertices it sees, its normals and relit v' per tag.
   enum Relit { kMethod, kProxyOnly, kGtNew, kRelitKinds };
   std::vector<std::vector<int32_t>> seen_vertices(scene.views.size());
@@ -370,7 +373,7 @@ json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress
     if (model && method)
       method_relighter = MakeViewRelighter(view, scene.proxy, tracer_ptr, *model,
                                            (out_dir / "layers" / (view.name + ".exr")).string(), ShadowSource::kCaster,
-                                           fused_caster);
+                                           fused_caster, (caster_dir / "layers" / (view.name + ".exr")).string());
     if (model && proxy)
       proxy_relighter = MakeViewRelighter(view, scene.proxy, tracer_ptr, *model,
                                           (out_dir / "baselines" / "proxy_only" / (view.name + ".exr")).string(),
@@ -453,6 +456,7 @@ json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress
     if (estimated_color) sun["estimate"] = {estimated_color->x(), estimated_color->y(), estimated_color->z()};
   }
   report["relit_casters"] = options.fused_casters ? "fused: one caster for all views" : "per view";
+  if (!options.casters_from.empty()) report["relit_casters_from"] = caster_dir.string();
   if (fused_caster)
     report["caster_fusion"] = {{"triangles_in", fusion_counts.triangles_in},
                                {"triangles_removed", fusion_counts.triangles_removed},

@@ -18,6 +18,10 @@ namespace sunshift {
 struct EvaluateOptions {
   std::string out_dir;
   bool fused_casters = true;  // relight the method with one caster for all views (false: per view)
+  // Relight the method's layers through the casters another decompose's layers give (its fused
+  // caster and each view's caster shadow mask; empty: out_dir's own): separates what a labelling
+  // change does to the layers from what it does to the casters (docs/casters.md).
+  std::string casters_from = "";
 };
 
 // The report (format "sunshift-eval/1"); throws Error if the scene has no ground truth or a GT

@@ -162,7 +162,7 @@ ViewCaster RelightCaster(const View& view, const PixelLighting& geometry, const 
 
 ViewRelighter MakeViewRelighter(const View& view, const Mesh& proxy_mesh, std::shared_ptr<const RayTracer> proxy,
                                 const LightingModel& model, const std::string& layers_path, ShadowSource shadows,
-                                std::shared_ptr<const Mesh> shared_caster) {
+                                std::shared_ptr<const Mesh> shared_caster, const std::string& caster_layers_path) {
   const int w = view.camera.width(), h = view.camera.height();
   if (view.image.rgb.width() != w || view.image.rgb.height() != h)
     throw InternalError("MakeViewRelighter needs the view's photo loaded");
@@ -174,7 +174,13 @@ ViewRelighter MakeViewRelighter(const View& view, const Mesh& proxy_mesh, std::s
   if (shadows == ShadowSource::kCaster) {
     // The shadow geometry: the sheet where the proxy disagrees with the photographed shadow (or the
     // fused sheet of all views), plus the proxy triangles the view's lit rays do not contradict.
-    const ViewCaster caster = RelightCaster(view, *geometry, *layers, *proxy, model);
+    std::optional<IntrinsicLayers> caster_layers;
+    if (!caster_layers_path.empty() && caster_layers_path != layers_path) {
+      caster_layers = ReadLayersFile(caster_layers_path, w, h);
+      if (!caster_layers) throw Error(Format(caster_layers_path, ": not found (run `sunshift decompose` first)"));
+    }
+    const ViewCaster caster =
+        RelightCaster(view, *geometry, caster_layers ? *caster_layers : *layers, *proxy, model);
     auto shadow = std::make_shared<NewSunVisibility>(view.camera, *geometry, *proxy,
                                                      shared_caster ? *shared_caster : caster.mesh, caster.shadow_mask,
                                                      model.sun_direction, model.up);

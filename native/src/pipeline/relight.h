@@ -36,11 +36,14 @@ enum class ShadowSource {
 
 // A view's relighter from a layers file (out/layers/<name>.exr or a baseline's) and the proxy.
 // `shared_caster` (kCaster only): one caster for all views (BuildFusedCaster) instead of the
-// view's own. Throws Error if the layers file is missing or does not fit the view.
+// view's own. `caster_layers_path` (kCaster only; empty: layers_path): the layers the view's
+// caster and its shadow mask are built from. Throws Error if a layers file is missing or does not
+// fit the view.
 ViewRelighter MakeViewRelighter(const View& view, const Mesh& proxy_mesh, std::shared_ptr<const RayTracer> proxy,
                                 const LightingModel& model, const std::string& layers_path,
                                 ShadowSource shadows = ShadowSource::kCaster,
-                                std::shared_ptr<const Mesh> shared_caster = nullptr);
+                                std::shared_ptr<const Mesh> shared_caster = nullptr,
+                                const std::string& caster_layers_path = "");
 
 // One caster for all views (issue 6 item 2): every view's relight caster rebuilt from
 // layers_dir/<view>.exr and fused by FuseCasters (the views' lit rays carve the union).

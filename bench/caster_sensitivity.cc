@@ -179,7 +179,7 @@ int main(int argc, char** argv) {
     std::map<std::string, std::array<size_t, 2>> total;  // class → {A only, B only}
     std::map<std::string, std::array<size_t, 3>> v_bins;
     size_t mask_px_total = 0, proxy_flips_total = 0;
-    std::array<size_t, 4> lit_side_v{0, 0, 0, 0};
+    std::array<size_t, 4> lit_side_v{0, 0, 0, 0}, changed_cos{0, 0, 0, 0}, lit_cos{0, 0, 0, 0};
     json per_view = json::array();
     for (size_t k = 0; k < n_views; ++k) {
       const View& view = scene.views[k];
@@ -195,6 +195,17 @@ int main(int argc, char** argv) {
         if (ma == mb) continue;
         const float v = (ma ? b : a).layers.visibility.values()[p];
         ++lit_side_v[v < 0.8f ? 0 : v < 0.9f ? 1 : v < 0.98f ? 2 : 3];
+      }
+      // n·ω of the sun-facing pixels whose mask differs, and of all lit ones: < .1, .1-.3, .3-.6, >= .6.
+      for (size_t p = 0; p < n_pixels; ++p) {
+        if (!geometry[k].covered.values()[p]) continue;
+        const float c = Eigen::Map<const Eigen::Vector3f>(geometry[k].normal_world.data() + 3 * p)
+                            .dot(model.sun_direction.cast<float>());
+        if (!(c > 0.0f)) continue;
+        const int bin = c < 0.1f ? 0 : c < 0.3f ? 1 : c < 0.6f ? 2 : 3;
+        const bool ma = a.built.shadow_mask.values()[p], mb = b.built.shadow_mask.values()[p];
+        if (ma != mb) ++changed_cos[bin];
+        if (!ma) ++lit_cos[bin];
       }
       std::vector<uint8_t> mask_diff(n_pixels, 0), distance_diff(n_pixels, 0);
       for (size_t p = 0; p < n_pixels; ++p) {
@@ -268,6 +279,9 @@ int main(int argc, char** argv) {
                 mask_px_total, proxy_flips_total);
     std::printf("mask-changed pixels, v where lit: < .8 %zu, .8-.9 %zu, .9-.98 %zu, >= .98 %zu\n", lit_side_v[0],
                 lit_side_v[1], lit_side_v[2], lit_side_v[3]);
+    std::printf("n.w of mask-changed pixels: < .1 %zu, .1-.3 %zu, .3-.6 %zu, >= .6 %zu (all lit in A: %zu, %zu, %zu, %zu)\n",
+                changed_cos[0], changed_cos[1], changed_cos[2], changed_cos[3], lit_cos[0], lit_cos[1], lit_cos[2],
+                lit_cos[3]);
     json totals = json::object();
     for (int c = 0; c < kClassCount; ++c) {
       const std::array<size_t, 2> n = total.count(kClasses[c]) ? total[kClasses[c]] : std::array<size_t, 2>{0, 0};

@@ -5,8 +5,9 @@
         [--keep DIR] [--proxy-cache DIR] [--json R.json] [--compact] [--cli build/bin/sunshift] [--list]
     /usr/bin/python3 bench/proxy_ablation.py SCENE --from-json R1.json,R2.json [--compact]
 
-Each variant is a proxy level of samples/generate/degrade.py with ONE entry of degrade.LEVELS
-replaced (VARIANTS below: L2 with one component at its L1 value, and L1 with L2's crown sphere).
+Each variant is a proxy level of samples/generate/degrade.py with entries of degrade.LEVELS replaced
+(VARIANTS below: L2 with one component at its L1 value; L1 with one component at its L2 value; two
+L2 combinations; and the controls, the same level with its holes and noise re-drawn by an rng salt).
 The proxy is built by bench/proxy_ablation_blender.py, which patches degrade.LEVELS in its own
 Blender process and runs `make_scene.py --only-proxy --from-scene SCENE --degradation N`'s code path
 (samples/generate/ and the committed sample are not changed). The unpatched level of the scene's
@@ -208,7 +209,7 @@ def rows_of(r, views_of_interest):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("scene")
+    ap.add_argument("scene", nargs="?", help="the generated scene folder (not needed with --list / --from-json)")
     ap.add_argument("--variants", default=",".join(VARIANTS), help="comma-separated names (--list shows them)")
     ap.add_argument("--views-of-interest", default="6,7,8,9,10", help="0-based view indices shown one by one")
     ap.add_argument("--cli", default=os.environ.get("SUNSHIFT_CLI", os.path.join(ROOT, "build", "bin", "sunshift")))
@@ -239,6 +240,8 @@ def main():
         names = [n for n in VARIANTS if n in results] + [n for n in results if n not in VARIANTS]
         (print_compact if args.compact else print_table)(results, names, voi)
         return
+    if not args.scene:
+        fail("a SCENE folder is required (e.g. samples/courtyard)")
     scene_dir = os.path.abspath(args.scene)
     if not os.path.isfile(os.path.join(scene_dir, "scene.json")):
         fail(f"{args.scene}: no scene.json")

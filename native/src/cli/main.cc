@@ -10,6 +10,7 @@
 #include "core/error.h"
 #include "io/scene.h"
 #include "io/atomic_file.h"
+#include "io/image_io.h"
 #include "pipeline/decompose.h"
 #include "pipeline/evaluate.h"
 #include "pipeline/info.h"
@@ -94,6 +95,19 @@ int main(int argc, char** argv) {
   decompose->add_flag("--vote-final-v,!--no-vote-final-v", vote_final_v,
                       "after every pass, the multi-view vote again with the views' final v (default); "
                       "--no-vote-final-v keeps each view's v");
+  double final_v_margin = sunshift::MultiViewVoteOptions().margin;
+  decompose->add_option("--final-v-vote-margin", final_v_margin,
+                        "the final-v vote moves a pixel where its voters' mean is this far from 1/2 (docs/multiview_vote.md)")
+      ->check(CLI::Range(0.0, 0.49))->capture_default_str();
+  bool final_v_just_across = false;
+  decompose->add_flag("--final-v-vote-just-across", final_v_just_across,
+                      "a pixel the final-v vote moves takes v just across 1/2 instead of its voters' mean");
+  bool second_pass = false, second_pass_oracle = false;
+  decompose->add_flag("--second-pass", second_pass,
+                      "every stage twice, the second stage 5 with the other views' voted final v as prior evidence "
+                      "(off; docs/multiview_vote.md)");
+  decompose->add_flag("--second-pass-oracle-gt", second_pass_oracle,
+                      "diagnostic: the second pass's evidence from the other views' GT visibility (gt/<view>/visibility.exr)");
   std::string unseen_sky = "atmosphere";
   decompose->add_option("--unseen-sky", unseen_sky,
                         "model of the sky no photo sees: atmosphere (single scattering, default) or preetham")
@@ -151,6 +165,21 @@ int main(int argc, char** argv) {
       options.shadow_labels.split_terminators = split_terminators;
       options.vote_views = vote_views;
       options.vote_final_v = vote_final_v;
+      options.final_v_vote.margin = final_v_margin;
+      options.final_v_vote.move_to_mean = !final_v_just_across;
+      options.second_pass = second_pass || second_pass_oracle;
+      if (second_pass_oracle) {
+        if (!scene.gt_path) throw sunshift::Error(scene_dir + ": --second-pass-oracle-gt needs a scene with a 'gt' folder");
+        for (const sunshift::View& view : scene.views) {
+          const std::string path = *scene.gt_path + "/" + view.name + "/visibility.exr";
+          const sunshift::Image all = sunshift::ReadImageChannels(path);
+          if (all.width() != view.camera.width() || all.height() != view.camera.height())
+            throw sunshift::Error(sunshift::Format(path, ": not ", view.camera.width(), "x", view.camera.height()));
+          sunshift::Image v(all.width(), all.height(), 1);
+          for (size_t p = 0; p < v.pixel_count(); ++p) v.values()[p] = all.values()[p * all.channels()];
+          options.second_pass_voter_v.push_back(std::move(v));
+        }
+      }
       options.environment.unseen_sky = unseen_sky == "preetham"
                                            ? sunshift::EnvMapOptions::UnseenSky::kPreetham
                                            : sunshift::EnvMapOptions::UnseenSky::kAtmosphere;

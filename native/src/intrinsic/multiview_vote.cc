@@ -208,8 +208,26 @@ MultiViewVoteResult VoteFinalVisibilityAcrossViews(const Mesh& proxy, const std:
         const bool shadow = mean < 0.5;
         if (shadow == (*v < 0.5f)) return;
         (shadow ? out->to_shadow : out->to_light) += 1;
-        *v = static_cast<float>(mean);
+        *v = options.move_to_mean ? static_cast<float>(mean) : (shadow ? 0.49f : 0.51f);
       });
+}
+
+std::vector<Image> OtherViewsShadowEvidence(const Mesh& proxy, const std::vector<MultiViewVoteView>& views,
+                                            const MultiViewVoteOptions& options) {
+  if (proxy.triangle_count() == 0) throw Error("OtherViewsShadowEvidence: the proxy has no triangles");
+  CheckOptions("OtherViewsShadowEvidence", options);
+  for (size_t k = 0; k < views.size(); ++k) CheckView(views[k], k);
+  std::vector<Image> evidence(views.size());
+  tbb::parallel_for(size_t{0}, views.size(), [&](size_t a) {
+    if (views[a].labels->empty()) return;
+    Image& out = evidence[a];
+    out.Resize(views[a].labels->width(), views[a].labels->height(), 1, -1.0f);
+    const Votes votes = GatherVotes(proxy, views, a, true, options);
+    for (size_t i = 0; i < votes.pixel.size(); ++i)
+      if (votes.voters[i] >= std::max(1, options.min_voters))
+        out.values()[static_cast<size_t>(votes.pixel[i])] = static_cast<float>(1.0 - votes.sum[i] / votes.voters[i]);
+  });
+  return evidence;
 }
 
 int ApplyVotedVisibility(const Image& rgb, const Image& voted, IntrinsicLayers* layers) {

@@ -47,6 +47,9 @@ struct MultiViewVoteOptions {
   int min_voters = 1;             // consistent voters needed
   double depth_slack = 0.005;     // relative depth tolerance of the z-buffer test (0.5 %: 2.5 cm at 5 m)
   float log_epsilon = 1e-3f;      // ε of ln(I + ε), radiance units (the labelling's ε)
+  // Final-v vote only: a moved pixel takes the voters' mean v (true), or v just across ½
+  // (½ ∓ 0.01, false: the label flips, R = I / S_tot barely changes). Session 7 measured both.
+  bool move_to_mean = true;
 };
 
 // One view's inputs. `labels` is stage 5's pixel image (0 shadow, 1 light, 0.5 unlabelled), or
@@ -83,6 +86,14 @@ MultiViewVoteResult VoteLabelsAcrossViews(const Mesh& proxy, const std::vector<M
 // result's `labels` are the voted v images; `to_shadow` / `to_light` count the pixels moved across ½.
 MultiViewVoteResult VoteFinalVisibilityAcrossViews(const Mesh& proxy, const std::vector<MultiViewVoteView>& views,
                                                    const MultiViewVoteOptions& options = {});
+
+// The other views' evidence for a second pass of stage 5 (session 7): per view, at each pixel with
+// at least one photo-consistent voter (the same tests as the final-v vote, on `labels` = the views'
+// final v), the voters' mean shadow fraction 1 − v; −1 elsewhere. Leave-one-out: a view's own v is
+// not its evidence. Empty images for views with empty `labels`. In the form of the stage-5 prior's
+// `fused_shadow` (LabelViewShadows).
+std::vector<Image> OtherViewsShadowEvidence(const Mesh& proxy, const std::vector<MultiViewVoteView>& views,
+                                            const MultiViewVoteOptions& options = {});
 
 // Writes a voted v into the layers where it differs: v, the label (v < ½ shadow) and R = I / S_tot
 // re-divided (guarded, clamped, as DivideReflectance). Returns the pixels changed.

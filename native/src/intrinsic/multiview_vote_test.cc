@@ -316,5 +316,67 @@ TEST(VoteFinalVisibilityAcrossViews, AViewWhoseVIsAcrossHalfNearTheBoundaryIsMov
     for (float v : with_nan.views[k].labels.values()) EXPECT_TRUE(v >= 0.0f && v <= 1.0f);
 }
 
+TEST(VoteFinalVisibilityAcrossViews, JustAcrossMovesToHalfPlusOrMinusAHundredth) {
+  const Mesh mesh = Ground(false);
+  const RayTracer tracer(mesh);
+  std::vector<TestView> views;
+  for (const Camera& c : ThreeCameras()) views.emplace_back(c, tracer, mesh);
+  const int wrong = Relabel(views[0], mesh, 0.25, 0.6, 0.3f);
+  ASSERT_GT(wrong, 40);
+  std::vector<MultiViewVoteView> inputs;
+  for (const TestView& v : views) inputs.push_back(v.Input());
+  MultiViewVoteOptions options;
+  options.move_to_mean = false;
+  const MultiViewVoteResult out = VoteFinalVisibilityAcrossViews(mesh, inputs, options);
+  EXPECT_EQ(out.views[0].to_light, wrong);
+  for (size_t p = 0; p < views[0].labels.pixel_count(); ++p) {
+    if (views[0].labels.values()[p] == 0.3f) EXPECT_EQ(out.views[0].labels.values()[p], 0.51f);
+  }
+}
+
+TEST(OtherViewsShadowEvidence, IsTheOtherViewsMeanShadowFractionLeaveOneOut) {
+  // View 0's strip (world x in [0.25, 0.6], lit) at v = 0.3; views 1 and 2 right. View 0's evidence
+  // there is the others' 1 − v = 0 (its own v does not count); views 1 and 2 see the strip as
+  // (1 − 0.3 + 1 − 1) / 2 = 0.35 shadow; every value is −1 or in [0, 1].
+  const Mesh mesh = Ground(false);
+  const RayTracer tracer(mesh);
+  std::vector<TestView> views;
+  for (const Camera& c : ThreeCameras()) views.emplace_back(c, tracer, mesh);
+  const Image truth0 = views[0].labels;
+  ASSERT_GT(Relabel(views[0], mesh, 0.25, 0.6, 0.3f), 40);
+  std::vector<MultiViewVoteView> inputs;
+  for (const TestView& v : views) inputs.push_back(v.Input());
+  const std::vector<Image> evidence = OtherViewsShadowEvidence(mesh, inputs);
+  ASSERT_EQ(evidence.size(), 3u);
+  int strip = 0, agreeing = 0, with_evidence = 0;
+  for (size_t p = 0; p < views[0].labels.pixel_count(); ++p) {
+    const float e = evidence[0].values()[p];
+    EXPECT_TRUE(e == -1.0f || (e >= 0.0f && e <= 1.0f));
+    if (e < 0.0f) continue;
+    ++with_evidence;
+    if (views[0].labels.values()[p] == 0.3f) {
+      ++strip;
+      EXPECT_NEAR(e, 0.0f, 1e-6f);
+    } else if (truth0.values()[p] == 0.0f || truth0.values()[p] == 1.0f) {
+      // away from the boundary the others agree with the truth
+      agreeing += std::abs(e - (1.0f - truth0.values()[p])) < 1e-6f;
+    }
+  }
+  EXPECT_GT(strip, 40);
+  EXPECT_GT(agreeing, with_evidence / 2);
+  int half_way = 0;
+  for (int k = 1; k < 3; ++k)
+    for (const float e : evidence[k].values()) half_way += std::abs(e - 0.35f) < 1e-4f;
+  EXPECT_GT(half_way, 40);
+  // A view without labels gets no evidence and gives none.
+  const Image none;
+  inputs[2].labels = &none;
+  const std::vector<Image> two = OtherViewsShadowEvidence(mesh, inputs);
+  EXPECT_TRUE(two[2].empty());
+  int only_view0 = 0;  // view 1's evidence on the strip is now view 0's alone: 1 − 0.3
+  for (const float e : two[1].values()) only_view0 += std::abs(e - 0.7f) < 1e-4f;
+  EXPECT_GT(only_view0, 40);
+}
+
 }  // namespace
 }  // namespace sunshift

@@ -65,9 +65,10 @@ Mesh ColoredProxy(const Mesh& proxy, const VertexRadiance& gathered, double* whi
   return colored;
 }
 
-}  // namespace
-
-json Decompose(const Scene& scene, const DecomposeOptions& options, const Progress& progress) {
+// One run of every stage. `evidence_in`: per view, the stage-5 prior evidence of a second pass
+// (OtherViewsShadowEvidence of the first run), or null; `evidence_out`: where a first run leaves it.
+json DecomposeOnce(const Scene& scene, const DecomposeOptions& options, const std::vector<Image>* evidence_in,
+                   std::vector<Image>* evidence_out, const Progress& progress) {
   if (options.out_dir.empty()) throw Error("decompose: no output folder given");
   const fs::path out(options.out_dir);
   StageTimer timer;
@@ -143,7 +144,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
     if (options.label_shadows) {
       all_labels[k] = LabelViewShadows(scene.views[k], pixels[k], gathered.view_samples[k], irradiance, sun_color,
                                        confident_shadow.empty() ? ProxyCastShadowPixels(pixels[k]) : confident_shadow[k],
-                                       options.shadow_labels);
+                                       options.shadow_labels, evidence_in ? &(*evidence_in)[k] : nullptr);
     } else {
       all_labels[k].why = "skipped: --no-label-shadows; visibility from the proxy";
     }
@@ -273,6 +274,16 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
     }
     final_vote_message = voted.message;
   }
+  if (evidence_out) {  // a second pass's stage-5 evidence: the other views' final v (or the oracle's)
+    std::vector<MultiViewVoteView> inputs(scene.views.size());
+    const Image none;
+    for (size_t k = 0; k < scene.views.size(); ++k)
+      inputs[k] = {&scene.views[k].camera, &scene.views[k].image.rgb, &scene.views[k].image.valid, &maps[k],
+                   !all_labels[k].ran                       ? &none
+                   : options.second_pass_voter_v.empty() ? &final_layers[k].visibility
+                                                         : &options.second_pass_voter_v[k]};
+    *evidence_out = OtherViewsShadowEvidence(scene.proxy, inputs, options.final_v_vote);
+  }
   const double final_vote_s = final_vote_timer.Lap();
   for (size_t k = 0; k < scene.views.size(); ++k)
     WriteImage((out / "layers" / (scene.views[k].name + ".exr")).string(), PackLayers(final_layers[k]),
@@ -361,6 +372,30 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                        {"views", casters["views"]}, {"fused", casters["fused"]}};
   report["timings"] = timings;
   WriteTextAtomically((out / "lighting.json").string(), report.dump(2) + "\n");
+  return report;
+}
+
+}  // namespace
+
+json Decompose(const Scene& scene, const DecomposeOptions& options, const Progress& progress) {
+  if (!options.second_pass) return DecomposeOnce(scene, options, nullptr, nullptr, progress);
+  if (!options.second_pass_voter_v.empty() && options.second_pass_voter_v.size() != scene.views.size())
+    throw Error(Format("decompose: ", options.second_pass_voter_v.size(), " oracle visibility images for ",
+                       scene.views.size(), " views"));
+  // Session 7 (docs/multiview_vote.md): every stage twice; the second run's stage 5 takes the
+  // first run's other views' final v as its prior evidence. The second run overwrites the outputs.
+  std::vector<Image> evidence;
+  StageTimer timer;
+  DecomposeOnce(scene, options, nullptr, &evidence, progress);
+  const double first_s = timer.Lap();
+  json report = DecomposeOnce(scene, options, &evidence, nullptr, progress);
+  size_t evidence_pixels = 0;
+  for (const Image& e : evidence)
+    for (const float f : e.values()) evidence_pixels += f >= 0.0f;
+  report["second_pass"] = {{"ran", true}, {"oracle", !options.second_pass_voter_v.empty()},
+                           {"evidence_pixels", evidence_pixels}, {"first_pass_s", first_s},
+                           {"second_pass_s", timer.Lap()}};
+  WriteTextAtomically((fs::path(options.out_dir) / "lighting.json").string(), report.dump(2) + "\n");
   return report;
 }
 

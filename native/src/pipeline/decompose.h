@@ -53,6 +53,13 @@ struct DecomposeOptions {
   // within -0.002 / +0.007 dB; levels 0 / 1 / 3 +0.0009 / +0.0028 / -0.0004 (docs/multiview_vote.md).
   bool vote_final_v = true;
   MultiViewVoteOptions final_v_vote;
+  // Session 7, off (docs/multiview_vote.md): every stage twice; the second run's stage 5 takes the
+  // first run's other views' voted final v (OtherViewsShadowEvidence) as prior evidence beside the
+  // proxy's, weighted as the vertex fusion (ShadowLabelOptions::fusion_weight).
+  bool second_pass = false;
+  // Oracle (diagnostic): one image per view (the GT visibility) as the second pass's voters instead
+  // of the first run's final v; empty for the real second pass.
+  std::vector<Image> second_pass_voter_v;
   // Stage 7 (thesis 3.5), on by default since session 4: with the atmosphere sky and the delta
   // cosine its penumbra re-solve raises relit PSNR at every GT sun of proxy levels 0-3 but one
   // (level 3 az+40 -0.05 dB); courtyard +0.19/+0.08/+0.34/+0.12 dB, shadow F1 0.9311 -> 0.9291

@@ -65,42 +65,52 @@ Mesh ColoredProxy(const Mesh& proxy, const VertexRadiance& gathered, double* whi
   return colored;
 }
 
-// One run of every stage. `evidence_in`: per view, the stage-5 prior evidence of a second pass
-// (OtherViewsShadowEvidence of the first run), or null; `evidence_out`: where a first run leaves it.
-json DecomposeOnce(const Scene& scene, const DecomposeOptions& options, const std::vector<Image>* evidence_in,
-                   std::vector<Image>* evidence_out, const Progress& progress) {
-  if (options.out_dir.empty()) throw Error("decompose: no output folder given");
-  const fs::path out(options.out_dir);
-  StageTimer timer;
+// Stages 1-4, which a second pass of stages 5-7 does not repeat.
+struct EarlyStages {
+  std::vector<ViewMaps> maps;
+  VertexRadiance gathered;
+  MainPlane plane;
+  EnvironmentMap env;
+  VertexIrradiance irradiance;
+  std::vector<PixelLighting> pixels;
+  json sun_report;
+  Eigen::Vector3d sun_color;
+  std::vector<size_t> confident_shadow;  // per view, when stage 4 ran
   json timings;
+};
+
+EarlyStages RunEarlyStages(const Scene& scene, const DecomposeOptions& options, const RayTracer& tracer,
+                           const Progress& progress) {
+  StageTimer timer;
+  EarlyStages early;
+  json& timings = early.timings;
 
   // Stage 1: gather.
-  const RayTracer tracer(scene.proxy);
-  std::vector<ViewMaps> maps;
+  std::vector<ViewMaps>& maps = early.maps;
   for (const View& view : scene.views) maps.push_back(RenderViewMaps(tracer, view.camera, progress));
-  const VertexRadiance gathered = GatherVertexRadiance(scene.proxy, scene.views, maps, options.gather, progress);
+  early.gathered = GatherVertexRadiance(scene.proxy, scene.views, maps, options.gather, progress);
   timings["gather_s"] = timer.Lap();
+  const VertexRadiance& gathered = early.gathered;
 
   // Stage 2: environment map, above the proxy's main plane.
-  const MainPlane plane = FindMainPlane(scene.proxy, scene.up, options.main_plane);
-  const EnvironmentMap env =
-      BuildEnvironmentMap(scene.views, maps, scene.sun_direction, plane.normal, options.environment, progress);
+  early.plane = FindMainPlane(scene.proxy, scene.up, options.main_plane);
+  early.env = BuildEnvironmentMap(scene.views, maps, scene.sun_direction, early.plane.normal, options.environment,
+                                  progress);
   timings["environment_s"] = timer.Lap();
 
   // Stage 3: per-vertex irradiance and proxy visibility; then per pixel.
-  const VertexIrradiance irradiance = ComputeVertexIrradiance(
-      tracer, gathered.normals, gathered.median_radiance, gathered.view_count, env, scene.sun_direction,
-      options.irradiance, progress);
-  std::vector<PixelLighting> pixels;
+  early.irradiance = ComputeVertexIrradiance(tracer, gathered.normals, gathered.median_radiance, gathered.view_count,
+                                             early.env, scene.sun_direction, options.irradiance, progress);
+  std::vector<PixelLighting>& pixels = early.pixels;
   for (size_t k = 0; k < scene.views.size(); ++k)
-    pixels.push_back(SplatVertexLighting(tracer, scene.views[k].camera, maps[k], gathered.normals, irradiance,
+    pixels.push_back(SplatVertexLighting(tracer, scene.views[k].camera, maps[k], gathered.normals, early.irradiance,
                                          scene.sun_direction, options.pixels));
   timings["irradiance_s"] = timer.Lap();
 
   // Stage 4: sun colour (skipped when scene.json gives it).
-  json sun_report;
-  Eigen::Vector3d sun_color;
-  std::vector<size_t> confident_shadow;  // per view, when stage 4 ran
+  json& sun_report = early.sun_report;
+  Eigen::Vector3d& sun_color = early.sun_color;
+  std::vector<size_t>& confident_shadow = early.confident_shadow;
   if (scene.sun.color) {
     sun_color = *scene.sun.color;
     sun_report = {{"source", "scene.json"}};
@@ -132,6 +142,28 @@ json DecomposeOnce(const Scene& scene, const DecomposeOptions& options, const st
                               {"per_view", kmeans_per_view}}}};
   }
   timings["sun_color_s"] = timer.Lap();
+  return early;
+}
+
+// Stages 5-8 and the outputs. `evidence_in`: per view, the stage-5 prior evidence of a second pass
+// (OtherViewsShadowEvidence of a first pass), or null. With `evidence_out`, a first pass: stages
+// 5-7 and the final-v vote, then the evidence for the second pass is left there and nothing is
+// written (returns an empty report).
+json RunLateStages(const Scene& scene, const DecomposeOptions& options, const RayTracer& tracer,
+                   const EarlyStages& early, const std::vector<Image>* evidence_in, std::vector<Image>* evidence_out,
+                   const Progress& progress) {
+  const fs::path out(options.out_dir);
+  StageTimer timer;
+  json timings = early.timings;
+  const std::vector<ViewMaps>& maps = early.maps;
+  const VertexRadiance& gathered = early.gathered;
+  const MainPlane& plane = early.plane;
+  const EnvironmentMap& env = early.env;
+  const VertexIrradiance& irradiance = early.irradiance;
+  const std::vector<PixelLighting>& pixels = early.pixels;
+  const json& sun_report = early.sun_report;
+  const Eigen::Vector3d& sun_color = early.sun_color;
+  const std::vector<size_t>& confident_shadow = early.confident_shadow;
 
   // Stage 5: shadow labels per view; the layers take the labels' visibility. The proxy-only
   // layers are written beside them as the baseline later stages are measured against.
@@ -219,8 +251,9 @@ json DecomposeOnce(const Scene& scene, const DecomposeOptions& options, const st
     layers_s += view_timer.Lap();
     const std::string name = view.name + ".exr";
     final_layers[k] = std::move(layers.layers);
-    WriteImage((out / "baselines" / "proxy_only" / name).string(), PackLayers(ProxyOnlyLayers(view, pixels[k], sun_color)),
-               LayerChannelNames(), false);
+    if (!evidence_out)
+      WriteImage((out / "baselines" / "proxy_only" / name).string(), PackLayers(ProxyOnlyLayers(view, pixels[k], sun_color)),
+                 LayerChannelNames(), false);
     json entry = {{"name", view.name}, {"shadow_labels", {{"ran", labels.ran}, {"why", labels.why}}}};
     if (labels.ran)
       entry["shadow_labels"].update({{"segments", labels.segments}, {"samples", labels.samples},
@@ -283,6 +316,7 @@ json DecomposeOnce(const Scene& scene, const DecomposeOptions& options, const st
                    : options.second_pass_voter_v.empty() ? &final_layers[k].visibility
                                                          : &options.second_pass_voter_v[k]};
     *evidence_out = OtherViewsShadowEvidence(scene.proxy, inputs, options.final_v_vote);
+    return json();
   }
   const double final_vote_s = final_vote_timer.Lap();
   for (size_t k = 0; k < scene.views.size(); ++k)
@@ -378,23 +412,25 @@ json DecomposeOnce(const Scene& scene, const DecomposeOptions& options, const st
 }  // namespace
 
 json Decompose(const Scene& scene, const DecomposeOptions& options, const Progress& progress) {
-  if (!options.second_pass) return DecomposeOnce(scene, options, nullptr, nullptr, progress);
+  if (options.out_dir.empty()) throw Error("decompose: no output folder given");
   if (!options.second_pass_voter_v.empty() && options.second_pass_voter_v.size() != scene.views.size())
     throw Error(Format("decompose: ", options.second_pass_voter_v.size(), " oracle visibility images for ",
                        scene.views.size(), " views"));
-  // Session 7 (docs/multiview_vote.md): every stage twice; the second run's stage 5 takes the
-  // first run's other views' final v as its prior evidence. The second run overwrites the outputs.
+  const RayTracer tracer(scene.proxy);
+  const EarlyStages early = RunEarlyStages(scene, options, tracer, progress);
+  if (!options.second_pass) return RunLateStages(scene, options, tracer, early, nullptr, nullptr, progress);
+  // Session 7 (docs/multiview_vote.md): stages 5-7 twice; the second pass's stage 5 takes the first
+  // pass's other views' voted final v as its prior evidence.
   std::vector<Image> evidence;
   StageTimer timer;
-  DecomposeOnce(scene, options, nullptr, &evidence, progress);
+  RunLateStages(scene, options, tracer, early, nullptr, &evidence, progress);
   const double first_s = timer.Lap();
-  json report = DecomposeOnce(scene, options, &evidence, nullptr, progress);
   size_t evidence_pixels = 0;
   for (const Image& e : evidence)
     for (const float f : e.values()) evidence_pixels += f >= 0.0f;
+  json report = RunLateStages(scene, options, tracer, early, &evidence, nullptr, progress);
   report["second_pass"] = {{"ran", true}, {"oracle", !options.second_pass_voter_v.empty()},
-                           {"evidence_pixels", evidence_pixels}, {"first_pass_s", first_s},
-                           {"second_pass_s", timer.Lap()}};
+                           {"evidence_pixels", evidence_pixels}, {"first_pass_s", first_s}};
   WriteTextAtomically((fs::path(options.out_dir) / "lighting.json").string(), report.dump(2) + "\n");
   return report;
 }

@@ -127,3 +127,23 @@ def test_unseen_sky_model_option(cli, tmp_path):
     assert preetham["sky"]["unseen_sky"] == {"model": "perez-preetham"}
     r = cli("-q", "decompose", FIXTURE_SCENE, "-o", tmp_path / "x", "--unseen-sky", "hosek")
     assert r.returncode != 0 and "unseen-sky" in r.stderr
+
+
+def test_second_pass_runs_by_default_with_the_other_views_evidence(cli, native, tmp_path):
+    """Stages 5-7 run twice by default, the second stage 5 with the other views' voted final v as
+    prior evidence (docs/multiview_vote.md, session 7); --no-second-pass runs them once; the GT
+    oracle of the evidence is reported as such; the layers stay finite and in range either way."""
+    default = run(cli, FIXTURE_SCENE, tmp_path / "a")
+    once = run(cli, FIXTURE_SCENE, tmp_path / "b", "--no-second-pass")
+    oracle = run(cli, FIXTURE_SCENE, tmp_path / "c", "--second-pass-oracle-gt")
+    assert default["second_pass"]["ran"] and not default["second_pass"]["oracle"]
+    assert default["second_pass"]["evidence_pixels"] > 0
+    assert default["second_pass"]["first_pass_s"] >= 0
+    assert "second_pass" not in once
+    assert oracle["second_pass"]["oracle"] and oracle["second_pass"]["evidence_pixels"] > 0
+    for out in ("a", "b", "c"):
+        for name in ("front", "side", "back"):
+            data, names = native.read_channels(str(tmp_path / out / "layers" / f"{name}.exr"))
+            assert np.isfinite(data).all()
+            v = data[..., names.index("visibility.V")]
+            assert ((v >= 0) & (v <= 1)).all()

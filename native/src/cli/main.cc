@@ -102,10 +102,10 @@ int main(int argc, char** argv) {
   bool final_v_just_across = false;
   decompose->add_flag("--final-v-vote-just-across", final_v_just_across,
                       "a pixel the final-v vote moves takes v just across 1/2 instead of its voters' mean");
-  bool second_pass = false, second_pass_oracle = false;
-  decompose->add_flag("--second-pass", second_pass,
-                      "every stage twice, the second stage 5 with the other views' voted final v as prior evidence "
-                      "(off; docs/multiview_vote.md)");
+  bool second_pass = true, second_pass_oracle = false;
+  decompose->add_flag("--second-pass,!--no-second-pass", second_pass,
+                      "stages 5-7 twice, the second stage 5 with the other views' voted final v as prior evidence "
+                      "(default; docs/multiview_vote.md); --no-second-pass runs them once");
   decompose->add_flag("--second-pass-oracle-gt", second_pass_oracle,
                       "diagnostic: the second pass's evidence from the other views' GT visibility (gt/<view>/visibility.exr)");
   std::string unseen_sky = "atmosphere";

@@ -53,10 +53,12 @@ struct DecomposeOptions {
   // within -0.002 / +0.007 dB; levels 0 / 1 / 3 +0.0009 / +0.0028 / -0.0004 (docs/multiview_vote.md).
   bool vote_final_v = true;
   MultiViewVoteOptions final_v_vote;
-  // Session 7, off (docs/multiview_vote.md): every stage twice; the second run's stage 5 takes the
-  // first run's other views' voted final v (OtherViewsShadowEvidence) as prior evidence beside the
-  // proxy's, weighted as the vertex fusion (ShadowLabelOptions::fusion_weight).
-  bool second_pass = false;
+  // A second pass of stages 5-7 (session 7): its stage 5 takes the first pass's other views' voted
+  // final v (OtherViewsShadowEvidence) as prior evidence beside the proxy's, weighted as the vertex
+  // fusion (ShadowLabelOptions::fusion_weight); then the votes again. Same session, courtyard F1
+  // 0.9410 -> 0.9423, levels 0 / 1 / 3 +0.0004 / +0.0015 / +0.0110, reflectance LMSE lower at every
+  // level, relit PSNR -0.040 to +0.232 dB; decompose ~1.4x (docs/multiview_vote.md, "Session 7").
+  bool second_pass = true;
   // Oracle (diagnostic): one image per view (the GT visibility) as the second pass's voters instead
   // of the first run's final v; empty for the real second pass.
   std::vector<Image> second_pass_voter_v;

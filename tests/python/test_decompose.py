@@ -138,7 +138,7 @@ def test_second_pass_runs_by_default_with_the_other_views_evidence(cli, native, 
     oracle = run(cli, FIXTURE_SCENE, tmp_path / "c", "--second-pass-oracle-gt")
     assert default["second_pass"]["ran"] and not default["second_pass"]["oracle"]
     assert default["second_pass"]["evidence_pixels"] > 0
-    assert default["second_pass"]["first_pass_s"] >= 0
+    assert default["timings"]["first_pass_s"] >= 0
     assert "second_pass" not in once
     assert oracle["second_pass"]["oracle"] and oracle["second_pass"]["evidence_pixels"] > 0
     for out in ("a", "b", "c"):

@@ -430,7 +430,8 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
     for (const float f : e.values()) evidence_pixels += f >= 0.0f;
   json report = RunLateStages(scene, options, tracer, early, &evidence, nullptr, progress);
   report["second_pass"] = {{"ran", true}, {"oracle", !options.second_pass_voter_v.empty()},
-                           {"evidence_pixels", evidence_pixels}, {"first_pass_s", first_s}};
+                           {"evidence_pixels", evidence_pixels}};
+  report["timings"]["first_pass_s"] = first_s;  // stages 5-7 and the votes, the first time
   WriteTextAtomically((fs::path(options.out_dir) / "lighting.json").string(), report.dump(2) + "\n");
   return report;
 }

@@ -330,7 +330,9 @@ TEST(VoteFinalVisibilityAcrossViews, JustAcrossMovesToHalfPlusOrMinusAHundredth)
   const MultiViewVoteResult out = VoteFinalVisibilityAcrossViews(mesh, inputs, options);
   EXPECT_EQ(out.views[0].to_light, wrong);
   for (size_t p = 0; p < views[0].labels.pixel_count(); ++p) {
-    if (views[0].labels.values()[p] == 0.3f) EXPECT_EQ(out.views[0].labels.values()[p], 0.51f);
+    if (views[0].labels.values()[p] == 0.3f) {
+      EXPECT_EQ(out.views[0].labels.values()[p], 0.51f);
+    }
   }
 }
 

@@ -56,8 +56,8 @@ struct DecomposeOptions {
   // A second pass of stages 5-7 (session 7): its stage 5 takes the first pass's other views' voted
   // final v (OtherViewsShadowEvidence) as prior evidence beside the proxy's, weighted as the vertex
   // fusion (ShadowLabelOptions::fusion_weight); then the votes again. Same session, courtyard F1
-  // 0.9410 -> 0.9423, levels 0 / 1 / 3 +0.0004 / +0.0015 / +0.0110, reflectance LMSE lower at every
-  // level, relit PSNR -0.040 to +0.232 dB; decompose ~1.4x (docs/multiview_vote.md, "Session 7").
+  // 0.9426 -> 0.9440, levels 0 / 1 / 3 +0.0005 / +0.0013 / +0.0109, reflectance LMSE lower at every
+  // level, relit PSNR -0.041 to +0.231 dB; decompose ~1.2-1.4x (docs/multiview_vote.md, "Session 7").
   bool second_pass = true;
   // Oracle (diagnostic): one image per view (the GT visibility) as the second pass's voters instead
   // of the first run's final v; empty for the real second pass.

@@ -388,12 +388,18 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
   report["irradiance"] = {{"rays_per_vertex", options.irradiance.rays_per_vertex},
                           {"rays_traced", irradiance.rays_traced}, {"seed", options.irradiance.seed},
                           {"indirect", options.irradiance.compute_indirect}};
+  // What the layers model names: the multi-view passes run only with labels and more than one view.
+  const bool multiview = options.label_shadows && scene.views.size() > 1;
   report["layers"] = {
       {"model", std::string(options.label_shadows ? "shadow labels + matted penumbra (stage 6)"
                                                   : "proxy visibility + matted penumbra (stage 6)") +
                     (options.refine ? " + S_env refinement and penumbra re-solve (stage 7)" : "") +
+                    (options.refine && options.lattice.enabled ? " + lit lattice gaps" : "") +
                     (options.thin_shadows ? " + thin shadows by colour" : "") +
-                    (options.window_shadows.enabled ? " + window-reveal shadows" : "")},
+                    (options.window_shadows.enabled ? " + window-reveal shadows" : "") +
+                    (multiview && options.vote_views ? " + multi-view label vote" : "") +
+                    (multiview && options.vote_final_v ? " + multi-view final-v vote" : "") +
+                    (options.label_shadows && options.second_pass ? " + second pass of stages 5-7" : "")},
       {"shadings", options.pixel_layers.propagate_shadings ? "image-guided propagation from the vertex pixels"
                                                            : "splatted from the vertices (barycentric)"},
       {"why", "binary visibility from the labels where labelling ran, the proxy's elsewhere; penumbra by Levin "

@@ -83,6 +83,17 @@ void ProxySunVisibility(const RayTracer& tracer, const PixelLighting& lighting, 
   for (size_t i = 0; i < index.size(); ++i) visibility->values()[static_cast<size_t>(index[i])] = blocked[i] ? 0.0f : 1.0f;
 }
 
+void CheckPostPassInputs(const Image& rgb, const Mask& valid, const PixelLighting& lighting,
+                         const IntrinsicLayers& l, const char* who) {
+  if (rgb.channels() != 3 || valid.channels() != 1 || !valid.SameSize(rgb) || !lighting.covered.SameSize(rgb) ||
+      !lighting.sun_cosine.SameSize(rgb) || !l.visibility.SameSize(rgb) || !l.shadow_label.SameSize(rgb) ||
+      !l.sun_shading.SameSize(rgb) || !l.sky_shading.SameSize(rgb) || !l.indirect_shading.SameSize(rgb) ||
+      !l.reflectance.SameSize(rgb) || l.sun_shading.channels() != 3 || l.sky_shading.channels() != 3 ||
+      l.indirect_shading.channels() != 3 || l.reflectance.channels() != 3 || l.visibility.channels() != 1 ||
+      l.shadow_label.channels() != 1)
+    throw InternalError(Format(who, ": photo, masks, lighting and layers must share one size"));
+}
+
 void DivideReflectance(const Image& radiance, const IntrinsicLayers& s, Image* reflectance) {
   const int w = radiance.width(), h = radiance.height();
   reflectance->Resize(w, h, 3);

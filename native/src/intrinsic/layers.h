@@ -63,6 +63,12 @@ struct IntrinsicLayers {
 // v = 1 and label 0.5. Shadow labels are left unlabelled (0.5): no labelling has run.
 IntrinsicLayers ProxyOnlyLayers(const View& view, const PixelLighting& lighting, const Eigen::Vector3d& sun_color);
 
+// The check every post-pass on a view's finished layers makes (thin and window shadows): the photo
+// (3 ch), its valid mask, the proxy's lighting and all layers share one size, with the layers'
+// channel counts; otherwise an InternalError naming `who` (a caller's bug, not bad input).
+void CheckPostPassInputs(const Image& rgb, const Mask& valid, const PixelLighting& lighting,
+                         const IntrinsicLayers& layers, const char* who);
+
 // R = I / S per channel with a guarded denominator and the reflectance clamp.
 void DivideReflectance(const Image& radiance, const IntrinsicLayers& shading_source, Image* reflectance);
 

@@ -37,13 +37,7 @@ WindowShadowResult DetectWindowShadows(const Image& rgb, const Mask& valid, cons
   SUNSHIFT_CHECK(layers != nullptr);
   IntrinsicLayers& l = *layers;
   const int w = rgb.width(), h = rgb.height();
-  if (rgb.channels() != 3 || valid.channels() != 1 || !valid.SameSize(rgb) || !lighting.covered.SameSize(rgb) ||
-      !lighting.sun_cosine.SameSize(rgb) || !l.visibility.SameSize(rgb) || !l.shadow_label.SameSize(rgb) ||
-      !l.sun_shading.SameSize(rgb) || !l.sky_shading.SameSize(rgb) || !l.indirect_shading.SameSize(rgb) ||
-      !l.reflectance.SameSize(rgb) || l.sun_shading.channels() != 3 || l.sky_shading.channels() != 3 ||
-      l.indirect_shading.channels() != 3 || l.reflectance.channels() != 3 || l.visibility.channels() != 1 ||
-      l.shadow_label.channels() != 1)
-    throw InternalError("DetectWindowShadows: photo, masks, lighting and layers must share one size");
+  CheckPostPassInputs(rgb, valid, lighting, l, "DetectWindowShadows");
 
   // Sun-facing usable pixels and their R luminance (mean of the channels).
   const size_t n = rgb.pixel_count();

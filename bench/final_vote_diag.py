@@ -101,15 +101,22 @@ def gather(views, V, F, tri_n):
             a["voters"].append((sel, pix[sel], wts[sel], views.index(b)))
 
 
+def voter_sums(a, sources):
+    """Per candidate pixel of view a: the sum of its voters' bilinear values from sources[view], and
+    the voter count."""
+    n = len(a["idx"])
+    s, c = np.zeros(n), np.zeros(n)
+    for sel, pix, wts, kb in a["voters"]:
+        s[sel] += (wts * sources[kb].ravel()[pix]).sum(1)
+        c[sel] += 1
+    return s, c
+
+
 def vote(views, sources, own, margin, move="mean", count_own=True, min_voters=1, min_voters_to_shadow=1):
     """One round: per view the voted v (a copy), voters' values from sources[k], own values own[k]."""
     out, stats = [], []
     for k, a in enumerate(views):
-        n = len(a["idx"])
-        s, c = np.zeros(n), np.zeros(n)
-        for sel, pix, wts, kb in a["voters"]:
-            s[sel] += (wts * sources[kb].ravel()[pix]).sum(1)
-            c[sel] += 1
+        s, c = voter_sums(a, sources)
         mine = own[k].ravel()[a["idx"]]
         mine_ok = (mine >= 0) & (mine <= 1)
         mean = np.where(c > 0, (s + (mine if count_own else 0)) / np.maximum(c + (1 if count_own else 0), 1), 0.5)
@@ -254,11 +261,7 @@ def main():
     # point than p: the proxy put X off the surface) or not (then the voters' v is wrong there)?
     cause = {}
     for k, a in enumerate(views):
-        n = len(a["idx"])
-        s_gt, c = np.zeros(n), np.zeros(n)
-        for sel, pix, wts, kb in a["voters"]:
-            s_gt[sel] += (wts * gt_v[kb].ravel()[pix]).sum(1)
-            c[sel] += 1
+        s_gt, c = voter_sums(a, gt_v)
         moved = st_one[k]["moved_mask"]
         px = a["idx"][moved]
         keep = a["eval_valid"].ravel()[px]

@@ -140,6 +140,14 @@ def f1_of(tp, fp, fn):
     return 1.0 if tp + fp + fn == 0 else 2 * tp / (2 * tp + fp + fn)
 
 
+def check_against_eval(eval_json, f1):
+    """Prints whether `f1` is eval's shadow F1 in the report eval_json (to 1e-6)."""
+    with open(eval_json) as fh:
+        ev = json.load(fh)["summary"]["shadow"]["f1"]
+    ev = ev["sunshift"] if isinstance(ev, dict) else ev
+    print(f"check against eval: {ev:.8f} vs {f1:.8f} -> {'OK' if abs(ev - f1) <= 1e-6 else 'MISMATCH'}")
+
+
 def f1_after_flip(counts, gt_lit, flip):
     """Shadow F1 of a view after setting the population pixels in `flip` lit. counts = (tp, fp, fn)."""
     tp, fp, fn = counts

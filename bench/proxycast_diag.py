@@ -199,10 +199,7 @@ def main():
     report = {"f1_now": f0, "per_view_f1": per0, "views": []}
     print(f"F1 now {f0:.6f}")
     if args.eval_json:
-        with open(args.eval_json) as fh:
-            ev = json.load(fh)["summary"]["shadow"]["f1"]
-        ev = ev["sunshift"] if isinstance(ev, dict) else ev
-        print(f"check against eval: {ev:.8f} vs {f0:.8f} -> {'OK' if abs(ev - f0) <= 1e-6 else 'MISMATCH'}")
+        fd.check_against_eval(args.eval_json, f0)
 
     print("\nper view: valid px | proxy-cast px, GT lit among them, OUR FP among them | OUR FP in the lit class | view FP")
     for d in views:

@@ -95,10 +95,7 @@ def main():
     report = {"f1": f0, "precision": p0, "recall": r0, "regions": {}}
     print(f"F1 (eval's) {f0:.6f}  precision {p0:.6f} recall {r0:.6f}")
     if args.eval_json:
-        with open(args.eval_json) as fh:
-            ev = json.load(fh)["summary"]["shadow"]["f1"]
-        ev = ev["sunshift"] if isinstance(ev, dict) else ev
-        print(f"check against eval: {ev:.8f} vs {f0:.8f} -> {'OK' if abs(ev - f0) <= 1e-6 else 'MISMATCH'}")
+        fd.check_against_eval(args.eval_json, f0)
     for k in DILATIONS:
         (p, r, f), per = score(lambda d: d["regions"][k])
         tot = np.zeros(7, np.int64)

@@ -148,7 +148,8 @@ EarlyStages RunEarlyStages(const Scene& scene, const DecomposeOptions& options, 
 // Stages 5-8 and the outputs. `evidence_in`: per view, the stage-5 prior evidence of a second pass
 // (OtherViewsShadowEvidence of a first pass), or null. With `evidence_out`, a first pass: stages
 // 5-7 and the final-v vote, then the evidence for the second pass is left there and nothing is
-// written (returns an empty report).
+// written (returns an empty report). Without it, the layers, baselines, envmap and casters are
+// written and the lighting.json report is returned; Decompose writes it, once.
 json RunLateStages(const Scene& scene, const DecomposeOptions& options, const RayTracer& tracer,
                    const EarlyStages& early, const std::vector<Image>* evidence_in, std::vector<Image>* evidence_out,
                    const Progress& progress) {
@@ -411,7 +412,6 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
                                 "proxy distance; clusters without proxy support kept as standing occluders"},
                        {"views", casters["views"]}, {"fused", casters["fused"]}};
   report["timings"] = timings;
-  WriteTextAtomically((out / "lighting.json").string(), report.dump(2) + "\n");
   return report;
 }
 
@@ -424,7 +424,12 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                        scene.views.size(), " views"));
   const RayTracer tracer(scene.proxy);
   const EarlyStages early = RunEarlyStages(scene, options, tracer, progress);
-  if (!options.second_pass) return RunLateStages(scene, options, tracer, early, nullptr, nullptr, progress);
+  const fs::path lighting_json = fs::path(options.out_dir) / "lighting.json";
+  if (!options.second_pass) {
+    const json report = RunLateStages(scene, options, tracer, early, nullptr, nullptr, progress);
+    WriteTextAtomically(lighting_json.string(), report.dump(2) + "\n");
+    return report;
+  }
   // Session 7 (docs/multiview_vote.md): stages 5-7 twice; the second pass's stage 5 takes the first
   // pass's other views' voted final v as its prior evidence.
   std::vector<Image> evidence;
@@ -438,7 +443,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   report["second_pass"] = {{"ran", true}, {"oracle", !options.second_pass_voter_v.empty()},
                            {"evidence_pixels", evidence_pixels}};
   report["timings"]["first_pass_s"] = first_s;  // stages 5-7 and the votes, the first time
-  WriteTextAtomically((fs::path(options.out_dir) / "lighting.json").string(), report.dump(2) + "\n");
+  WriteTextAtomically(lighting_json.string(), report.dump(2) + "\n");
   return report;
 }
 

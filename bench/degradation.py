@@ -90,21 +90,30 @@ def colmap_images(path):
     return head, [(body[i], body[i + 1]) for i in range(0, len(body), 2)]
 
 
+def blender_proxy(script, scene_dir, level, out, what, extra=()):
+    """Run `script` (make_scene.py or a patching wrapper of it) with `extra` arguments and
+    `--only-proxy --from-scene scene_dir --degradation level --out out` in background Blender;
+    return out/proxy.ply. `what` names the proxy in the error message."""
+    path = os.path.join(out, "proxy.ply")
+    blender = shutil.which("blender")
+    if not blender:
+        fail(f"{what} needs Blender to build its proxy and no `blender` is on PATH")
+    r = subprocess.run([blender, "-b", "--factory-startup", "--python-exit-code", "1", "--python", script, "--",
+                        *extra, "--only-proxy", "--from-scene", scene_dir, "--degradation", str(level), "--out", out],
+                       capture_output=True, text=True)
+    if r.returncode != 0 or not os.path.exists(path):
+        fail(f"proxy of {what} ({os.path.basename(script)} --degradation {level}) failed: "
+             f"{(r.stderr + r.stdout).strip()[-800:]}")
+    return path
+
+
 def make_proxy(scene_dir, level, cache):
     """proxy.ply of `scene_dir` at `level`: cached in `cache`, built by make_scene.py --only-proxy."""
     out = os.path.join(cache, f"proxy_level{level}")
     path = os.path.join(out, "proxy.ply")
     if os.path.exists(path):
         return path
-    blender = shutil.which("blender")
-    if not blender:
-        fail(f"level {level} needs Blender (make_scene.py --only-proxy) and no `blender` is on PATH")
-    r = subprocess.run([blender, "-b", "--factory-startup", "--python-exit-code", "1", "--python", MAKE_SCENE, "--",
-                        "--only-proxy", "--from-scene", scene_dir, "--degradation", str(level), "--out", out],
-                       capture_output=True, text=True)
-    if r.returncode != 0 or not os.path.exists(path):
-        fail(f"make_scene.py --only-proxy --degradation {level} failed: {r.stderr.strip()[-800:]}")
-    return path
+    return blender_proxy(MAKE_SCENE, scene_dir, level, out, f"level {level}")
 
 
 def make_variant(scene_dir, dst, proxy_path, step):

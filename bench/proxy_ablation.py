@@ -93,16 +93,8 @@ def build_proxy(scene_dir, name, cache):
     path = os.path.join(out, "proxy.ply")
     if os.path.exists(path):
         return path
-    blender = shutil.which("blender")
-    if not blender:
-        fail(f"variant {name} needs Blender to build its proxy and no `blender` is on PATH")
-    r = subprocess.run([blender, "-b", "--factory-startup", "--python-exit-code", "1", "--python", HELPER, "--",
-                        "--patch", json.dumps(patch), *(["--rng-salt", str(salt)] if salt is not None else []),
-                        "--only-proxy", "--from-scene", scene_dir,
-                        "--degradation", str(level), "--out", out], capture_output=True, text=True)
-    if r.returncode != 0 or not os.path.exists(path):
-        fail(f"proxy of {name} (level {level}, patch {patch}) failed: {(r.stderr + r.stdout).strip()[-800:]}")
-    return path
+    return dg.blender_proxy(HELPER, scene_dir, level, out, f"variant {name} (patch {patch})",
+                            ["--patch", json.dumps(patch), *(["--rng-salt", str(salt)] if salt is not None else [])])
 
 
 def ply_counts(path):

@@ -2,22 +2,32 @@
 """How much of the window-reveal ring a perfect recess model would recover (#5, session 8).
 
     /usr/bin/python3 bench/reveal_oracle.py SCENE OUT --true-mesh L0.ply [--eval-json E.json]
-        [--samples 6] [--local-m 1.0] [--json REPORT]
+        [--samples 6] [--local-m 1.0] [--depth-errors=-0.05,0.05]
+        [--pixel-shifts '0.5,0;0,0.5'] [--json REPORT]
 
 The windows are bench/window_diag.py's GT regions (the back face's bounding boxes, dilated 0 / 2 /
-4 px). The perfect model is the true geometry: --true-mesh is the level-0 proxy (samples/generate/
-degrade.py level 0 is the generator's solids, recesses open: `make_scene.py --only-proxy
---from-scene SCENE --degradation 0`), so every window's true opening rectangle and true depth d are
-in it. Each region pixel is rendered S x S times (Blackman-Harris over 1.5 px as the GT's Cycles filter, or a box over the pixel: "-box"): camera ray -> first hit
-on the true mesh -> its face normal (turned to the camera) -> one sun ray. v is the GT's mixed-pixel
-convention (samples/generate/gt_layers.py): mean(visible * max(0, n.w)) / max(0, mean(n).w), clipped
-to [0, 1], 0 where the averaged cosine <= 1e-3. Two models:
-  full    the sun ray sees the whole true mesh (every caster: the geometric upper bound)
-  recess  the sun ray stops at --local-m metres (only casters that near: the reveals, a recess 20-30
-          cm deep casts within ~0.5 m at this sun), what an L-shaped recess model alone predicts
-and each with S = 1 (one ray at the pixel centre, a hard rasterised edge). Each model's v replaces
-ours on the region; scored as `sunshift eval` scores shadow F1 (mean over views), beside the GT-v
-oracle on the same region.
+4 px). The perfect model is the true geometry: --true-mesh is the level-0 proxy (degrade.py level 0
+is the generator's solids with the recesses open: `make_scene.py --only-proxy --from-scene SCENE
+--degradation 0`), so every window's true opening rectangle and true depth d are in it. Each region
+pixel is rendered S x S times: camera ray -> first hit on the true mesh -> its face normal (turned
+to the camera) -> one sun ray. The samples are weighted by a Blackman-Harris window over 1.5 px,
+the GT's Cycles pixel filter (samples/generate/render_gt.py), or by a box over the pixel ("-box").
+v follows the GT's convention (samples/generate/gt_layers.py): filtered direct sun over the cosine
+of the filtered normal, clipped to [0, 1], 0 where that cosine <= 1e-3. Models:
+  full     the sun ray sees the whole true mesh (every caster)
+  recess   the sun ray stops at --local-m metres (only the casters that near), what a recess model
+           alone would predict; "recess2m" stops at twice that
+  -hard    one ray at the pixel centre (a hard rasterised edge)
+  -albedo  a mixed pixel's direct sun weighted by each sample's albedo, as Cycles' DiffDir pass is
+           (it is divided by the DiffCol pass); a true-mesh triangle's albedo is the median GT
+           reflectance of the pixel centres that hit it
+  depth±X  full-albedo with every back face pushed X deeper (negative: shallower), the reveals
+           stretched with it: a recess depth estimated wrong (--depth-errors, metres)
+  shift    full-albedo rendered dx, dy px off: the opening placed that far wrong on the image
+           (--pixel-shifts)
+Each model's v replaces ours on the region, scored as `sunshift eval` scores shadow F1 (mean over
+views), beside the GT-v oracle on the same region; "recess-albedo*ours" / "|ours" put the recess
+model on top of our v (product / union of the shadows).
 """
 import argparse
 import json
@@ -64,6 +74,22 @@ def triangle_albedo(tracer, n_tri, views):
     for s, e in zip(starts, np.r_[starts[1:], len(tri)]):
         out[tri[s]] = np.median(val[s:e])
     return out
+
+
+def deepened(V, F, albedo, depth_error_m, back_albedo=0.1):
+    """The true mesh with every window's back face (triangles whose albedo is below back_albedo: the
+    back face's 0.05-0.07, no other material is that dark) pushed depth_error_m deeper along its
+    normal; the reveals, sharing its edge vertices, stretch with it: a recess depth estimated wrong."""
+    back = np.nan_to_num(albedo, nan=1.0) < back_albedo
+    a, b, c = (V[F[back][:, k]] for k in range(3))
+    n = np.cross(b - a, c - a)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+    shift = np.zeros_like(V)
+    count = np.zeros(len(V))
+    for k in range(3):
+        np.add.at(shift, F[back][:, k], -depth_error_m * n)
+        np.add.at(count, F[back][:, k], 1.0)
+    return V + shift / np.maximum(count, 1.0)[:, None]
 
 
 def model_visibility(tracer, V, F, camera, omega, ys, xs, samples, t_far, filter_width=0.0, albedo=None):
@@ -115,6 +141,8 @@ def main():
     ap.add_argument("--eval-json")
     ap.add_argument("--samples", type=int, default=6)
     ap.add_argument("--local-m", type=float, default=1.0)
+    ap.add_argument("--depth-errors", default="", help="comma-separated recess depth errors (m) to score")
+    ap.add_argument("--pixel-shifts", default="", help="'dx,dy;dx,dy': full-albedo rendered shifted (px)")
     ap.add_argument("--json")
     args = ap.parse_args()
     proxy = fd.load_proxy(args.scene)
@@ -130,6 +158,17 @@ def main():
               "full": (args.samples, np.inf, 1.5), "full-box": (args.samples, np.inf, 0.0),
               "full-hard": (1, np.inf, 0.0), "recess": (args.samples, args.local_m, 1.5),
               "recess-hard": (1, args.local_m, 0.0)}
+    meshes = {name: (tracer, V) for name in models}
+    for err in [float(e) for e in args.depth_errors.split(",") if e]:
+        name = f"depth{err * 100:+.1f}cm"
+        V_err = deepened(V, F, albedo, err)
+        meshes[name] = (_native.RayTracer(_native.Mesh(V_err.astype(np.float32), F.astype(np.int32))), V_err)
+        models[name] = (args.samples, np.inf, 1.5, albedo)
+    shift = {}
+    for pair in [p for p in args.pixel_shifts.split(";") if p]:
+        dx, dy = (float(x) for x in pair.split(","))
+        name = f"shift{dx:+.2f},{dy:+.2f}px"
+        models[name], meshes[name], shift[name] = (args.samples, np.inf, 1.5, albedo), (tracer, V), (dx, dy)
     views = []
     for view in proxy["scene"].views:
         g = fd.view_geometry(args.scene, proxy, view)
@@ -141,7 +180,10 @@ def main():
         for name, (s, t_far, fw, *alb) in models.items():
             v = np.ones(back.shape)
             if len(ys):
-                v[ys, xs] = model_visibility(tracer, V, F, view.camera, omega, ys, xs, s, t_far, fw, *alb)
+                mesh_tracer, mesh_V = meshes[name]
+                dx, dy = shift.get(name, (0.0, 0.0))
+                v[ys, xs] = model_visibility(mesh_tracer, mesh_V, F, view.camera, omega, ys + dy, xs + dx, s, t_far,
+                                             fw, *alb)
             model_v[name] = v
         views.append(dict(name=view.name, valid=g["valid"], est=lay["visibility.V"] < 0.5, gt=g["gt_v"] < 0.5,
                           gt_v=g["gt_v"], vis=lay["visibility.V"], regions=regions, model_v=model_v))

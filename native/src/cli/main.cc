@@ -74,6 +74,9 @@ int main(int argc, char** argv) {
   bool window_shadows = true;
   decompose->add_flag("--window-shadows,!--no-window-shadows", window_shadows,
                       "the reveal's shadow on a window's dark back face, from its own lit level (default)");
+  bool window_rim_shadow = false;
+  decompose->add_flag("--window-rim-shadow", window_rim_shadow,
+                      "a window whose rim is in cast shadow all round is in shadow too (intrinsic/window_shadows.h; off)");
   int normal_filter = sunshift::NormalFilterOptions().iterations;
   decompose->add_option("--normal-filter", normal_filter,
                         "iterations of bilateral filtering of the proxy's triangle normals before its vertex normals "
@@ -159,6 +162,7 @@ int main(int argc, char** argv) {
       options.thin_shadows = thin_shadows;
       options.lattice.enabled = lattice_lift;
       options.window_shadows.enabled = window_shadows;
+      options.window_shadows.inherit_ring_shadow = window_rim_shadow;
       options.band_env.enabled = band_env_px > 0;
       options.band_env.band_px = band_env_px;
       options.gather.normal_filter.iterations = normal_filter;

@@ -28,12 +28,13 @@ WindowShadowResult DetectWindowShadows(const Image& rgb, const Mask& valid, cons
       o.max_pixels < o.min_pixels || !(o.min_fill >= 0 && o.min_fill <= 1) ||
       !(o.min_ring_sun_facing >= 0 && o.min_ring_sun_facing <= 1) ||
       !(o.min_lit_fraction >= 0 && o.min_lit_fraction <= 1) || !(o.min_sun_share >= 0 && o.min_sun_share < 1) ||
-      !(o.min_reference > 0))
+      !(o.min_reference > 0) || !(o.min_ring_shadow > 0 && o.min_ring_shadow <= 1))
     throw Error(Format("window shadows: darkness_ratio in (0, 1), surround_radius_px >= 1, 1 <= min_pixels <= "
                        "max_pixels, min_fill, min_ring_sun_facing and min_lit_fraction in [0, 1], min_sun_share "
-                       "in [0, 1) and min_reference > 0 expected, got ", o.darkness_ratio, ", ", o.surround_radius_px,
-                       ", ", o.min_pixels, ", ", o.max_pixels, ", ", o.min_fill, ", ", o.min_ring_sun_facing, ", ",
-                       o.min_lit_fraction, ", ", o.min_sun_share, ", ", o.min_reference));
+                       "in [0, 1), min_reference > 0 and min_ring_shadow in (0, 1] expected, got ", o.darkness_ratio, ", ",
+                       o.surround_radius_px, ", ", o.min_pixels, ", ", o.max_pixels, ", ", o.min_fill, ", ",
+                       o.min_ring_sun_facing, ", ", o.min_lit_fraction, ", ", o.min_sun_share, ", ", o.min_reference,
+                       ", ", o.min_ring_shadow));
   SUNSHIFT_CHECK(layers != nullptr);
   IntrinsicLayers& l = *layers;
   const int w = rgb.width(), h = rgb.height();
@@ -115,6 +116,7 @@ WindowShadowResult DetectWindowShadows(const Image& rgb, const Mask& valid, cons
     // The ring: pixels at Chebyshev distance 2–3 from the region (the reveals and the wall beside it).
     int ring = 0, ring_sun = 0;
     values.clear();
+    std::vector<float> ring_shadow_v;  // v of the ring's sun-facing pixels in shadow (the rim rule)
     for (int y = std::max(0, by0 - 3); y <= std::min(h - 1, by1 + 3); ++y)
       for (int x = std::max(0, bx0 - 3); x <= std::min(w - 1, bx1 + 3); ++x) {
         const size_t p = static_cast<size_t>(y) * w + x;
@@ -132,14 +134,30 @@ WindowShadowResult DetectWindowShadows(const Image& rgb, const Mask& valid, cons
         if (sun[p]) {
           ++ring_sun;
           values.push_back(rlum[p]);
+          if (l.visibility.values()[p] < 0.5f) ring_shadow_v.push_back(l.visibility.values()[p]);
         }
       }
-    if (ring_sun == 0 || ring_sun < o.min_ring_sun_facing * ring) continue;
+    const bool rim_in_shadow = o.inherit_ring_shadow && ring_sun >= o.min_pixels &&
+                               static_cast<double>(ring_shadow_v.size()) >= o.min_ring_shadow * ring_sun;
+    if (ring_sun == 0 || (!rim_in_shadow && ring_sun < o.min_ring_sun_facing * ring)) continue;
     const float ring_r = Median(&values);
     values.clear();
     for (size_t p : pixels) values.push_back(rlum[p]);
     if (!(ring_r * o.darkness_ratio >= Median(&values))) continue;
     ++out.windows;
+
+    if (rim_in_shadow) {
+      // The rim rule: the opening is inside the rim's cast shadow; its lit-called pixels take the
+      // rim's shadowed v (the matte's own value there, 0 in the umbra).
+      const float rim_v = Median(&ring_shadow_v);
+      ++out.inherited;
+      for (size_t p : pixels) {
+        if (l.visibility.values()[p] < 0.5f) continue;
+        decisions.push_back({p, rim_v});
+        ++out.to_shadow;
+      }
+      continue;
+    }
 
     // The lit level: the brighter half of the labelled-lit pixels, per channel; the sun share there.
     std::vector<size_t> lit;
@@ -195,7 +213,9 @@ WindowShadowResult DetectWindowShadows(const Image& rgb, const Mask& valid, cons
     }
   }
   out.message = Format("window shadows: ", out.windows, " dark compact regions in sun-facing walls, ", out.used,
-                       " with a lit level; ", out.to_shadow, " px to shadow, ", out.to_light, " px to light");
+                       " with a lit level",
+                       o.inherit_ring_shadow ? Format(", ", out.inherited, " in their rim's cast shadow") : std::string(), "; ",
+                       out.to_shadow, " px to shadow, ", out.to_light, " px to light");
   return out;
 }
 

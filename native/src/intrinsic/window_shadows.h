@@ -20,7 +20,14 @@
 //   per pixel   ℓ_c = 1 − I_c / L_c, a = ℓ·s / s·s, v̂ = clamp(1 − a, 0, 1) (eq. 3.1 at one albedo:
 //               I = R (v S_sun + S_env), so I / L = 1 − (1 − v) s)
 // A pixel of the region whose v is on the other side of 0.5 (eval's shadow threshold) than v̂ takes
-// v = v̂ and the matching label; its R is re-divided by the new S_tot. A uniform dark paint
+// v = v̂ and the matching label; its R is re-divided by the new S_tot.
+// The rim rule (inherit_ring_shadow, off by default; docs/labelling.md "Session 8"): a recess lies
+// behind the wall plane and its sun rays leave through the opening, which the wall's rim surrounds.
+// A cast shadow that covers the rim on every side covers the opening too, so where ≥ min_ring_shadow
+// of the ring's sun-facing pixels (at least min_pixels of them) have v < 0.5, the region's pixels
+// with v ≥ 0.5 take the median v of those shadowed ring pixels; the lit-level test is then skipped.
+// Facing-away ring pixels carry no cast-shadow evidence (their v is 0 by convention) and are not
+// counted; the ring need not be min_ring_sun_facing sun-facing for this rule. A uniform dark paint
 // rectangle has v̂ ≈ 1 everywhere, so a lit one is left alone. Decisions are made from the input
 // layers only, then applied.
 //
@@ -47,6 +54,8 @@ struct WindowShadowOptions {
   double min_ring_sun_facing = 0.8;   // of the ring's px: the window sits in a sun-facing wall
   double min_lit_fraction = 0.5;      // of the region's px labelled lit: else there is no lit level
   double min_sun_share = 0.05;        // below it (per channel) a shadow does not change the photo
+  bool inherit_ring_shadow = false;   // the rim rule above (off: today's behaviour exactly)
+  double min_ring_shadow = 0.8;       // of the ring's sun-facing px with v < 0.5: the rim is in shadow
   float min_reference = 1e-6f;        // guard of L_c and S_tot per channel
 };
 
@@ -55,6 +64,7 @@ struct WindowShadowResult {
   int used = 0;       // of those, with a lit level and a sun share
   int to_shadow = 0;  // labelled-lit px given v̂ < 0.5
   int to_light = 0;   // labelled-shadow px given v̂ ≥ 0.5
+  int inherited = 0;  // windows whose rim is in cast shadow, given its v by the rim rule
   std::string message;
 };
 

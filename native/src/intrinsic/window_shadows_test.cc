@@ -127,6 +127,67 @@ TEST(WindowShadows, AWindowWithoutALitLevelIsLeftAlone) {
   EXPECT_EQ(wall.layers.visibility.values(), before.visibility.values());
 }
 
+// The whole wall in a cast shadow and labelled so, but the window called lit (what a closed recess
+// under a coarse proxy gives: its dark back face looks like "a dark material, lit").
+void ShadowTheWallButNotTheWindow(Wall* wall) {
+  wall->truth.Resize(Wall::kW, Wall::kH, 1, 0.0f);
+  wall->Render();
+  for (int y = 0; y < Wall::kH; ++y)
+    for (int x = 0; x < Wall::kW; ++x) {
+      const float v = Wall::InWindow(x, y) ? 1.0f : 0.0f;
+      wall->layers.visibility.at(x, y) = v;
+      wall->layers.shadow_label.at(x, y) = v;
+    }
+  DivideReflectance(wall->rgb, wall->layers, &wall->layers.reflectance);
+}
+
+TEST(WindowShadows, TheRimRuleShadowsAWindowWhoseRimIsInCastShadow) {
+  Wall wall;
+  ShadowTheWallButNotTheWindow(&wall);
+  // Off (the default): no lit level to compare with, nothing changes.
+  const IntrinsicLayers before = wall.layers;
+  WindowShadowResult r = DetectWindowShadows(wall.rgb, wall.valid, wall.lighting, &wall.layers);
+  EXPECT_EQ(r.inherited, 0);
+  EXPECT_EQ(wall.layers.visibility.values(), before.visibility.values());
+  EXPECT_EQ(wall.layers.reflectance.values(), before.reflectance.values());
+  // On: every window pixel takes the rim's v (0) and its label, and R is the back face's albedo again.
+  WindowShadowOptions rim;
+  rim.inherit_ring_shadow = true;
+  r = DetectWindowShadows(wall.rgb, wall.valid, wall.lighting, &wall.layers, rim);
+  EXPECT_EQ(r.windows, 1);
+  EXPECT_EQ(r.inherited, 1);
+  EXPECT_EQ(r.to_shadow, (Wall::kX1 - Wall::kX0 + 1) * (Wall::kY1 - Wall::kY0 + 1));
+  EXPECT_EQ(r.to_light, 0);
+  for (int y = Wall::kY0; y <= Wall::kY1; ++y)
+    for (int x = Wall::kX0; x <= Wall::kX1; ++x) {
+      EXPECT_EQ(wall.layers.visibility.at(x, y), 0.0f);
+      EXPECT_EQ(wall.layers.shadow_label.at(x, y), 0.0f);
+      for (int c = 0; c < 3; ++c) EXPECT_NEAR(wall.layers.reflectance.at(x, y, c), wall.kBack[c], 0.004f) << x << "," << y;
+    }
+}
+
+TEST(WindowShadows, TheRimRuleLeavesAWindowWhoseRimIsPartlyLit) {
+  // A cast shadow's edge crosses the window: the wall left of x = 27 in shadow, labelled so. Half the
+  // ring is lit, so the rim says nothing and the result is the rule without it, byte for byte.
+  Wall off;
+  for (int y = 0; y < Wall::kH; ++y)
+    for (int x = 0; x < 27; ++x) off.truth.at(x, y) = 0.0f;
+  off.Render();
+  for (int y = 0; y < Wall::kH; ++y)
+    for (int x = 0; x < 27; ++x) off.layers.visibility.at(x, y) = off.layers.shadow_label.at(x, y) = Wall::InWindow(x, y) ? 1.0f : 0.0f;
+  DivideReflectance(off.rgb, off.layers, &off.layers.reflectance);
+  Wall on = off;
+  const WindowShadowResult r_off = DetectWindowShadows(off.rgb, off.valid, off.lighting, &off.layers);
+  WindowShadowOptions rim;
+  rim.inherit_ring_shadow = true;
+  const WindowShadowResult r_on = DetectWindowShadows(on.rgb, on.valid, on.lighting, &on.layers, rim);
+  EXPECT_EQ(r_on.inherited, 0);
+  EXPECT_EQ(r_on.to_shadow, r_off.to_shadow);
+  EXPECT_GT(r_on.to_shadow, 0);  // the lit-level rule still finds the window's shadowed left part
+  EXPECT_EQ(on.layers.visibility.values(), off.layers.visibility.values());
+  EXPECT_EQ(on.layers.reflectance.values(), off.layers.reflectance.values());
+}
+
 TEST(WindowShadows, FacingAwayAndNonFinitePixelsAreSkippedAndOutputsStayFinite) {
   Wall wall;
   wall.DrawRevealShadow();
@@ -153,6 +214,9 @@ TEST(WindowShadows, BadOptionsAndSizesAreRejected) {
   EXPECT_THROW(DetectWindowShadows(wall.rgb, wall.valid, wall.lighting, &wall.layers, bad), Error);
   bad = {};
   bad.max_pixels = 2;
+  EXPECT_THROW(DetectWindowShadows(wall.rgb, wall.valid, wall.lighting, &wall.layers, bad), Error);
+  bad = {};
+  bad.min_ring_shadow = 0.0;
   EXPECT_THROW(DetectWindowShadows(wall.rgb, wall.valid, wall.lighting, &wall.layers, bad), Error);
   bad = {};
   bad.min_sun_share = std::numeric_limits<double>::quiet_NaN();

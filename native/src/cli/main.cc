@@ -74,9 +74,9 @@ int main(int argc, char** argv) {
   bool window_shadows = true;
   decompose->add_flag("--window-shadows,!--no-window-shadows", window_shadows,
                       "the reveal's shadow on a window's dark back face, from its own lit level (default)");
-  bool window_rim_shadow = false;
-  decompose->add_flag("--window-rim-shadow", window_rim_shadow,
-                      "a window whose rim is in cast shadow all round is in shadow too (intrinsic/window_shadows.h; off)");
+  bool window_rim_shadow = true;
+  decompose->add_flag("--window-rim-shadow,!--no-window-rim-shadow", window_rim_shadow,
+                      "a window whose rim is in cast shadow all round is in shadow too (intrinsic/window_shadows.h; default)");
   int normal_filter = sunshift::NormalFilterOptions().iterations;
   decompose->add_option("--normal-filter", normal_filter,
                         "iterations of bilateral filtering of the proxy's triangle normals before its vertex normals "

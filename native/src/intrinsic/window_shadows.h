@@ -21,7 +21,7 @@
 //               I = R (v S_sun + S_env), so I / L = 1 − (1 − v) s)
 // A pixel of the region whose v is on the other side of 0.5 (eval's shadow threshold) than v̂ takes
 // v = v̂ and the matching label; its R is re-divided by the new S_tot.
-// The rim rule (inherit_ring_shadow, off by default; docs/labelling.md "Session 8"): a recess lies
+// The rim rule (inherit_ring_shadow, on; docs/labelling.md "Session 8"): a recess lies
 // behind the wall plane and its sun rays leave through the opening, which the wall's rim surrounds.
 // A cast shadow that covers the rim on every side covers the opening too, so where ≥ min_ring_shadow
 // of the ring's sun-facing pixels (at least min_pixels of them) have v < 0.5, the region's pixels
@@ -54,7 +54,7 @@ struct WindowShadowOptions {
   double min_ring_sun_facing = 0.8;   // of the ring's px: the window sits in a sun-facing wall
   double min_lit_fraction = 0.5;      // of the region's px labelled lit: else there is no lit level
   double min_sun_share = 0.05;        // below it (per channel) a shadow does not change the photo
-  bool inherit_ring_shadow = false;   // the rim rule above (off: today's behaviour exactly)
+  bool inherit_ring_shadow = true;    // the rim rule above (off: session 7's rule exactly)
   double min_ring_shadow = 0.8;       // of the ring's sun-facing px with v < 0.5: the rim is in shadow
   float min_reference = 1e-6f;        // guard of L_c and S_tot per channel
 };

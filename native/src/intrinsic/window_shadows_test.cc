@@ -144,16 +144,17 @@ void ShadowTheWallButNotTheWindow(Wall* wall) {
 TEST(WindowShadows, TheRimRuleShadowsAWindowWhoseRimIsInCastShadow) {
   Wall wall;
   ShadowTheWallButNotTheWindow(&wall);
-  // Off (the default): no lit level to compare with, nothing changes.
+  // Off: no lit level to compare with, nothing changes (session 7's rule exactly).
   const IntrinsicLayers before = wall.layers;
-  WindowShadowResult r = DetectWindowShadows(wall.rgb, wall.valid, wall.lighting, &wall.layers);
+  WindowShadowOptions no_rim;
+  no_rim.inherit_ring_shadow = false;
+  WindowShadowResult r = DetectWindowShadows(wall.rgb, wall.valid, wall.lighting, &wall.layers, no_rim);
   EXPECT_EQ(r.inherited, 0);
   EXPECT_EQ(wall.layers.visibility.values(), before.visibility.values());
   EXPECT_EQ(wall.layers.reflectance.values(), before.reflectance.values());
-  // On: every window pixel takes the rim's v (0) and its label, and R is the back face's albedo again.
-  WindowShadowOptions rim;
-  rim.inherit_ring_shadow = true;
-  r = DetectWindowShadows(wall.rgb, wall.valid, wall.lighting, &wall.layers, rim);
+  // On (the default): every window pixel takes the rim's v (0) and its label, and R is the back face's
+  // albedo again.
+  r = DetectWindowShadows(wall.rgb, wall.valid, wall.lighting, &wall.layers);
   EXPECT_EQ(r.windows, 1);
   EXPECT_EQ(r.inherited, 1);
   EXPECT_EQ(r.to_shadow, (Wall::kX1 - Wall::kX0 + 1) * (Wall::kY1 - Wall::kY0 + 1));
@@ -177,10 +178,10 @@ TEST(WindowShadows, TheRimRuleLeavesAWindowWhoseRimIsPartlyLit) {
     for (int x = 0; x < 27; ++x) off.layers.visibility.at(x, y) = off.layers.shadow_label.at(x, y) = Wall::InWindow(x, y) ? 1.0f : 0.0f;
   DivideReflectance(off.rgb, off.layers, &off.layers.reflectance);
   Wall on = off;
-  const WindowShadowResult r_off = DetectWindowShadows(off.rgb, off.valid, off.lighting, &off.layers);
-  WindowShadowOptions rim;
-  rim.inherit_ring_shadow = true;
-  const WindowShadowResult r_on = DetectWindowShadows(on.rgb, on.valid, on.lighting, &on.layers, rim);
+  WindowShadowOptions no_rim;
+  no_rim.inherit_ring_shadow = false;
+  const WindowShadowResult r_off = DetectWindowShadows(off.rgb, off.valid, off.lighting, &off.layers, no_rim);
+  const WindowShadowResult r_on = DetectWindowShadows(on.rgb, on.valid, on.lighting, &on.layers);
   EXPECT_EQ(r_on.inherited, 0);
   EXPECT_EQ(r_on.to_shadow, r_off.to_shadow);
   EXPECT_GT(r_on.to_shadow, 0);  // the lit-level rule still finds the window's shadowed left part

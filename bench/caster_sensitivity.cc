@@ -127,9 +127,11 @@ int main(int argc, char** argv) {
         side.proxy_lit = ProxyLitCrossings(geometry[k], side.built.shadow_mask, proxy, model.sun_direction);
         pointers.push_back(&side);
         casters.push_back(&side.sheet);
-        views.push_back({geometry[k], side.sheet.shadow_mask});
+        views.push_back(FusionViewOf(geometry[k], side.sheet, side.layers.visibility));
       }
-      const Mesh fused = FuseCasters(casters, views, proxy, model.sun_direction, model.up);
+      // Each run fuses as its lighting.json says (its lit vote).
+      const FusionOptions fusion = FusionOptionsOf(ReadLightingModel((outs[s] / "lighting.json").string()));
+      const Mesh fused = FuseCasters(casters, views, proxy, model.sun_direction, model.up, fusion);
       MarkFused(pointers, fused);
       std::printf("%s: fused caster %zu triangles\n", outs[s].c_str(), fused.triangle_count());
     }
@@ -167,8 +169,9 @@ int main(int argc, char** argv) {
       hybrid.triangles.resize(static_cast<Eigen::Index>(triangles.size()), 3);
       for (size_t i = 0; i < triangles.size(); ++i) hybrid.triangles.row(static_cast<Eigen::Index>(i)) = triangles[i];
       const LayersFingerprints layers = FingerprintLayersFiles(scene, (fs::path(hybrid_dir) / "layers").string());
-      WriteFusedCaster(hybrid_dir, hybrid, FusionCounts(), FusedCasterFingerprint(scene, model.sun_direction, model.up, layers),
-                       layers);
+      const FusionOptions fusion = FusionOptionsOf(ReadLightingModel((fs::path(hybrid_dir) / "lighting.json").string()));
+      WriteFusedCaster(hybrid_dir, hybrid, FusionCounts(),
+                       FusedCasterFingerprint(scene, model.sun_direction, model.up, layers, fusion), layers);
       std::printf("hybrid (B's casters, A's fusion votes): %zu triangles -> %s/casters/fused.ply\n",
                   hybrid.triangle_count(), hybrid_dir.c_str());
     }

@@ -61,6 +61,10 @@ json FusionCountsJson(const FusionCounts& c) {
 }
 }  // namespace
 
+FusionView FusionViewOf(const PixelLighting& geometry, const ViewCaster& sheet, const Image& visibility) {
+  return {geometry, sheet.shadow_mask, &visibility, &sheet.moved_to_light};
+}
+
 ViewCaster BuildCasterFromLayers(const View& view, const PixelLighting& geometry, const IntrinsicLayers& layers,
                                  const RayTracer& proxy, const Eigen::Vector3d& sun_direction, const Eigen::Vector3d& up,
                                  const CasterOptions& options) {
@@ -102,12 +106,14 @@ ViewCaster RelightSheet(const ViewCaster& caster, const PixelLighting& geometry,
 
 json BuildAndWriteCasters(const Scene& scene, const RayTracer& proxy, const std::vector<PixelLighting>& pixels,
                           const Eigen::Vector3d& sun_direction, const Eigen::Vector3d& up, const std::string& out_dir,
-                          const CasterOptions& options, const Progress& progress) {
+                          const CasterOptions& options, const Progress& progress, const FusionOptions& fusion) {
   if (pixels.size() != scene.views.size()) throw InternalError("BuildAndWriteCasters: one PixelLighting per view");
   json report = json::array();
   const fs::path out(out_dir);
   std::vector<ViewCaster> sheets;  // per view, the relight sheet (RelightSheet) for the fusion
+  std::vector<Image> visibility;   // per view, the layers' v_sun for the fusion's lit vote
   sheets.reserve(scene.views.size());
+  visibility.reserve(scene.views.size());
   for (size_t k = 0; k < scene.views.size(); ++k) {
     progress.Report("casters", static_cast<double>(k) / scene.views.size());
     const View& view = scene.views[k];
@@ -117,6 +123,7 @@ json BuildAndWriteCasters(const Scene& scene, const RayTracer& proxy, const std:
     if (!layers) throw InternalError("stage 8 runs after the layers are written: " + layers_path);
     const ViewCaster caster = BuildCasterFromLayers(view, pixels[k], *layers, proxy, sun_direction, up, options);
     sheets.push_back(RelightSheet(caster, pixels[k], proxy, sun_direction));
+    visibility.push_back(layers->visibility);
     const fs::path path = out / "casters" / (view.name + ".ply");
     json entry = CasterCountsJson(caster.counts);
     entry["name"] = view.name;
@@ -139,17 +146,18 @@ json BuildAndWriteCasters(const Scene& scene, const RayTracer& proxy, const std:
   std::vector<FusionView> views;
   for (size_t k = 0; k < sheets.size(); ++k) {
     pointers.push_back(&sheets[k]);
-    views.push_back({pixels[k], sheets[k].shadow_mask});
+    views.push_back(FusionViewOf(pixels[k], sheets[k], visibility[k]));
   }
   FusionCounts counts;
-  const Mesh fused = FuseCasters(pointers, views, proxy, sun_direction, up, {}, &counts);
+  const Mesh fused = FuseCasters(pointers, views, proxy, sun_direction, up, fusion, &counts);
   const LayersFingerprints layers = FingerprintLayersFiles(scene, (out / "layers").string());
-  WriteFusedCaster(out_dir, fused, counts, FusedCasterFingerprint(scene, sun_direction, up, layers), layers);
+  WriteFusedCaster(out_dir, fused, counts, FusedCasterFingerprint(scene, sun_direction, up, layers, fusion), layers);
   json fused_report = FusionCountsJson(counts);
   fused_report["file"] = fused.triangle_count() > 0 ? json("casters/fused.ply") : json(nullptr);
   fused_report["stamp"] = "casters/fused.json";
   fused_report["vertices"] = fused.vertex_count();
   fused_report["triangles"] = fused.triangle_count();
+  fused_report["lit_vote"] = fusion.lit_vote == LitVote::kContinuous ? "continuous" : "threshold";
   progress.Report("casters", 1.0);
   return {{"views", report}, {"fused", fused_report}};
 }
@@ -203,7 +211,7 @@ LayersFingerprints CurrentLayersFingerprints(const Scene& scene, const std::stri
 }
 
 std::string FusedCasterFingerprint(const Scene& scene, const Eigen::Vector3d& sun_direction, const Eigen::Vector3d& up,
-                                   const LayersFingerprints& layers) {
+                                   const LayersFingerprints& layers, const FusionOptions& fusion) {
   Fingerprinter f;
   f.Text(kFusedFormat);
   f.Vector(sun_direction);
@@ -214,8 +222,13 @@ std::string FusedCasterFingerprint(const Scene& scene, const Eigen::Vector3d& su
                          c.min_cluster_proxy_hits, c.standing_run_percentile, double(int(c.unsupported_clusters)),
                          c.max_depth_jump, c.max_caster_distance_jump, c.caster_distance_jump_floor_px, c.ray_offset})
     f.Number(x);
-  const FusionOptions u;
+  const FusionOptions& u = fusion;
   for (const double x : {double(u.window_radius), double(u.max_lit_hits), u.ray_offset}) f.Number(x);
+  if (fusion.lit_vote != LitVote::kThreshold) {
+    f.Text("lit_vote");
+    f.Number(double(int(fusion.lit_vote)));
+    f.Number(fusion.shadow_visibility);
+  }
   const NewSunOptions n;
   for (const double x : {double(n.max_lit_hits), n.ray_offset}) f.Number(x);
   f.Bytes(scene.proxy.vertices.data(), sizeof(float) * static_cast<size_t>(scene.proxy.vertices.size()));

@@ -29,6 +29,9 @@ ViewCaster BuildCasterFromLayers(const View& view, const PixelLighting& geometry
 
 nlohmann::json CasterCountsJson(const CasterCounts& counts);
 
+// The fusion's view of a relight sheet and its layers (FusionView; both must outlive it).
+FusionView FusionViewOf(const PixelLighting& geometry, const ViewCaster& sheet, const Image& visibility);
+
 // The caster relight uses for a view: stage 8's sheet less the triangles whose shadow the proxy
 // itself casts as photographed (CasterWhereProxyDisagrees with the view's lit-ray crossings).
 ViewCaster RelightSheet(const ViewCaster& caster, const PixelLighting& geometry, const RayTracer& proxy,
@@ -42,7 +45,8 @@ ViewCaster RelightSheet(const ViewCaster& caster, const PixelLighting& geometry,
 // for lighting.json.
 nlohmann::json BuildAndWriteCasters(const Scene& scene, const RayTracer& proxy, const std::vector<PixelLighting>& pixels,
                                     const Eigen::Vector3d& sun_direction, const Eigen::Vector3d& up,
-                                    const std::string& out_dir, const CasterOptions& options, const Progress& progress);
+                                    const std::string& out_dir, const CasterOptions& options, const Progress& progress,
+                                    const FusionOptions& fusion = {});
 
 // --- The fused caster on disk: out/casters/fused.ply and its stamp out/casters/fused.json ---------
 // The stamp holds a fingerprint (farmhash Fingerprint64) of everything the fusion reads: the
@@ -68,8 +72,10 @@ LayersFingerprints StampedLayersFingerprints(const Scene& scene, const std::stri
 // StampedLayersFingerprints, or FingerprintLayersFiles of out_dir/layers when that is empty.
 LayersFingerprints CurrentLayersFingerprints(const Scene& scene, const std::string& out_dir);
 // The stamp's fingerprint of the inputs, with the layers files' from `layers` (every view's).
+// `fusion`: the options the fusion runs with (its lit_vote enters only when not kThreshold, so
+// stamps written before the option existed stay valid).
 std::string FusedCasterFingerprint(const Scene& scene, const Eigen::Vector3d& sun_direction, const Eigen::Vector3d& up,
-                                   const LayersFingerprints& layers);
+                                   const LayersFingerprints& layers, const FusionOptions& fusion = {});
 // Writes fused.ply (none when the mesh is empty: a PLY cannot be) and fused.json, atomically.
 void WriteFusedCaster(const std::string& out_dir, const Mesh& fused, const FusionCounts& counts,
                       const std::string& fingerprint, const LayersFingerprints& layers);

@@ -338,7 +338,8 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
   // Stage 8: a shadow caster per view from its layers (out/casters/<view>.ply).
   // The sun and up as relight reads them back from lighting.json (normalised there).
   const json casters = BuildAndWriteCasters(scene, tracer, pixels, scene.sun_direction.normalized(),
-                                            plane.normal.normalized(), options.out_dir, options.caster, progress);
+                                            plane.normal.normalized(), options.out_dir, options.caster, progress,
+                                            options.fusion);
   timings["casters_s"] = timer.Lap();
 
   json report;

@@ -87,6 +87,7 @@ struct DecomposeOptions {
   WindowShadowOptions window_shadows;
   BandEnvOptions band_env;  // per-pixel S_env on the boundary band, between stages 6 and 7
   CasterOptions caster;  // stage 8
+  FusionOptions fusion;  // stage 8's fused caster (written to lighting.json: relight fuses the same way)
 };
 
 // Runs the stages and writes: out/proxy_colored.ply, out/envmap.exr, out/layers/<view>.exr,

@@ -109,6 +109,18 @@ LightingModel ReadLightingModel(const std::string& path, std::string* scene_root
       throw Error(Format(path, ": 'proxy_normals' out of range (filter_iterations 0-1000, range_sigma_deg in "
                                "(0, 180), range_cutoff_deg in (0, 180], spatial_sigma_scale > 0, tolerance_deg >= 0)"));
   }
+  // The fusion's lit vote decompose ran (casters.fused.lit_vote); absent in outputs written before
+  // it existed: the default.
+  model.continuous_lit_vote = FusionOptions().lit_vote == LitVote::kContinuous;
+  const json* fused = doc.contains("casters") && doc["casters"].is_object() && doc["casters"].contains("fused")
+                          ? &doc["casters"]["fused"]
+                          : nullptr;
+  if (fused && fused->is_object() && fused->contains("lit_vote")) {
+    const json& vote = (*fused)["lit_vote"];
+    if (vote != "threshold" && vote != "continuous")
+      throw Error(Format(path, ": 'casters.fused.lit_vote' must be \"threshold\" or \"continuous\", got ", vote.dump()));
+    model.continuous_lit_vote = vote == "continuous";
+  }
   if (scene_root) *scene_root = Field(doc, {"scene"}, path).get<std::string>();
   return model;
 }
@@ -227,25 +239,34 @@ ViewRelighter MakeViewRelighter(const View& view, const Mesh& proxy_mesh, std::s
   return ViewRelighter(std::move(inputs), model, std::move(visibility));
 }
 
+FusionOptions FusionOptionsOf(const LightingModel& model) {
+  FusionOptions options;
+  options.lit_vote = model.continuous_lit_vote ? LitVote::kContinuous : LitVote::kThreshold;
+  return options;
+}
+
 std::shared_ptr<const Mesh> BuildFusedCaster(const Scene& scene, std::shared_ptr<const RayTracer> proxy,
                                              const LightingModel& model, const std::string& layers_dir,
                                              FusionCounts* counts) {
   std::vector<std::shared_ptr<PixelLighting>> geometry;
   std::vector<ViewCaster> casters;
+  std::vector<Image> visibility;  // per view, the layers' v_sun (the fusion's lit vote)
   for (const View& view : scene.views) {
     const std::string path = (fs::path(layers_dir) / (view.name + ".exr")).string();
     const std::optional<IntrinsicLayers> layers = ReadLayersFile(path, view.camera.width(), view.camera.height());
     if (!layers) throw Error(Format(path, ": not found (run `sunshift decompose` first)"));
     geometry.push_back(ViewGeometry(view, scene.proxy, *proxy, model));
     casters.push_back(RelightCaster(view, *geometry.back(), *layers, *proxy, model));
+    visibility.push_back(layers->visibility);
   }
   std::vector<const ViewCaster*> pointers;
   std::vector<FusionView> views;
   for (size_t k = 0; k < casters.size(); ++k) {
     pointers.push_back(&casters[k]);
-    views.push_back({*geometry[k], casters[k].shadow_mask});
+    views.push_back(FusionViewOf(*geometry[k], casters[k], visibility[k]));
   }
-  return std::make_shared<const Mesh>(FuseCasters(pointers, views, *proxy, model.sun_direction, model.up, {}, counts));
+  return std::make_shared<const Mesh>(
+      FuseCasters(pointers, views, *proxy, model.sun_direction, model.up, FusionOptionsOf(model), counts));
 }
 
 std::shared_ptr<const Mesh> LoadOrBuildFusedCaster(const Scene& scene, std::shared_ptr<const RayTracer> proxy,
@@ -254,7 +275,9 @@ std::shared_ptr<const Mesh> LoadOrBuildFusedCaster(const Scene& scene, std::shar
   const std::string layers_dir = (fs::path(out_dir) / "layers").string();
   std::string why_not;
   std::shared_ptr<const Mesh> stored = ReadFusedCaster(
-      out_dir, FusedCasterFingerprint(scene, model.sun_direction, model.up, CurrentLayersFingerprints(scene, out_dir)),
+      out_dir,
+      FusedCasterFingerprint(scene, model.sun_direction, model.up, CurrentLayersFingerprints(scene, out_dir),
+                             FusionOptionsOf(model)),
       counts, &why_not);
   if (stored) {
     if (source) *source = "loaded casters/fused.ply";

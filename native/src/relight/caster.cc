@@ -81,28 +81,43 @@ constexpr int kDy[8] = {-1, -1, -1, 0, 0, 1, 1, 1};
 // Per triangle of the tracer's mesh, how many of the rays cross it (every crossing along a ray,
 // not only the first: a lit pixel's sun ray says nothing blocks it, so it contradicts every
 // triangle on its way). At most kMaxCrossings per ray, which bounds the work on closed proxies.
-std::vector<int> CountCrossings(const RayTracer& tracer, const RayBatch& rays) {
+// With `weights` (one per ray), each crossing counts its ray's weight instead of 1; the sums run
+// over the rays in order, pass by pass, so the result does not depend on the threads.
+template <typename Count>
+std::vector<Count> CountCrossingsWeighted(const RayTracer& tracer, const RayBatch& rays,
+                                          const std::vector<float>* weights) {
   constexpr int kMaxCrossings = 8;
-  std::vector<int> crossings(tracer.mesh().triangle_count(), 0);
+  std::vector<Count> crossings(tracer.mesh().triangle_count(), Count(0));
   const float skip = static_cast<float>(1e-5 * BboxDiagonal(tracer.mesh()));
   RayBatch batch = rays;
+  std::vector<float> weight;
+  if (weights) {
+    SUNSHIFT_CHECK(weights->size() == static_cast<size_t>(rays.origins.rows()));
+    weight = *weights;
+  }
   for (int pass = 0; pass < kMaxCrossings && batch.origins.rows() > 0; ++pass) {
     const HitBatch hits = tracer.Intersect(batch);
     Eigen::Index next = 0;
     for (Eigen::Index i = 0; i < batch.origins.rows(); ++i) {
       const int32_t t = hits.triangle[static_cast<size_t>(i)];
       if (t < 0) continue;
-      ++crossings[static_cast<size_t>(t)];
+      crossings[static_cast<size_t>(t)] += weights ? Count(weight[static_cast<size_t>(i)]) : Count(1);
       // Continue just past the hit (Embree's t is in units of the direction, unit here).
       batch.origins.row(next) = batch.origins.row(i) + hits.t[static_cast<size_t>(i)] * batch.directions.row(i);
       batch.directions.row(next) = batch.directions.row(i);
+      if (weights) weight[static_cast<size_t>(next)] = weight[static_cast<size_t>(i)];
       ++next;
     }
     batch.origins.conservativeResize(next, 3);
     batch.directions.conservativeResize(next, 3);
+    if (weights) weight.resize(static_cast<size_t>(next));
     batch.t_near = std::max(batch.t_near, skip);
   }
   return crossings;
+}
+
+std::vector<int> CountCrossings(const RayTracer& tracer, const RayBatch& rays) {
+  return CountCrossingsWeighted<int>(tracer, rays, nullptr);
 }
 
 }  // namespace
@@ -498,6 +513,15 @@ ViewCaster CasterWhereProxyDisagrees(const ViewCaster& caster, const std::vector
   return out;
 }
 
+double LitRayWeight(double v, const FusionOptions& options) {
+  if (options.lit_vote == LitVote::kThreshold) return 1.0;
+  if (!std::isfinite(v)) return 0.0;
+  const double span = 1.0 - options.shadow_visibility;
+  if (!(span > 1e-9)) return v >= options.shadow_visibility ? 1.0 : 0.0;  // τ_s = 1: no ramp left
+  const double t = std::clamp((v - options.shadow_visibility) / span, 0.0, 1.0);
+  return t * t * (3.0 - 2.0 * t);
+}
+
 Mesh FuseCasters(const std::vector<const ViewCaster*>& casters, const std::vector<FusionView>& views,
                  const RayTracer& proxy, const Eigen::Vector3d& sun_direction, const Eigen::Vector3d& up,
                  const FusionOptions& options, FusionCounts* counts) {
@@ -532,9 +556,11 @@ Mesh FuseCasters(const std::vector<const ViewCaster*>& casters, const std::vecto
     return all;
   }
 
-  // Lit rays of every view.
+  // Lit rays of every view, with their weights (LitRayWeight).
+  const bool continuous = options.lit_vote == LitVote::kContinuous;
   const float offset = static_cast<float>(options.ray_offset * BboxDiagonal(proxy.mesh()));
   std::vector<Vec3f> origins;
+  std::vector<float> weights;
   for (const FusionView& view : views) {
     const PixelLighting& L = view.lighting;
     const int w = L.covered.width(), h = L.covered.height();
@@ -543,30 +569,44 @@ Mesh FuseCasters(const std::vector<const ViewCaster*>& casters, const std::vecto
     CheckSize("fusion position map", L.position_world.width(), L.position_world.height(), L.position_world.channels(),
               w, h, 3);
     CheckSize("fusion normal map", L.normal_world.width(), L.normal_world.height(), L.normal_world.channels(), w, h, 3);
+    if (continuous) {
+      if (!view.visibility || !view.moved_to_light)
+        throw InternalError("caster fusion: the continuous lit vote needs each view's visibility and moved_to_light");
+      CheckSize("fusion visibility", view.visibility->width(), view.visibility->height(), view.visibility->channels(),
+                w, h, 1);
+      CheckSize("fusion moved-to-light mask", view.moved_to_light->width(), view.moved_to_light->height(),
+                view.moved_to_light->channels(), w, h, 1);
+    }
     for (int y = 0; y < h; ++y)
       for (int x = 0; x < w; ++x) {
         if (!L.covered.at(x, y) || view.shadow_mask.at(x, y)) continue;
         const Vec3f p = Pixel3(L.position_world, x, y), n = Pixel3(L.normal_world, x, y);
         if (!p.allFinite() || !n.allFinite() || !(n.dot(omega) > 0.0f)) continue;
+        const double weight = !continuous || view.moved_to_light->at(x, y)
+                                  ? 1.0
+                                  : LitRayWeight(view.visibility->at(x, y), options);
+        if (!(weight > 0.0)) continue;  // v at τ_s: no evidence, no ray
         origins.push_back(p + offset * n);
+        weights.push_back(static_cast<float>(weight));
       }
   }
   local.lit_rays = origins.size();
   const RayBatch rays = ParallelRays(origins, omega);
   const RayTracer tracer(all);
-  const std::vector<int> crossings = CountCrossings(tracer, rays);
+  // Unit weights sum to exact integers in double: kThreshold is the integer count it always was.
+  const std::vector<double> crossings = CountCrossingsWeighted<double>(tracer, rays, continuous ? &weights : nullptr);
 
   // Votes in each caster's own image, summed over a (2r+1)² window of its pixels: a refuted
   // region collects many votes whatever the views' relative resolutions, a grazing ray one or two.
-  std::vector<std::vector<int>> window_votes(casters.size());
+  std::vector<std::vector<double>> window_votes(casters.size());
   for (size_t c = 0; c < casters.size(); ++c) {
     const int w = casters[c]->shadow_mask.width(), h = casters[c]->shadow_mask.height();
-    std::vector<int> votes(static_cast<size_t>(w) * h, 0);
+    std::vector<double> votes(static_cast<size_t>(w) * h, 0.0);
     for (size_t t = 0; t < source.size(); ++t)
       if (source[t].first == c && source[t].second >= 0 && static_cast<size_t>(source[t].second) < votes.size())
         votes[static_cast<size_t>(source[t].second)] += crossings[t];
     // Box sum by a summed-area table.
-    std::vector<int64_t> integral(static_cast<size_t>(w + 1) * (h + 1), 0);
+    std::vector<double> integral(static_cast<size_t>(w + 1) * (h + 1), 0.0);
     for (int y = 0; y < h; ++y)
       for (int x = 0; x < w; ++x)
         integral[static_cast<size_t>(y + 1) * (w + 1) + x + 1] = votes[static_cast<size_t>(y) * w + x] +
@@ -574,13 +614,13 @@ Mesh FuseCasters(const std::vector<const ViewCaster*>& casters, const std::vecto
                                                                  integral[static_cast<size_t>(y + 1) * (w + 1) + x] -
                                                                  integral[static_cast<size_t>(y) * (w + 1) + x];
     const int r = std::max(options.window_radius, 0);
-    window_votes[c].assign(votes.size(), 0);
+    window_votes[c].assign(votes.size(), 0.0);
     for (int y = 0; y < h; ++y)
       for (int x = 0; x < w; ++x) {
         const int x0 = std::max(0, x - r), x1 = std::min(w, x + r + 1), y0 = std::max(0, y - r), y1 = std::min(h, y + r + 1);
-        window_votes[c][static_cast<size_t>(y) * w + x] = static_cast<int>(
+        window_votes[c][static_cast<size_t>(y) * w + x] =
             integral[static_cast<size_t>(y1) * (w + 1) + x1] - integral[static_cast<size_t>(y0) * (w + 1) + x1] -
-            integral[static_cast<size_t>(y1) * (w + 1) + x0] + integral[static_cast<size_t>(y0) * (w + 1) + x0]);
+            integral[static_cast<size_t>(y1) * (w + 1) + x0] + integral[static_cast<size_t>(y0) * (w + 1) + x0];
       }
   }
   std::vector<uint8_t> keep(source.size(), 1);

@@ -146,13 +146,34 @@ enum class ProxyShadow {
 struct FusionView {
   const PixelLighting& lighting;  // covered, position_world, normal_world of the view
   const Mask& shadow_mask;        // the view's final shadow mask (ViewCaster::shadow_mask)
+  // LitVote::kContinuous only (else unused; may be null): the view's v_sun (IntrinsicLayers::
+  // visibility) and the pixels of its removed clusters (ViewCaster::moved_to_light).
+  const Image* visibility = nullptr;
+  const Mask* moved_to_light = nullptr;
+};
+
+// How much one lit pixel's sun ray counts in the fusion's vote.
+enum class LitVote {
+  // 1 for every lit pixel (outside the shadow mask, i.e. v ≥ τ_s and not labelled shadow): a pixel
+  // whose v crosses τ_s adds or removes a whole crossing in 25 windows at once (docs/casters.md).
+  kThreshold,
+  // smoothstep((v − τ_s) / (1 − τ_s)): 0 at the mask's edge, 1 at v = 1, so the vote moves with v
+  // continuously across τ_s; pixels of removed clusters count 1 (session 7: they must stay full
+  // evidence). Session 8, docs/casters.md "continuous lit-ray vote".
+  kContinuous,
 };
 
 struct FusionOptions {
   int window_radius = 2;      // votes summed over (2r+1)² pixels of the caster's own view
-  int max_lit_hits = 3;       // a triangle goes when its window holds more lit-ray crossings
+  int max_lit_hits = 3;       // a triangle goes when its window holds more (weighted) lit-ray crossings
   double ray_offset = 1e-4;   // as CasterOptions::ray_offset
+  LitVote lit_vote = LitVote::kThreshold;
+  double shadow_visibility = 0.8;  // τ_s of kContinuous, as CasterOptions::shadow_visibility
 };
+
+// The weight of a lit pixel's ray under `options` (kContinuous: the smoothstep above; kThreshold:
+// 1). v outside [0, 1] is clamped; a non-finite v weighs 0.
+double LitRayWeight(double v, const FusionOptions& options);
 
 struct FusionCounts {
   size_t triangles_in = 0;        // sum over the views

@@ -60,6 +60,7 @@ struct LightingModel {
   double turbidity = 3.5;
   Eigen::Vector3d sky_scale = Eigen::Vector3d::Zero();       // k: sky radiance = k ⊙ PreethamSkyRgb
   NormalFilterOptions proxy_normals;                         // how decompose computed the proxy's normals
+  bool continuous_lit_vote = false;  // the fused caster's lit vote (LitVote::kContinuous), as decompose ran it
 };
 
 // How the sun's own radiance follows its elevation.

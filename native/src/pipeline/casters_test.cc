@@ -198,5 +198,19 @@ TEST(FusedCaster, EmptyFusedCasterHasNoPlyAndLoadsEmpty) {
   EXPECT_EQ(loaded->triangle_count(), 0u);
 }
 
+// The lit vote enters the fingerprint (a stamp fused with the other vote is stale); the threshold
+// vote adds nothing to it, so stamps written before the option existed stay valid.
+TEST(FusedCaster, TheLitVoteChangesTheFingerprintOnlyWhenContinuous) {
+  testing::TempDir dir;
+  const Scene scene = TwoViewScene(dir);
+  const LayersFingerprints layers = FingerprintLayersFiles(scene, dir.File("layers"));
+  FusionOptions threshold, continuous;
+  threshold.lit_vote = LitVote::kThreshold;
+  continuous.lit_vote = LitVote::kContinuous;
+  const std::string plain = FusedCasterFingerprint(scene, kSun, kUp, layers);
+  EXPECT_EQ(FusedCasterFingerprint(scene, kSun, kUp, layers, threshold), plain);
+  EXPECT_NE(FusedCasterFingerprint(scene, kSun, kUp, layers, continuous), plain);
+}
+
 }  // namespace
 }  // namespace sunshift

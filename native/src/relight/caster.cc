@@ -582,9 +582,11 @@ Mesh FuseCasters(const std::vector<const ViewCaster*>& casters, const std::vecto
         if (!L.covered.at(x, y) || view.shadow_mask.at(x, y)) continue;
         const Vec3f p = Pixel3(L.position_world, x, y), n = Pixel3(L.normal_world, x, y);
         if (!p.allFinite() || !n.allFinite() || !(n.dot(omega) > 0.0f)) continue;
-        const double weight = !continuous || view.moved_to_light->at(x, y)
-                                  ? 1.0
-                                  : LitRayWeight(view.visibility->at(x, y), options);
+        // Only where v decides the mask (stage 8's shadow is label shadow ∨ v < τ_s, on pixels
+        // facing the sun beyond the grazing bound) does the weight follow v; attached pixels and
+        // removed clusters are lit evidence whatever their v, as with the threshold vote.
+        const bool v_decides = n.dot(omega) > kGrazingSunCosine && !view.moved_to_light->at(x, y);
+        const double weight = continuous && v_decides ? LitRayWeight(view.visibility->at(x, y), options) : 1.0;
         if (!(weight > 0.0)) continue;  // v at τ_s: no evidence, no ray
         origins.push_back(p + offset * n);
         weights.push_back(static_cast<float>(weight));

@@ -158,8 +158,9 @@ enum class LitVote {
   // whose v crosses τ_s adds or removes a whole crossing in 25 windows at once (docs/casters.md).
   kThreshold,
   // smoothstep((v − τ_s) / (1 − τ_s)): 0 at the mask's edge, 1 at v = 1, so the vote moves with v
-  // continuously across τ_s; pixels of removed clusters count 1 (session 7: they must stay full
-  // evidence). Session 8, docs/casters.md "continuous lit-ray vote".
+  // continuously across τ_s. Only where v decides the mask: pixels of removed clusters (session 7:
+  // they must stay full evidence) and attached ones (n·ω ≤ kGrazingSunCosine, never in the mask,
+  // their v near 0) count 1 as with kThreshold. Session 8, docs/casters.md "continuous lit-ray vote".
   kContinuous,
 };
 

@@ -127,7 +127,7 @@ int main(int argc, char** argv) {
         side.proxy_lit = ProxyLitCrossings(geometry[k], side.built.shadow_mask, proxy, model.sun_direction);
         pointers.push_back(&side);
         casters.push_back(&side.sheet);
-        views.push_back(FusionViewOf(geometry[k], side.sheet, side.layers.visibility));
+        views.push_back(FusionViewOf(geometry[k], side.sheet, side.layers.visibility, view.camera));
       }
       // Each run fuses as its lighting.json says (its lit vote).
       const FusionOptions fusion = FusionOptionsOf(ReadLightingModel((outs[s] / "lighting.json").string()));

@@ -61,20 +61,24 @@ json FusionCountsJson(const FusionCounts& c) {
 }
 }  // namespace
 
-FusionView FusionViewOf(const PixelLighting& geometry, const ViewCaster& sheet, const Image& visibility) {
-  return {geometry, sheet.shadow_mask, &visibility, &sheet.moved_to_light};
+FusionView FusionViewOf(const PixelLighting& geometry, const ViewCaster& sheet, const Image& visibility,
+                        const Camera& camera) {
+  return {geometry, sheet.shadow_mask, &visibility, &sheet.moved_to_light, MinClusterPixels(camera)};
+}
+
+int MinClusterPixels(const Camera& camera, const CasterOptions& options) {
+  // The thesis' 100-px minimum cluster is for its photos (megapixels); on a small image it would
+  // remove every shadow. Cap it at 0.1 % of the image (77 px at 320×240), never below 4 px.
+  const double area = static_cast<double>(camera.width()) * camera.height();
+  return std::min(options.min_cluster_pixels, std::max(4, static_cast<int>(std::lround(kMinClusterFraction * area))));
 }
 
 ViewCaster BuildCasterFromLayers(const View& view, const PixelLighting& geometry, const IntrinsicLayers& layers,
                                  const RayTracer& proxy, const Eigen::Vector3d& sun_direction, const Eigen::Vector3d& up,
                                  const CasterOptions& options) {
   const CasterInput input{view.camera, geometry, layers.visibility, layers.shadow_label, proxy, sun_direction, up};
-  // The thesis' 100-px minimum cluster is for its photos (megapixels); on a small image it would
-  // remove every shadow. Cap it at 0.1 % of the image (77 px at 320×240), never below 4 px.
   CasterOptions scaled = options;
-  const double area = static_cast<double>(view.camera.width()) * view.camera.height();
-  scaled.min_cluster_pixels =
-      std::min(options.min_cluster_pixels, std::max(4, static_cast<int>(std::lround(kMinClusterFraction * area))));
+  scaled.min_cluster_pixels = MinClusterPixels(view.camera, options);
   return BuildViewCaster(input, scaled);
 }
 
@@ -146,7 +150,7 @@ json BuildAndWriteCasters(const Scene& scene, const RayTracer& proxy, const std:
   std::vector<FusionView> views;
   for (size_t k = 0; k < sheets.size(); ++k) {
     pointers.push_back(&sheets[k]);
-    views.push_back(FusionViewOf(pixels[k], sheets[k], visibility[k]));
+    views.push_back(FusionViewOf(pixels[k], sheets[k], visibility[k], scene.views[k].camera));
   }
   FusionCounts counts;
   const Mesh fused = FuseCasters(pointers, views, proxy, sun_direction, up, fusion, &counts);

@@ -29,8 +29,12 @@ ViewCaster BuildCasterFromLayers(const View& view, const PixelLighting& geometry
 
 nlohmann::json CasterCountsJson(const CasterCounts& counts);
 
+// Stage 8's minimum cluster size for the view (CasterOptions::min_cluster_pixels, capped for small images).
+int MinClusterPixels(const Camera& camera, const CasterOptions& options = {});
+
 // The fusion's view of a relight sheet and its layers (FusionView; both must outlive it).
-FusionView FusionViewOf(const PixelLighting& geometry, const ViewCaster& sheet, const Image& visibility);
+FusionView FusionViewOf(const PixelLighting& geometry, const ViewCaster& sheet, const Image& visibility,
+                        const Camera& camera);
 
 // The caster relight uses for a view: stage 8's sheet less the triangles whose shadow the proxy
 // itself casts as photographed (CasterWhereProxyDisagrees with the view's lit-ray crossings).

@@ -263,7 +263,7 @@ std::shared_ptr<const Mesh> BuildFusedCaster(const Scene& scene, std::shared_ptr
   std::vector<FusionView> views;
   for (size_t k = 0; k < casters.size(); ++k) {
     pointers.push_back(&casters[k]);
-    views.push_back(FusionViewOf(*geometry[k], casters[k], visibility[k]));
+    views.push_back(FusionViewOf(*geometry[k], casters[k], visibility[k], scene.views[k].camera));
   }
   return std::make_shared<const Mesh>(
       FuseCasters(pointers, views, *proxy, model.sun_direction, model.up, FusionOptionsOf(model), counts));

@@ -577,6 +577,36 @@ Mesh FuseCasters(const std::vector<const ViewCaster*>& casters, const std::vecto
       CheckSize("fusion moved-to-light mask", view.moved_to_light->width(), view.moved_to_light->height(),
                 view.moved_to_light->channels(), w, h, 1);
     }
+    // kContinuous: a removed cluster's pixels weigh 1 − size / min_cluster_pixels, so that a
+    // cluster crossing the size threshold (kept: shadow, weight 0; removed: lit) moves the vote by
+    // 1 / min_cluster_pixels per pixel instead of 1. Removed clusters are the 8-connected
+    // components of moved_to_light (two of them cannot touch: they would be one cluster).
+    std::vector<float> moved_weight;
+    if (continuous && view.min_cluster_pixels > 0) {
+      moved_weight.assign(static_cast<size_t>(w) * h, 1.0f);
+      std::vector<uint8_t> seen(moved_weight.size(), 0);
+      std::vector<size_t> component;
+      for (size_t seed = 0; seed < seen.size(); ++seed) {
+        if (seen[seed] || !view.moved_to_light->values()[seed]) continue;
+        component.assign(1, seed);
+        seen[seed] = 1;
+        for (size_t i = 0; i < component.size(); ++i) {
+          const int cx = static_cast<int>(component[i] % w), cy = static_cast<int>(component[i] / w);
+          for (int k = 0; k < 8; ++k) {
+            const int nx = cx + kDx[k], ny = cy + kDy[k];
+            if (nx < 0 || ny < 0 || nx >= w || ny >= h) continue;
+            const size_t q = static_cast<size_t>(ny) * w + nx;
+            if (!seen[q] && view.moved_to_light->values()[q]) {
+              seen[q] = 1;
+              component.push_back(q);
+            }
+          }
+        }
+        const float weight = static_cast<float>(
+            std::clamp(1.0 - static_cast<double>(component.size()) / view.min_cluster_pixels, 0.0, 1.0));
+        for (const size_t q : component) moved_weight[q] = weight;
+      }
+    }
     for (int y = 0; y < h; ++y)
       for (int x = 0; x < w; ++x) {
         if (!L.covered.at(x, y) || view.shadow_mask.at(x, y)) continue;
@@ -586,7 +616,9 @@ Mesh FuseCasters(const std::vector<const ViewCaster*>& casters, const std::vecto
         // facing the sun beyond the grazing bound) does the weight follow v; attached pixels and
         // removed clusters are lit evidence whatever their v, as with the threshold vote.
         const bool v_decides = n.dot(omega) > kGrazingSunCosine && !view.moved_to_light->at(x, y);
-        const double weight = continuous && v_decides ? LitRayWeight(view.visibility->at(x, y), options) : 1.0;
+        double weight = continuous && v_decides ? LitRayWeight(view.visibility->at(x, y), options) : 1.0;
+        if (!moved_weight.empty() && view.moved_to_light->at(x, y))
+          weight = moved_weight[static_cast<size_t>(y) * w + x];
         if (!(weight > 0.0)) continue;  // v at τ_s: no evidence, no ray
         origins.push_back(p + offset * n);
         weights.push_back(static_cast<float>(weight));

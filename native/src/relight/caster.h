@@ -150,6 +150,7 @@ struct FusionView {
   // visibility) and the pixels of its removed clusters (ViewCaster::moved_to_light).
   const Image* visibility = nullptr;
   const Mask* moved_to_light = nullptr;
+  int min_cluster_pixels = 0;  // the view's stage-8 cluster minimum (kContinuous; 0: removed clusters weigh 1)
 };
 
 // How much one lit pixel's sun ray counts in the fusion's vote.

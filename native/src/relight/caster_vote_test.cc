@@ -240,6 +240,36 @@ TEST(CasterVote, OnePixelCrossingTauMovesTheContinuousVoteByLittle) {
   EXPECT_GT(base_continuous.triangle_count(), 0u);
 }
 
+// A removed small cluster (stage 8 moved its pixels to light) is full lit evidence with the
+// threshold vote; with the continuous vote its pixels weigh 1 − size / min_cluster_pixels, so a
+// cluster about to be kept (and to vote 0 as shadow) votes about 0 already.
+TEST(CasterVote, RemovedClusterWeighsByItsSize) {
+  Fusion f;
+  Image v(kB, kB, 1, 0.1f);  // B all shadow...
+  const Mask mask_all = ShadowMaskOf(v);
+  Mask mask = mask_all, moved(kB, kB, 1);
+  for (int j = 20; j < 23; ++j)
+    for (int i = 20; i < 23; ++i) {  // ...but a 3×3 cluster stage 8 removed
+      mask.at(i, j) = 0;
+      moved.at(i, j) = 1;
+    }
+  const auto fused = [&](LitVote vote, int min_cluster_pixels) {
+    FusionOptions options;
+    options.lit_vote = vote;
+    FusionView b{f.b_geometry, mask, &v, &moved, min_cluster_pixels};
+    FusionCounts counts;
+    FuseCasters({&f.sheet, &f.empty}, {{f.a_geometry, f.sheet.shadow_mask, &f.a_visibility, &f.sheet.moved_to_light}, b},
+                f.proxy, kUp, kUp, options, &counts);
+    EXPECT_EQ(counts.lit_rays, 9u);
+    return counts.triangles_removed;
+  };
+  const size_t threshold = fused(LitVote::kThreshold, 12);
+  EXPECT_GT(threshold, 0u);                               // 9 votes > ε around the cluster
+  EXPECT_EQ(fused(LitVote::kContinuous, 0), threshold);   // no minimum given: full weight
+  EXPECT_EQ(fused(LitVote::kContinuous, 12), 0u);         // 9 × (1 − 9/12) = 2.25 ≤ ε
+  EXPECT_EQ(fused(LitVote::kContinuous, 1000), threshold);  // 9 × 0.991 > ε
+}
+
 TEST(CasterVote, ContinuousVoteNeedsEachViewsVisibility) {
   Fusion f;
   const Image v = RandomVisibility(3);

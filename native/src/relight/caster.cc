@@ -615,8 +615,8 @@ Mesh FuseCasters(const std::vector<const ViewCaster*>& casters, const std::vecto
         // Only where v decides the mask (stage 8's shadow is label shadow ∨ v < τ_s, on pixels
         // facing the sun beyond the grazing bound) does the weight follow v; attached pixels and
         // removed clusters are lit evidence whatever their v, as with the threshold vote.
-        const bool v_decides = n.dot(omega) > kGrazingSunCosine && !view.moved_to_light->at(x, y);
-        double weight = continuous && v_decides ? LitRayWeight(view.visibility->at(x, y), options) : 1.0;
+        const bool v_decides = continuous && n.dot(omega) > kGrazingSunCosine && !view.moved_to_light->at(x, y);
+        double weight = v_decides ? LitRayWeight(view.visibility->at(x, y), options) : 1.0;
         if (!moved_weight.empty() && view.moved_to_light->at(x, y))
           weight = moved_weight[static_cast<size_t>(y) * w + x];
         if (!(weight > 0.0)) continue;  // v at τ_s: no evidence, no ray

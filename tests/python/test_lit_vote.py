@@ -1,0 +1,45 @@
+"""`decompose --lit-vote`: the fused caster's lit vote is recorded in lighting.json, stamped with the
+fused caster, and relight/eval fuse as lighting.json says (docs/casters.md, session 8)."""
+import json
+import shutil
+
+from conftest import FIXTURE_SCENE
+
+
+def _eval(cli, out, path):
+    r = cli("-q", "eval", FIXTURE_SCENE, out, "--json", path)
+    assert r.returncode == 0, r.stderr
+    return json.loads(path.read_text())
+
+
+def test_lit_vote_is_recorded_and_read_back(cli, decomposed_fixture, tmp_path):
+    lighting = json.loads((decomposed_fixture / "lighting.json").read_text())
+    assert lighting["casters"]["fused"]["lit_vote"] == "threshold"  # the default
+    continuous = tmp_path / "continuous"
+    r = cli("-q", "decompose", FIXTURE_SCENE, "-o", continuous, "--lit-vote", "continuous")
+    assert r.returncode == 0, r.stderr
+    assert json.loads((continuous / "lighting.json").read_text())["casters"]["fused"]["lit_vote"] == "continuous"
+    # Its own stamp is loaded, not refused as stale.
+    own = _eval(cli, continuous, tmp_path / "c.json")
+    assert own["caster_fusion"]["source"] == "loaded casters/fused.ply"
+    # The default's layers with lighting.json switched to continuous: the stamp is stale, eval fuses
+    # again from the layers, the same caster the continuous decompose fused (the layers do not
+    # depend on the vote); and switched back, the threshold stamp loads again.
+    edited = tmp_path / "edited"
+    shutil.copytree(decomposed_fixture, edited)
+    doc = json.loads((edited / "lighting.json").read_text())
+    doc["casters"]["fused"]["lit_vote"] = "continuous"
+    (edited / "lighting.json").write_text(json.dumps(doc))
+    refused = _eval(cli, edited, tmp_path / "e.json")
+    assert refused["caster_fusion"]["source"].startswith("fused from the layers")
+    assert {k: v for k, v in refused["caster_fusion"].items() if k != "source"} == \
+        {k: v for k, v in own["caster_fusion"].items() if k != "source"}
+    base = _eval(cli, decomposed_fixture, tmp_path / "b.json")
+    assert base["caster_fusion"]["source"] == "loaded casters/fused.ply"
+    # A bad value is an error naming the file, not a crash.
+    doc["casters"]["fused"]["lit_vote"] = "soft"
+    (edited / "lighting.json").write_text(json.dumps(doc))
+    r = cli("-q", "eval", FIXTURE_SCENE, edited, "--json", tmp_path / "x.json")
+    assert r.returncode != 0 and "casters.fused.lit_vote" in r.stderr and "lighting.json" in r.stderr
+    r = cli("-q", "decompose", FIXTURE_SCENE, "-o", tmp_path / "bad", "--lit-vote", "soft")
+    assert r.returncode != 0 and "--lit-vote" in r.stderr

@@ -117,6 +117,22 @@ int main(int argc, char** argv) {
                       "(default; docs/multiview_vote.md); --no-second-pass runs them once");
   decompose->add_flag("--second-pass-oracle-gt", second_pass_oracle,
                       "diagnostic: the second pass's evidence from the other views' GT visibility (gt/<view>/visibility.exr)");
+  sunshift::VoteTrimapOptions vote_trimap;
+  decompose->add_flag("--vote-trimap,!--no-vote-trimap", vote_trimap.enabled,
+                      "the second pass's other-view evidence also in stage 6's tri-map: disputed known pixels "
+                      "unknown, a soft constraint toward the voters' v (docs/multiview_vote.md, session 8)");
+  decompose->add_option("--vote-trimap-weight", vote_trimap.soft_weight,
+                        "soft constraint weight of --vote-trimap, as a fraction of the hard constraints' weight")
+      ->check(CLI::Range(0.0, 1.0))->capture_default_str();
+  bool vote_trimap_no_demote = false;
+  decompose->add_flag("--vote-trimap-no-demote", vote_trimap_no_demote,
+                      "--vote-trimap keeps every known pixel known (the soft term in the band only)");
+  std::string vote_trimap_oracle;
+  decompose->add_option("--vote-trimap-oracle", vote_trimap_oracle,
+                        "diagnostic: --vote-trimap's evidence from the GT visibility, where the real evidence "
+                        "reaches (reach, known-reach) or everywhere (all, known-all); known-*: the tri-map's known "
+                        "pixels take the GT's binary value, the band stays ours")
+      ->check(CLI::IsMember({"reach", "all", "known-reach", "known-all"}));
   std::string unseen_sky = "atmosphere";
   decompose->add_option("--unseen-sky", unseen_sky,
                         "model of the sky no photo sees: atmosphere (single scattering, default) or preetham")
@@ -179,8 +195,9 @@ int main(int argc, char** argv) {
       options.final_v_vote.margin = final_v_margin;
       options.final_v_vote.move_to_mean = !final_v_just_across;
       options.second_pass = second_pass || second_pass_oracle;
-      if (second_pass_oracle) {
-        if (!scene.gt_path) throw sunshift::Error(scene_dir + ": --second-pass-oracle-gt needs a scene with a 'gt' folder");
+      const auto read_gt_visibility = [&](const std::string& flag) {
+        if (!scene.gt_path) throw sunshift::Error(scene_dir + ": " + flag + " needs a scene with a 'gt' folder");
+        std::vector<sunshift::Image> out;
         for (const sunshift::View& view : scene.views) {
           const std::string path = *scene.gt_path + "/" + view.name + "/visibility.exr";
           const sunshift::Image all = sunshift::ReadImageChannels(path);
@@ -188,9 +205,19 @@ int main(int argc, char** argv) {
             throw sunshift::Error(sunshift::Format(path, ": not ", view.camera.width(), "x", view.camera.height()));
           sunshift::Image v(all.width(), all.height(), 1);
           for (size_t p = 0; p < v.pixel_count(); ++p) v.values()[p] = all.values()[p * all.channels()];
-          options.second_pass_voter_v.push_back(std::move(v));
+          out.push_back(std::move(v));
         }
+        return out;
+      };
+      if (second_pass_oracle) options.second_pass_voter_v = read_gt_visibility("--second-pass-oracle-gt");
+      vote_trimap.demote = !vote_trimap_no_demote;
+      if (!vote_trimap_oracle.empty()) {
+        vote_trimap.enabled = true;
+        vote_trimap.known_from_evidence = vote_trimap_oracle.rfind("known-", 0) == 0;
+        options.vote_trimap_oracle_v = read_gt_visibility("--vote-trimap-oracle");
+        options.vote_trimap_oracle_reach = vote_trimap_oracle.find("reach") != std::string::npos;
       }
+      options.pixel_layers.vote_trimap = vote_trimap;
       options.environment.unseen_sky = unseen_sky == "preetham"
                                            ? sunshift::EnvMapOptions::UnseenSky::kPreetham
                                            : sunshift::EnvMapOptions::UnseenSky::kAtmosphere;

@@ -383,18 +383,21 @@ SystemSolution SolveSystem(const Image& guide, const Mask& domain, const Image& 
 }
 
 // Block means over the domain pixels of f x f blocks; coarse domain = blocks with a domain pixel.
-Image DownsampleMean(const Image& image, const Mask& domain, int f, const Mask* only = nullptr) {
+// With `weights` (1 ch), each pixel counts with its weight (a block of zero weight stays 0).
+Image DownsampleMean(const Image& image, const Mask& domain, int f, const Mask* only = nullptr,
+                     const Image* weights = nullptr) {
   const int cw = (image.width() + f - 1) / f, ch = (image.height() + f - 1) / f, nc = image.channels();
   Image out(cw, ch, nc, 0.0f);
   for (int cy = 0; cy < ch; ++cy)
     for (int cx = 0; cx < cw; ++cx) {
       std::vector<double> sum(nc, 0.0);
-      int count = 0;
+      double count = 0;
       for (int y = cy * f; y < std::min(image.height(), cy * f + f); ++y)
         for (int x = cx * f; x < std::min(image.width(), cx * f + f); ++x)
           if (domain.at(x, y) && (!only || only->at(x, y))) {
-            for (int c = 0; c < nc; ++c) sum[c] += image.at(x, y, c);
-            ++count;
+            const double wt = weights ? weights->at(x, y) : 1.0;
+            for (int c = 0; c < nc; ++c) sum[c] += wt * image.at(x, y, c);
+            count += wt;
           }
       if (count > 0)
         for (int c = 0; c < nc; ++c) out.at(cx, cy, c) = static_cast<float>(sum[c] / count);
@@ -541,7 +544,8 @@ MattingOptions PropagationOptions() {
 }
 
 MatteResult SolveMatte(const Image& guide, const Mask& domain, const Image& constraint_values,
-                       const Mask& constrained, const MattingOptions& options, const Image* initial) {
+                       const Mask& constrained, const MattingOptions& options, const Image* initial,
+                       const Image* constraint_weights) {
   CheckGuide(guide, domain);
   const int w = guide.width(), h = guide.height(), nc = constraint_values.channels();
   if (nc < 1 || !constraint_values.SameSize(guide))
@@ -559,6 +563,8 @@ MatteResult SolveMatte(const Image& guide, const Mask& domain, const Image& cons
       options.max_iterations < 1)
     throw Error("matting options: epsilon, constraint_weight and tolerance must be > 0, max_iterations >= 1");
 
+  if (constraint_weights && (constraint_weights->channels() != 1 || !constraint_weights->SameSize(guide)))
+    throw Error(Format("matting constraint weights must be a ", w, "x", h, " one-channel image"));
   MatteResult result;
   result.alpha.Resize(w, h, nc, 0.0f);
   size_t domain_pixels = 0, constraints = 0;
@@ -567,6 +573,12 @@ MatteResult SolveMatte(const Image& guide, const Mask& domain, const Image& cons
       if (!domain.at(x, y)) continue;
       ++domain_pixels;
       if (!constrained.at(x, y)) continue;
+      if (constraint_weights) {
+        const float wt = constraint_weights->at(x, y);
+        if (!(std::isfinite(wt) && wt >= 0.0f))
+          throw Error(Format("matting constraint weight at pixel (", x, ", ", y, ") must be finite and >= 0, got ", wt));
+        if (wt == 0.0f) continue;
+      }
       ++constraints;
       for (int c = 0; c < nc; ++c)
         if (!std::isfinite(constraint_values.at(x, y, c)))
@@ -596,14 +608,15 @@ MatteResult SolveMatte(const Image& guide, const Mask& domain, const Image& cons
   if (f == 1 && !initial && options.warm_start_factor > 1) {
     MattingOptions coarse = options;
     coarse.coarse_factor = options.warm_start_factor;
-    warm = SolveMatte(guide, domain, constraint_values, constrained, coarse);
+    warm = SolveMatte(guide, domain, constraint_values, constrained, coarse, nullptr, constraint_weights);
     initial = &warm.alpha;
     warm_note = Format(" (warm start: x", coarse.coarse_factor, " coarse solve, ", warm.iterations, " iterations)");
   }
   if (f == 1) {
     std::vector<double> weight(static_cast<size_t>(w) * h, 0.0);
     for (int i = 0; i < w * h; ++i)
-      if (domain.data()[i] && constrained.data()[i]) weight[i] = options.constraint_weight;
+      if (domain.data()[i] && constrained.data()[i])
+        weight[i] = options.constraint_weight * (constraint_weights ? constraint_weights->data()[i] : 1.0f);
     solution = SolveSystem(normalised, domain, constraint_values, weight, options, initial);
     result.alpha = std::move(solution.values);
     result.unconstrained_pixels = solution.unconstrained_pixels;
@@ -615,18 +628,19 @@ MatteResult SolveMatte(const Image& guide, const Mask& domain, const Image& cons
     std::vector<double> weight(static_cast<size_t>(cw) * chh, 0.0);
     for (int cy = 0; cy < chh; ++cy)
       for (int cx = 0; cx < cw; ++cx) {
-        int in = 0, con = 0;
+        int in = 0;
+        double con = 0;
         for (int y = cy * f; y < std::min(h, cy * f + f); ++y)
           for (int x = cx * f; x < std::min(w, cx * f + f); ++x)
             if (domain.at(x, y)) {
               ++in;
-              con += constrained.at(x, y) != 0;
+              if (constrained.at(x, y)) con += constraint_weights ? constraint_weights->at(x, y) : 1.0;
             }
         coarse_domain.at(cx, cy) = in > 0;
         if (con > 0) weight[static_cast<size_t>(cy) * cw + cx] = options.constraint_weight * con / in;
       }
     const Image coarse_guide = DownsampleMean(normalised, domain, f);
-    const Image coarse_values = DownsampleMean(constraint_values, domain, f, &constrained);
+    const Image coarse_values = DownsampleMean(constraint_values, domain, f, &constrained, constraint_weights);
     Image coarse_initial;
     if (initial) coarse_initial = DownsampleMean(*initial, domain, f);
     solution = SolveSystem(coarse_guide, coarse_domain, coarse_values, weight, options,

@@ -97,14 +97,18 @@ struct MatteResult {
 //   C >= 1 channels; constrained: 1 = pixel carries a value (only inside the domain it counts).
 //   initial: optional warm start (C channels, same size), used at full resolution only; without it
 //   the full-resolution solve starts from the warm_start_factor coarse solve.
+//   constraint_weights: optional, 1 channel, finite >= 0: a constrained pixel's λ becomes
+//   λ·weight (Levin et al. 2008 §3's soft constraints, (L + Λ) α = Λ b); null: λ everywhere. At a
+//   coarse level a block's values are the weight-averaged constraint values and its λ the mean
+//   weight over its domain pixels times λ. A constrained pixel of weight 0 is unconstrained.
 // Fallbacks: an empty domain returns zeros with converged = true; domain components that no
 // constraint reaches get the mean of all constraint values (counted in unconstrained_pixels).
 // Errors: size or channel mismatch, no constrained pixel in a non-empty domain, non-finite guide or
 // warm start in the domain, non-finite value at a constrained pixel, coarse_factor not 1, 2 or 4,
-// warm_start_factor not 0, 2 or 4.
+// warm_start_factor not 0, 2 or 4, constraint weights of the wrong size or negative / non-finite.
 MatteResult SolveMatte(const Image& guide, const Mask& domain, const Image& constraint_values,
                        const Mask& constrained, const MattingOptions& options = {},
-                       const Image* initial = nullptr);
+                       const Image* initial = nullptr, const Image* constraint_weights = nullptr);
 
 // Stage 6's propagation of S_sun, S_sky, S_ind from the sparse vertex pixels: SolveMatte with the
 // propagation defaults (no upper clamp).

@@ -245,6 +245,71 @@ TEST(Matting, AgreesWithEigenConjugateGradient) {
   EXPECT_LT(worst, 1e-5);
 }
 
+// Per-pixel constraint weights (soft constraints, Levin et al. 2008 §3): (L + λW) α = λ W b.
+TEST(Matting, PerPixelWeightsSolveTheWeightedSystem) {
+  const Shadowed s = ShadowedScene(60, 45, 8);
+  // Soft constraints toward the truth inside the band, at 1 % of the hard λ.
+  Mask constrained = s.constrained;
+  Image values = s.labels, weights(60, 45, 1, 1.0f);
+  for (int i = 0; i < 60 * 45; ++i)
+    if (!s.constrained.data()[i]) constrained.data()[i] = 1, values.data()[i] = s.visibility.data()[i], weights.data()[i] = 0.01f;
+  MattingOptions options = FullResolution();
+  options.tolerance = 1e-10;
+  const MatteResult r = SolveMatte(s.image, s.domain, values, constrained, options, nullptr, &weights);
+  ASSERT_TRUE(r.converged) << r.message;
+  System sys = BuildSystem(s.image, s.domain, values, constrained, options.constraint_weight);
+  for (int u = 0; u < sys.a.rows(); ++u) {  // rescale the diagonal and the right-hand side by the weights
+    const int p = sys.lap.pixel_of_unknown[u];
+    sys.a.coeffRef(u, u) -= options.constraint_weight * (1.0 - weights.data()[p]);
+    sys.b(u, 0) *= weights.data()[p];
+  }
+  Eigen::ConjugateGradient<Eigen::SparseMatrix<double>, Eigen::Lower | Eigen::Upper> cg(sys.a);
+  cg.setTolerance(1e-12);
+  cg.setMaxIterations(100000);
+  const Eigen::VectorXd reference = cg.solve(sys.b.col(0));
+  ASSERT_EQ(cg.info(), Eigen::Success);
+  double worst = 0, band_error_soft = 0, band_error_hard = 0;
+  const MatteResult hard = SolveMatte(s.image, s.domain, s.labels, s.constrained, options);
+  for (int u = 0; u < reference.size(); ++u) {
+    const int p = sys.lap.pixel_of_unknown[u];
+    worst = std::max(worst, std::abs(std::clamp(reference[u], 0.0, 1.0) - r.alpha.data()[p]));
+    if (s.constrained.data()[p]) continue;
+    band_error_soft += std::abs(r.alpha.data()[p] - s.visibility.data()[p]);
+    band_error_hard += std::abs(hard.alpha.data()[p] - s.visibility.data()[p]);
+  }
+  EXPECT_LT(worst, 1e-5);
+  EXPECT_LT(band_error_soft, band_error_hard);  // the soft term pulls the band toward its values
+}
+
+// All-ones weights are no weights, bit for bit, at full resolution and coarse; zero weight is no
+// constraint; bad weights throw.
+TEST(Matting, UnitWeightsAreTheUnweightedSolveAndBadWeightsThrow) {
+  const Shadowed s = ShadowedScene(48, 36, 9);
+  const Image ones(48, 36, 1, 1.0f);
+  for (int f : {1, 2, 4}) {
+    MattingOptions options;
+    options.coarse_factor = f;
+    const MatteResult plain = SolveMatte(s.image, s.domain, s.labels, s.constrained, options);
+    const MatteResult weighted = SolveMatte(s.image, s.domain, s.labels, s.constrained, options, nullptr, &ones);
+    EXPECT_EQ(plain.alpha.values(), weighted.alpha.values()) << f;
+    EXPECT_EQ(plain.iterations, weighted.iterations) << f;
+  }
+  Image zero_right = ones;
+  Mask fewer = s.constrained;
+  for (int y = 0; y < 36; ++y)
+    for (int x = 24; x < 48; ++x) zero_right.at(x, y) = 0.0f, fewer.at(x, y) = 0;
+  MattingOptions options = FullResolution();
+  EXPECT_EQ(SolveMatte(s.image, s.domain, s.labels, fewer, options).alpha.values(),
+            SolveMatte(s.image, s.domain, s.labels, s.constrained, options, nullptr, &zero_right).alpha.values());
+  Image bad = ones;
+  bad.at(3, 3) = -1.0f;
+  EXPECT_THROW(SolveMatte(s.image, s.domain, s.labels, s.constrained, options, nullptr, &bad), Error);
+  bad.at(3, 3) = std::nanf("");
+  EXPECT_THROW(SolveMatte(s.image, s.domain, s.labels, s.constrained, options, nullptr, &bad), Error);
+  const Image wrong_size(4, 4, 1, 1.0f);
+  EXPECT_THROW(SolveMatte(s.image, s.domain, s.labels, s.constrained, options, nullptr, &wrong_size), Error);
+}
+
 TEST(Matting, ChannelsShareTheMatrixAndMatchSeparateSolves) {
   const Shadowed s = ShadowedScene(48, 36, 6);
   Image values(48, 36, 3);

@@ -255,4 +255,16 @@ int ApplyVotedVisibility(const Image& rgb, const Image& voted, IntrinsicLayers* 
   return changed;
 }
 
+Image OracleShadowEvidence(const Image& gt_visibility, const Image& reach, bool only_reach) {
+  if (reach.empty()) return Image();
+  if (!gt_visibility.SameSize(reach) || gt_visibility.channels() != 1 || reach.channels() != 1)
+    throw InternalError("OracleShadowEvidence: GT visibility and evidence differ in size");
+  Image out(reach.width(), reach.height(), 1, -1.0f);
+  for (size_t p = 0; p < out.pixel_count(); ++p) {
+    const float v = gt_visibility.values()[p];
+    if ((!only_reach || reach.values()[p] >= 0.0f) && std::isfinite(v)) out.values()[p] = 1.0f - std::clamp(v, 0.0f, 1.0f);
+  }
+  return out;
+}
+
 }  // namespace sunshift

@@ -95,6 +95,11 @@ MultiViewVoteResult VoteFinalVisibilityAcrossViews(const Mesh& proxy, const std:
 std::vector<Image> OtherViewsShadowEvidence(const Mesh& proxy, const std::vector<MultiViewVoteView>& views,
                                             const MultiViewVoteOptions& options = {});
 
+// Diagnostic (session 8, the tri-map oracles): evidence in OtherViewsShadowEvidence's form from a
+// GT visibility, 1 − v_gt where `reach` has a voter (reach >= 0) or everywhere when !only_reach,
+// −1 elsewhere. Empty when `reach` is empty (an unlabelled view).
+Image OracleShadowEvidence(const Image& gt_visibility, const Image& reach, bool only_reach);
+
 // Writes a voted v into the layers where it differs: v, the label (v < ½ shadow) and R = I / S_tot
 // re-divided (guarded, clamped, as DivideReflectance). Returns the pixels changed.
 int ApplyVotedVisibility(const Image& rgb, const Image& voted, IntrinsicLayers* layers);

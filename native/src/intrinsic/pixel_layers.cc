@@ -106,10 +106,15 @@ void EstimateFacingAwaySun(const Image& rgb, const Mask& covered, const Mask& su
 
 PixelLayersResult ComputePixelLayers(const View& view, const PixelLighting& lighting, const Image& binary_labels,
                                      const std::vector<ViewSample>& samples, const VertexIrradiance& irradiance,
-                                     const Eigen::Vector3d& sun_color, const PixelLayersOptions& options) {
+                                     const Eigen::Vector3d& sun_color, const PixelLayersOptions& options,
+                                     const Image* other_views_shadow) {
   if (options.matte_band_px < 0 || options.shading_band_px < 0)
     throw Error(Format("stage 6: band widths must be >= 0, got ", options.matte_band_px, " and ",
                        options.shading_band_px));
+  const VoteTrimapOptions& vt = options.vote_trimap;
+  if (vt.enabled && !(vt.margin >= 0.0 && vt.margin < 0.5 && vt.soft_weight >= 0.0 && std::isfinite(vt.soft_weight)))
+    throw Error(Format("stage 6: vote tri-map margin must be in [0, 0.5) and soft weight finite >= 0, got ", vt.margin,
+                       " and ", vt.soft_weight));
   const int w = view.camera.width(), h = view.camera.height();
   PixelLayersResult out;
   out.layers = ProxyOnlyLayers(view, lighting, sun_color);
@@ -139,12 +144,38 @@ PixelLayersResult ComputePixelLayers(const View& view, const PixelLighting& ligh
   }
 
   // Penumbra: matte over the sun-facing pixels, the band along the binary boundaries unknown.
-  const Mask band = BoundaryBand(binary, sunward, options.matte_band_px);
+  Mask band = BoundaryBand(binary, sunward, options.matte_band_px);
+  // The other views' evidence in the tri-map (VoteTrimapOptions); no voter: today's tri-map.
+  Image trimap_values, weights;
+  const bool use_votes = vt.enabled && other_views_shadow && !other_views_shadow->empty();
+  if (use_votes) {
+    if (!other_views_shadow->SameSize(binary) || other_views_shadow->channels() != 1)
+      throw InternalError("stage 6: other views' evidence and layers differ in size");
+    trimap_values = binary;
+    weights.Resize(w, h, 1, 1.0f);
+  }
   Mask constrained(w, h, 1, 0);
   size_t domain_pixels = 0;
   for (size_t p = 0; p < band.pixel_count(); ++p) {
     if (!sunward.values()[p]) continue;
     ++domain_pixels;
+    const float shadow = use_votes ? other_views_shadow->values()[p] : -1.0f;
+    if (shadow >= 0.0f) {
+      const float v_hat = std::clamp(1.0f - shadow, 0.0f, 1.0f);
+      const bool confident = std::abs(v_hat - 0.5f) > vt.margin;
+      if (vt.known_from_evidence) {
+        if (!band.values()[p]) trimap_values.values()[p] = v_hat >= 0.5f ? 1.0f : 0.0f;
+      } else if (!band.values()[p] && vt.demote && (!confident || (v_hat >= 0.5f) != (binary.values()[p] >= 0.5f))) {
+        band.values()[p] = 1;
+        ++out.vote_demoted;
+      }
+      if (!vt.known_from_evidence && band.values()[p] && confident && vt.soft_weight > 0.0) {
+        constrained.values()[p] = 1;
+        trimap_values.values()[p] = v_hat;
+        weights.values()[p] = static_cast<float>(vt.soft_weight);
+        ++out.vote_soft;
+      }
+    }
     if (band.values()[p])
       ++out.band_pixels;
     else
@@ -153,10 +184,13 @@ PixelLayersResult ComputePixelLayers(const View& view, const PixelLighting& ligh
   layers.visibility = binary;
   std::string matte_note = "no shadow boundary: binary visibility kept";
   if (out.band_pixels > 0 && out.band_pixels < domain_pixels) {
-    out.matte = SolveMatte(guide, sunward, binary, constrained, options.matting);
+    out.matte = use_votes ? SolveMatte(guide, sunward, trimap_values, constrained, options.matting, nullptr, &weights)
+                          : SolveMatte(guide, sunward, binary, constrained, options.matting);
     for (size_t p = 0; p < band.pixel_count(); ++p)
       if (band.values()[p] && sunward.values()[p]) layers.visibility.values()[p] = out.matte.alpha.values()[p];
-    matte_note = Format("matte over ", out.band_pixels, " band px: ", out.matte.message);
+    matte_note = Format("matte over ", out.band_pixels, " band px", use_votes ? Format(" (", out.vote_demoted,
+                        " demoted and ", out.vote_soft, " soft-constrained by the other views)") : std::string(),
+                        ": ", out.matte.message);
   } else if (out.band_pixels > 0) {
     matte_note = "every sun-facing pixel is in the band: binary visibility kept";
   }

@@ -18,6 +18,22 @@
 
 namespace sunshift {
 
+// Session 8 (docs/multiview_vote.md, "Session 8: votes in the tri-map"): the other views'
+// evidence (OtherViewsShadowEvidence: at each pixel with a photo-consistent voter, the voters'
+// mean shadow fraction 1 − v̂) inside the matte. A known pixel whose voters are split
+// (|v̂ − ½| <= margin) or confidently on the other side of ½ from its label becomes unknown;
+// every unknown pixel with a confident v̂ gets the soft constraint soft_weight·λ·(v − v̂)²
+// (Levin et al. 2008 §3: (L + Λ) v = Λ v̂). Pixels without a voter keep today's tri-map.
+struct VoteTrimapOptions {
+  bool enabled = false;
+  double margin = 0.1;        // the votes' margin (MultiViewVoteOptions::margin)
+  bool demote = true;         // known pixels the voters dispute become unknown
+  double soft_weight = 0.01;  // soft λ as a fraction of the hard constraints' λ; 0: no soft term
+  // Diagnostic (oracle (i) with GT evidence): the known pixels take the evidence's binary value,
+  // the band stays ours and unconstrained; demote and soft_weight are ignored.
+  bool known_from_evidence = false;
+};
+
 struct PixelLayersOptions {
   // Unknown band of the tri-map: the pixels on either side of a binary shadow boundary, dilated
   // by this many pixels (Chebyshev). 0 (a 2-px band) scored best on the courtyard: wider bands
@@ -47,11 +63,14 @@ struct PixelLayersOptions {
   int shading_band_px = 3;  // band along shadow boundaries excluded from the propagation, then diffused
   MattingOptions propagation = PropagationOptions();
   ScreenedPoissonOptions diffusion;
+  VoteTrimapOptions vote_trimap;  // used only with an `other_views_shadow` image
 };
 
 struct PixelLayersResult {
   IntrinsicLayers layers;
-  size_t band_pixels = 0;         // unknown pixels of the tri-map
+  size_t band_pixels = 0;         // unknown pixels of the tri-map (the vote-demoted ones included)
+  size_t vote_demoted = 0;        // known pixels the other views' evidence made unknown (vote_trimap)
+  size_t vote_soft = 0;           // unknown pixels given a soft constraint toward the voters' v̂
   size_t constrained_pixels = 0;  // pixels that carried a vertex value into the propagation
   size_t facing_away_lit = 0;     // labelled-light pixels whose proxy normal faces away from the sun
   size_t facing_away_sun = 0;     // ... of which got a sun cosine from their lit neighbours
@@ -64,10 +83,13 @@ struct PixelLayersResult {
 // binary_labels: 1 ch, 0 shadow / 1 light / 0.5 unlabelled (the stage-5 pixel labels), or empty
 // for none (the proxy's ṽ everywhere). samples: the view's projected vertices (stage 1).
 // Attached shadow (n·ω <= 0) stays v = 0; pixels the proxy does not cover get the proxy-only
-// convention (R = 0, shadings 0, v = 1, label 0.5).
+// convention (R = 0, shadings 0, v = 1, label 0.5). other_views_shadow: optional, 1 ch, the other
+// views' shadow fraction (−1 where no voter), used with options.vote_trimap.enabled; null or empty,
+// or without a voter anywhere, the tri-map is today's exactly.
 PixelLayersResult ComputePixelLayers(const View& view, const PixelLighting& lighting, const Image& binary_labels,
                                      const std::vector<ViewSample>& samples, const VertexIrradiance& irradiance,
-                                     const Eigen::Vector3d& sun_color, const PixelLayersOptions& options = {});
+                                     const Eigen::Vector3d& sun_color, const PixelLayersOptions& options = {},
+                                     const Image* other_views_shadow = nullptr);
 
 // Pixels within radius (Chebyshev) of a 4-neighbour pair of mask pixels whose binary values
 // differ. values: 1 ch, compared as value < 0.5; mask: where pixels take part.

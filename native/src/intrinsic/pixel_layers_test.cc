@@ -222,6 +222,78 @@ TEST(PixelLayers, NoBoundaryKeepsBinaryVisibilityAndBadBandThrows) {
   EXPECT_THROW(ComputePixelLayers(scene.view, scene.lighting, Image(), {}, scene.irradiance, scene.sun, bad), Error);
 }
 
+// Session 8, the other views' evidence in the tri-map (VoteTrimapOptions). The labels put the
+// shadow edge 4 px into the lit side (x < 36 shadow; the true v crosses ½ between x = 31 and 32).
+Image ShiftedLabels() {
+  Image labels(PenumbraCase::kW, PenumbraCase::kH, 1, 1.0f);
+  for (int y = 0; y < PenumbraCase::kH; ++y)
+    for (int x = 0; x < 36; ++x) labels.at(x, y) = 0.0f;
+  return labels;
+}
+
+int WrongSideColumns(const PixelLayersResult& out, const PenumbraCase& scene, int y) {
+  int wrong = 0;
+  for (int x = 0; x < PenumbraCase::kW; ++x)
+    wrong += (out.layers.visibility.at(x, y) < 0.5f) != (scene.true_v.at(x, y) < 0.5f);
+  return wrong;
+}
+
+TEST(PixelLayersVoteTrimap, WithoutAVoterTheTrimapIsTodaysExactly) {
+  PenumbraCase scene;
+  const Image labels = ShiftedLabels();
+  const PixelLayersResult plain = ComputePixelLayers(scene.view, scene.lighting, labels, {}, scene.irradiance, scene.sun);
+  PixelLayersOptions options;
+  options.vote_trimap.enabled = true;
+  const Image no_voter(PenumbraCase::kW, PenumbraCase::kH, 1, -1.0f);
+  for (const Image* evidence : {&no_voter, static_cast<const Image*>(nullptr)}) {
+    const PixelLayersResult voted = ComputePixelLayers(scene.view, scene.lighting, labels, {}, scene.irradiance,
+                                                       scene.sun, options, evidence);
+    EXPECT_EQ(voted.vote_demoted, 0u);
+    EXPECT_EQ(voted.vote_soft, 0u);
+    EXPECT_EQ(voted.band_pixels, plain.band_pixels);
+    EXPECT_EQ(voted.layers.visibility.values(), plain.layers.visibility.values());
+    EXPECT_EQ(voted.layers.reflectance.values(), plain.layers.reflectance.values());
+  }
+}
+
+TEST(PixelLayersVoteTrimap, ConfidentVotersMoveTheMatteTowardTheirV) {
+  PenumbraCase scene;
+  const Image labels = ShiftedLabels();
+  // The other views see the true v on x in [26, 42), no voter elsewhere.
+  Image evidence(PenumbraCase::kW, PenumbraCase::kH, 1, -1.0f);
+  for (int y = 0; y < PenumbraCase::kH; ++y)
+    for (int x = 26; x < 42; ++x) evidence.at(x, y) = 1.0f - scene.true_v.at(x, y);
+  PixelLayersOptions options;
+  const PixelLayersResult plain = ComputePixelLayers(scene.view, scene.lighting, labels, {}, scene.irradiance,
+                                                     scene.sun, options, &evidence);  // not enabled: ignored
+  options.vote_trimap.enabled = true;
+  const PixelLayersResult voted = ComputePixelLayers(scene.view, scene.lighting, labels, {}, scene.irradiance,
+                                                     scene.sun, options, &evidence);
+  EXPECT_TRUE(voted.matte.converged) << voted.matte.message;
+  // Known shadow pixels x = 32..34 whose voters say lit (v̂ 0.625, 0.875, 1) become unknown.
+  EXPECT_EQ(voted.vote_demoted, static_cast<size_t>(3 * PenumbraCase::kH));
+  EXPECT_EQ(voted.vote_soft, static_cast<size_t>(5 * PenumbraCase::kH));  // those and the band 35, 36
+  for (int y = 2; y < PenumbraCase::kH - 2; ++y) {
+    EXPECT_EQ(WrongSideColumns(plain, scene, y), 4) << y;  // x = 32..35 shadow, truly lit
+    // x = 32 (true v 0.625) stays below ½ next to the hard shadow constraint at x = 31 (measured
+    // 0.449 from 0): the soft term is 1 % of λ; x = 33..35 cross to light.
+    EXPECT_LE(WrongSideColumns(voted, scene, y), 1) << y;
+    for (int x = 33; x < 36; ++x) EXPECT_GT(voted.layers.visibility.at(x, y), 0.5f) << x << " " << y;
+    for (int x = 32; x < 36; ++x) EXPECT_GT(voted.layers.visibility.at(x, y), plain.layers.visibility.at(x, y));
+  }
+  for (const float v : voted.layers.visibility.values()) EXPECT_TRUE(v >= 0.0f && v <= 1.0f);
+  // Voters split at ½ make a known pixel unknown without pulling it; no soft term: band only.
+  Image split(PenumbraCase::kW, PenumbraCase::kH, 1, -1.0f);
+  for (int y = 0; y < PenumbraCase::kH; ++y) split.at(20, y) = 0.5f;
+  const PixelLayersResult undecided = ComputePixelLayers(scene.view, scene.lighting, labels, {}, scene.irradiance,
+                                                         scene.sun, options, &split);
+  EXPECT_EQ(undecided.vote_demoted, static_cast<size_t>(PenumbraCase::kH));
+  EXPECT_EQ(undecided.vote_soft, 0u);
+  options.vote_trimap.margin = 0.6;
+  EXPECT_THROW(ComputePixelLayers(scene.view, scene.lighting, labels, {}, scene.irradiance, scene.sun, options, &split),
+               Error);
+}
+
 TEST(PixelLayersHardCases, AllShadowAndShadowFreeViewsKeepTheirBinaryVisibility) {
   for (float label : {0.0f, 1.0f}) {
     PenumbraCase scene;

@@ -221,8 +221,15 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
     const View& view = scene.views[k];
     const ViewShadowLabels& labels = all_labels[k];
     // Stage 6: penumbra matte from the binary visibility, shadings to pixels, R = I / S.
+    // Session 8: a second pass's evidence also in stage 6's tri-map (pixel_layers.vote_trimap).
+    Image trimap_oracle;
+    if (evidence_in && !options.vote_trimap_oracle_v.empty())
+      trimap_oracle = OracleShadowEvidence(options.vote_trimap_oracle_v[k], (*evidence_in)[k],
+                                           options.vote_trimap_oracle_reach);
+    const Image* trimap_evidence = !evidence_in ? nullptr
+                                   : options.vote_trimap_oracle_v.empty() ? &(*evidence_in)[k] : &trimap_oracle;
     PixelLayersResult layers = ComputePixelLayers(view, pixels[k], labels.pixel_labels, gathered.view_samples[k],
-                                                        irradiance, sun_color, options.pixel_layers);
+                                                        irradiance, sun_color, options.pixel_layers, trimap_evidence);
     // S_env on the boundary band gathered per pixel (the dip next to casters), then stage 7.
     BandEnvResult band_env;
     if (options.band_env.enabled)
@@ -267,6 +274,7 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
       entry["multiview_vote"] = {{"voted", votes[k].voted}, {"to_shadow", votes[k].to_shadow},
                                  {"to_light", votes[k].to_light}, {"consistent_voters", votes[k].consistent_voters}};
     entry["layers"] = {{"band_pixels", layers.band_pixels},
+                       {"vote_demoted", layers.vote_demoted}, {"vote_soft", layers.vote_soft},
                        {"matte_iterations", layers.matte.iterations},
                        {"matte_residual", Number(layers.matte.relative_residual)},
                        // null when no matte was solved (no boundary, or every pixel in the band)
@@ -420,6 +428,9 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
 
 json Decompose(const Scene& scene, const DecomposeOptions& options, const Progress& progress) {
   if (options.out_dir.empty()) throw Error("decompose: no output folder given");
+  if (!options.vote_trimap_oracle_v.empty() && options.vote_trimap_oracle_v.size() != scene.views.size())
+    throw Error(Format("decompose: ", options.vote_trimap_oracle_v.size(), " tri-map oracle images for ",
+                       scene.views.size(), " views"));
   if (!options.second_pass_voter_v.empty() && options.second_pass_voter_v.size() != scene.views.size())
     throw Error(Format("decompose: ", options.second_pass_voter_v.size(), " oracle visibility images for ",
                        scene.views.size(), " views"));

@@ -62,6 +62,11 @@ struct DecomposeOptions {
   // Oracle (diagnostic): one image per view (the GT visibility) as the second pass's voters instead
   // of the first run's final v; empty for the real second pass.
   std::vector<Image> second_pass_voter_v;
+  // Oracle (diagnostic, session 8): one GT visibility image per view as the second pass's stage-6
+  // tri-map evidence (pixel_layers.vote_trimap) instead of the other views' voted v: at the
+  // pixels the real evidence reaches (vote_trimap_oracle_reach) or everywhere.
+  std::vector<Image> vote_trimap_oracle_v;
+  bool vote_trimap_oracle_reach = true;
   // Stage 7 (thesis 3.5), on by default since session 4: with the atmosphere sky and the delta
   // cosine its penumbra re-solve raises relit PSNR at every GT sun of proxy levels 0-3 but one
   // (level 3 az+40 -0.05 dB); courtyard +0.19/+0.08/+0.34/+0.12 dB, shadow F1 0.9311 -> 0.9291

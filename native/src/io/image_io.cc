@@ -338,7 +338,9 @@ void WriteImage(const std::string& path, const Image& image,
     OIIO::ImageSpec spec(image.width(), image.height(), image.channels(),
                          half ? OIIO::TypeDesc::HALF : OIIO::TypeDesc::FLOAT);
     if (!channel_names.empty()) spec.channelnames = channel_names;
-    spec.attribute("compression", "zip");
+    // ZIPS (one scan line per zlib block), not ZIP (16): the same pixels, 5 % larger files, written
+    // 2-4x faster (OpenEXR compresses the blocks on its thread pool; docs/solvers.md, session 8).
+    spec.attribute("compression", "zips");
     // Same input, same bytes: OIIO would otherwise stamp the current time into the header (capDate).
     spec.attribute("DateTime", "");
     if (!output->open(temporary, spec))

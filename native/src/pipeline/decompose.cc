@@ -148,8 +148,9 @@ EarlyStages RunEarlyStages(const Scene& scene, const DecomposeOptions& options, 
 // Stages 5-8 and the outputs. `evidence_in`: per view, the stage-5 prior evidence of a second pass
 // (OtherViewsShadowEvidence of a first pass), or null. With `evidence_out`, a first pass: stages
 // 5-7 and the final-v vote, then the evidence for the second pass is left there and nothing is
-// written (returns an empty report). Without it, the layers, baselines, envmap and casters are
-// written and the lighting.json report is returned; Decompose writes it, once.
+// written: it returns only {"timings": its sub-stage times} (the evidence in final_v_vote_s).
+// Without it, the layers, baselines, envmap and casters are written and the lighting.json report is
+// returned; Decompose writes it, once.
 json RunLateStages(const Scene& scene, const DecomposeOptions& options, const RayTracer& tracer,
                    const EarlyStages& early, const std::vector<Image>* evidence_in, std::vector<Image>* evidence_out,
                    const Progress& progress) {
@@ -170,7 +171,10 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
   // layers are written beside them as the baseline later stages are measured against.
   json views_report = json::array();
   double labels_s = 0, layers_s = 0, thin_s = 0, window_s = 0;
+  // Sub-stage times (docs/solvers.md, "Session 8: decompose speed").
+  double label_s = 0, fuse_s = 0, vote_s = 0, stage6_s = 0, band_env_s = 0, refine_s = 0, baseline_write_s = 0;
   StageTimer labels_timer;
+  StageTimer sub_timer;
   std::vector<ViewShadowLabels> all_labels(scene.views.size());
   for (size_t k = 0; k < scene.views.size(); ++k) {
     progress.Report("shadow labels", static_cast<double>(k) / scene.views.size());
@@ -182,6 +186,7 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
       all_labels[k].why = "skipped: --no-label-shadows; visibility from the proxy";
     }
   }
+  label_s = sub_timer.Lap();
   // Multi-view fusion: every view relabelled with the other views' votes at its vertices.
   if (options.label_shadows && options.fuse_views && scene.views.size() > 1) {
     std::vector<Image> first;
@@ -198,6 +203,7 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
                                          confident_shadow.empty() ? ProxyCastShadowPixels(pixels[k]) : confident_shadow[k],
                                          options.shadow_labels, &fused[k]);
   }
+  fuse_s = sub_timer.Lap();
   // Multi-view vote at pixel density (intrinsic/multiview_vote.h): at each pixel's proxy point, the
   // labels of the other views that see it with the same radiance and its own; the majority decides.
   std::vector<MultiViewVoteViewResult> votes(scene.views.size());
@@ -213,6 +219,7 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
     votes = std::move(voted.views);
     vote_message = voted.message;
   }
+  vote_s = sub_timer.Lap();
   labels_s = labels_timer.Lap();
   std::vector<IntrinsicLayers> final_layers(scene.views.size());  // written after the final-v vote
   for (size_t k = 0; k < scene.views.size(); ++k) {
@@ -221,13 +228,16 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
     const View& view = scene.views[k];
     const ViewShadowLabels& labels = all_labels[k];
     // Stage 6: penumbra matte from the binary visibility, shadings to pixels, R = I / S.
+    sub_timer.Lap();
     PixelLayersResult layers = ComputePixelLayers(view, pixels[k], labels.pixel_labels, gathered.view_samples[k],
                                                         irradiance, sun_color, options.pixel_layers);
+    stage6_s += sub_timer.Lap();
     // S_env on the boundary band gathered per pixel (the dip next to casters), then stage 7.
     BandEnvResult band_env;
     if (options.band_env.enabled)
       band_env = GatherBandEnvShading(tracer, view.image.rgb, pixels[k], gathered.median_radiance, gathered.view_count,
                                       env, options.irradiance, k, options.band_env, &layers.layers);
+    band_env_s += sub_timer.Lap();
     // Stage 7: S_env from same-reflectance pairs across the boundaries, penumbra re-solved.
     RefinementResult refined;
     if (options.refine) refined = RefineLayers(view.image.rgb, pixels[k].covered, &layers.layers, options.refinement);
@@ -235,6 +245,7 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
     LatticeLiftResult lattice;
     if (options.refine) lattice = LiftLatticeShadowCap(view.image.rgb, pixels[k].covered, refined.shadow_fit,
                                                        options.lattice, &layers.layers);
+    refine_s += sub_timer.Lap();
     // Thin partial cast shadows the labels miss, by their colour (intrinsic/thin_shadows.h).
     ThinShadowResult thin;
     if (options.thin_shadows) {
@@ -252,9 +263,12 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
     layers_s += view_timer.Lap();
     const std::string name = view.name + ".exr";
     final_layers[k] = std::move(layers.layers);
-    if (!evidence_out)
+    if (!evidence_out) {
+      sub_timer.Lap();
       WriteImage((out / "baselines" / "proxy_only" / name).string(), PackLayers(ProxyOnlyLayers(view, pixels[k], sun_color)),
                  LayerChannelNames(), false);
+      baseline_write_s += sub_timer.Lap();
+    }
     json entry = {{"name", view.name}, {"shadow_labels", {{"ran", labels.ran}, {"why", labels.why}}}};
     if (labels.ran)
       entry["shadow_labels"].update({{"segments", labels.segments}, {"samples", labels.samples},
@@ -317,9 +331,12 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
                    : options.second_pass_voter_v.empty() ? &final_layers[k].visibility
                                                          : &options.second_pass_voter_v[k]};
     *evidence_out = OtherViewsShadowEvidence(scene.proxy, inputs, options.final_v_vote);
-    return json();
   }
   const double final_vote_s = final_vote_timer.Lap();
+  const json sub_timings = {{"label_s", label_s},           {"fuse_relabel_s", fuse_s}, {"label_vote_s", vote_s},
+                            {"stage6_s", stage6_s},         {"band_env_s", band_env_s}, {"refine_s", refine_s},
+                            {"final_v_vote_s", final_vote_s}};
+  if (evidence_out) return {{"timings", sub_timings}};  // the first pass: its times, nothing written
   for (size_t k = 0; k < scene.views.size(); ++k)
     WriteImage((out / "layers" / (scene.views[k].name + ".exr")).string(), PackLayers(final_layers[k]),
                LayerChannelNames(), false);
@@ -330,6 +347,8 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
   timings["window_shadows_s"] = window_s;  // part of pixel_layers_s
   timings["final_v_vote_s"] = final_vote_s;
   timings["layers_write_s"] = timer.Lap() - labels_s - layers_s - final_vote_s;
+  timings["baselines_write_s"] = baseline_write_s;  // part of layers_write_s
+  timings["late_stages"] = sub_timings;
   double white = 1.0;
   WritePly((out / "proxy_colored.ply").string(), ColoredProxy(scene.proxy, gathered, &white));
   WriteImage((out / "envmap.exr").string(), env.radiance, {}, false);
@@ -435,7 +454,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   // pass's other views' voted final v as its prior evidence.
   std::vector<Image> evidence;
   StageTimer timer;
-  RunLateStages(scene, options, tracer, early, nullptr, &evidence, progress);
+  const json first = RunLateStages(scene, options, tracer, early, nullptr, &evidence, progress);
   const double first_s = timer.Lap();
   size_t evidence_pixels = 0;
   for (const Image& e : evidence)
@@ -444,6 +463,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   report["second_pass"] = {{"ran", true}, {"oracle", !options.second_pass_voter_v.empty()},
                            {"evidence_pixels", evidence_pixels}};
   report["timings"]["first_pass_s"] = first_s;  // stages 5-7 and the votes, the first time
+  report["timings"]["first_pass"] = first["timings"];
   WriteTextAtomically(lighting_json.string(), report.dump(2) + "\n");
   return report;
 }

@@ -6,11 +6,11 @@
 
 namespace sunshift {
 
-ViewShadowLabels LabelViewShadows(const View& view, const PixelLighting& lighting,
+ViewSegments SegmentViewForLabels(const View& view, const PixelLighting& lighting,
                                   const std::vector<ViewSample>& samples, const VertexIrradiance& irradiance,
                                   const Eigen::Vector3d& sun_color, size_t confident_shadow_pixels,
-                                  const ShadowLabelOptions& options, const Image* fused_shadow) {
-  ViewShadowLabels out;
+                                  const ShadowLabelOptions& options) {
+  ViewSegments out;
   size_t covered = 0;
   for (uint8_t c : lighting.covered.values()) covered += c;
   const double fraction = covered > 0 ? static_cast<double>(confident_shadow_pixels) / covered : 0.0;
@@ -19,14 +19,15 @@ ViewShadowLabels LabelViewShadows(const View& view, const PixelLighting& lightin
                      100.0 * options.min_shadow_fraction, " %)");
     return out;
   }
+  out.ran = true;
   Mask mask(view.camera.width(), view.camera.height(), 1, 0);
   for (size_t p = 0; p < mask.pixel_count(); ++p)
     mask.values()[p] = lighting.covered.values()[p] && view.image.valid.values()[p];
-  ShadowLabelOptions so = options;
-  const Segmentation segmentation = so.segmenter == ShadowLabelOptions::Segmenter::kSlic
-                                        ? SlicSegment(view.image.rgb, mask, so.slic)
-                                        : MeanShiftSegment(view.image.rgb, mask, options.mean_shift);
-  const std::vector<SegmentStats> stats = ComputeSegmentStats(segmentation, view.image.rgb, options.stats);
+  out.segmentation = options.segmenter == ShadowLabelOptions::Segmenter::kSlic
+                         ? SlicSegment(view.image.rgb, mask, options.slic)
+                         : MeanShiftSegment(view.image.rgb, mask, options.mean_shift);
+  const Segmentation& segmentation = out.segmentation;
+  out.stats = ComputeSegmentStats(segmentation, view.image.rgb, options.stats);
 
   // Candidate reflectances (eq. 3.2): R(0) = I / S_env, R(1) = I / (S_sun + S_env), at sample
   // points. The thesis samples the proxy's vertices (millions of MVS points); a proxy of a few
@@ -68,7 +69,33 @@ ViewShadowLabels LabelViewShadows(const View& view, const PixelLighting& lightin
       add(x, y, env, sun_color.cast<float>() * irradiance.sun_cosine[static_cast<size_t>(s.vertex)]);
     }
   }
-  const SegmentReflectances reflectances = AggregateSamples(segmentation, pixels, r0, r1);
+  out.reflectances = AggregateSamples(segmentation, pixels, r0, r1);
+  out.samples = static_cast<int>(pixels.size());
+  if (options.refine_pixels) {
+    const int w = view.camera.width(), h = view.camera.height();
+    out.env_shading.Resize(w, h, 3, 0.0f);
+    out.sun_shading.Resize(w, h, 3, 0.0f);
+    for (size_t p = 0; p < out.env_shading.pixel_count(); ++p)
+      for (int c = 0; c < 3; ++c) {
+        out.env_shading.values()[p * 3 + c] =
+            lighting.sky_shading.values()[p * 3 + c] + lighting.indirect_shading.values()[p * 3 + c];
+        out.sun_shading.values()[p * 3 + c] = static_cast<float>(sun_color[c]) * lighting.sun_cosine.values()[p];
+      }
+  }
+  if (options.split_terminators) out.mask = std::move(mask);
+  return out;
+}
+
+ViewShadowLabels LabelSegmentedView(const ViewSegments& segments, const View& view, const PixelLighting& lighting,
+                                    const ShadowLabelOptions& options, const Image* fused_shadow) {
+  ViewShadowLabels out;
+  if (!segments.ran) {
+    out.why = segments.why;
+    return out;
+  }
+  const Segmentation& segmentation = segments.segmentation;
+  const std::vector<SegmentStats>& stats = segments.stats;
+  const SegmentReflectances& reflectances = segments.reflectances;
   if (options.proxy_prior) {
     // Fraction of each segment's pixels in the proxy's shadow: cast shadow counts 1, facing away
     // from the sun (attached) facing_away_prior.
@@ -102,31 +129,34 @@ ViewShadowLabels LabelViewShadows(const View& view, const PixelLighting& lightin
   }
   out.ran = true;
   out.segments = segmentation.count;
-  out.samples = static_cast<int>(pixels.size());
+  out.samples = segments.samples;
   out.pixel_labels = out.labelling.pixel_labels;
   std::string refine_note;
   if (options.refine_pixels) {
-    const int w = view.camera.width(), h = view.camera.height();
-    Image env(w, h, 3, 0.0f), sun(w, h, 3, 0.0f);
-    for (size_t p = 0; p < env.pixel_count(); ++p)
-      for (int c = 0; c < 3; ++c) {
-        env.values()[p * 3 + c] = lighting.sky_shading.values()[p * 3 + c] + lighting.indirect_shading.values()[p * 3 + c];
-        sun.values()[p * 3 + c] = static_cast<float>(sun_color[c]) * lighting.sun_cosine.values()[p];
-      }
-    out.refinement = RefinePixelLabels(view.image.rgb, segmentation, out.pixel_labels, env, sun, options.pixel_refine);
+    out.refinement = RefinePixelLabels(view.image.rgb, segmentation, out.pixel_labels, segments.env_shading,
+                                       segments.sun_shading, options.pixel_refine);
     out.pixel_labels = out.refinement.pixel_labels;
     refine_note = "; " + out.refinement.message;
   }
   if (options.split_terminators) {
     out.terminator_split =
-        SplitAtPhotoTerminator(view.image.rgb, mask, out.pixel_labels, lighting.sun_cosine, options.terminator_split);
+        SplitAtPhotoTerminator(view.image.rgb, segments.mask, out.pixel_labels, lighting.sun_cosine, options.terminator_split);
     out.pixel_labels = out.terminator_split.pixel_labels;
     refine_note += "; " + out.terminator_split.message;
   }
   out.why = Format("labelled ", segmentation.count, " segments (",
                    options.segmenter == ShadowLabelOptions::Segmenter::kSlic ? "SLIC" : "mean-shift", ") from ",
-                   pixels.size(), options.pixel_sample_step > 0 ? " pixel" : " vertex", " samples: ", out.labelling.message, refine_note);
+                   segments.samples, options.pixel_sample_step > 0 ? " pixel" : " vertex", " samples: ", out.labelling.message, refine_note);
   return out;
+}
+
+ViewShadowLabels LabelViewShadows(const View& view, const PixelLighting& lighting,
+                                  const std::vector<ViewSample>& samples, const VertexIrradiance& irradiance,
+                                  const Eigen::Vector3d& sun_color, size_t confident_shadow_pixels,
+                                  const ShadowLabelOptions& options, const Image* fused_shadow) {
+  const ViewSegments segments =
+      SegmentViewForLabels(view, lighting, samples, irradiance, sun_color, confident_shadow_pixels, options);
+  return LabelSegmentedView(segments, view, lighting, options, fused_shadow);
 }
 
 std::vector<Image> FuseLabelsAcrossViews(const std::vector<std::vector<ViewSample>>& samples,

@@ -64,7 +64,35 @@ struct ViewShadowLabels {
   TerminatorSplitResult terminator_split;  // when options.split_terminators
 };
 
+// What stage 5 computes from the photo and the proxy lighting alone, before any prior evidence: the
+// skip decision, the segments, their statistics and candidate reflectances, and the pixel cut's
+// S_env and S_sun. Computed once per view, it serves every labelling pass of a decompose (the
+// second pass relabels with new evidence over the same segments; docs/solvers.md, session 8).
+struct ViewSegments {
+  bool ran = false;   // false: labelling skipped, `why` says why
+  std::string why;
+  Segmentation segmentation;
+  std::vector<SegmentStats> stats;
+  SegmentReflectances reflectances;
+  int samples = 0;    // reflectance samples aggregated
+  Image env_shading;  // 3 ch S_env = S_sky + S_ind (when options.refine_pixels)
+  Image sun_shading;  // 3 ch L_sun · max(0, n·ω) (when options.refine_pixels)
+  Mask mask;          // covered ∧ valid (when options.split_terminators)
+};
+
 // confident_shadow_pixels: the stage-4 confident shadow of this view (K-means ∩ ṽ).
+ViewSegments SegmentViewForLabels(const View& view, const PixelLighting& lighting,
+                                  const std::vector<ViewSample>& samples, const VertexIrradiance& irradiance,
+                                  const Eigen::Vector3d& sun_color, size_t confident_shadow_pixels,
+                                  const ShadowLabelOptions& options = {});
+
+// The labels of a segmented view, with the optional prior evidence `fused_shadow` (per pixel, a
+// shadow fraction in [0, 1], < 0 where there is none). `options` must be the ones `segments` was
+// computed with.
+ViewShadowLabels LabelSegmentedView(const ViewSegments& segments, const View& view, const PixelLighting& lighting,
+                                    const ShadowLabelOptions& options = {}, const Image* fused_shadow = nullptr);
+
+// SegmentViewForLabels then LabelSegmentedView.
 ViewShadowLabels LabelViewShadows(const View& view, const PixelLighting& lighting,
                                   const std::vector<ViewSample>& samples, const VertexIrradiance& irradiance,
                                   const Eigen::Vector3d& sun_color, size_t confident_shadow_pixels,

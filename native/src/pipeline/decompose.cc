@@ -145,15 +145,16 @@ EarlyStages RunEarlyStages(const Scene& scene, const DecomposeOptions& options, 
   return early;
 }
 
-// Stages 5-8 and the outputs. `evidence_in`: per view, the stage-5 prior evidence of a second pass
+// Stages 5-8 and the outputs. `segments`: per view, stage 5's evidence-free part, computed by the
+// first pass that runs and reused by the next (SegmentViewForLabels). `evidence_in`: per view, the stage-5 prior evidence of a second pass
 // (OtherViewsShadowEvidence of a first pass), or null. With `evidence_out`, a first pass: stages
 // 5-7 and the final-v vote, then the evidence for the second pass is left there and nothing is
 // written: it returns only {"timings": its sub-stage times} (the evidence in final_v_vote_s).
 // Without it, the layers, baselines, envmap and casters are written and the lighting.json report is
 // returned; Decompose writes it, once.
 json RunLateStages(const Scene& scene, const DecomposeOptions& options, const RayTracer& tracer,
-                   const EarlyStages& early, const std::vector<Image>* evidence_in, std::vector<Image>* evidence_out,
-                   const Progress& progress) {
+                   const EarlyStages& early, std::vector<ViewSegments>* segments,
+                   const std::vector<Image>* evidence_in, std::vector<Image>* evidence_out, const Progress& progress) {
   const fs::path out(options.out_dir);
   StageTimer timer;
   json timings = early.timings;
@@ -176,12 +177,17 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
   StageTimer labels_timer;
   StageTimer sub_timer;
   std::vector<ViewShadowLabels> all_labels(scene.views.size());
+  const bool segment = segments->empty();
+  if (segment) segments->resize(scene.views.size());
   for (size_t k = 0; k < scene.views.size(); ++k) {
     progress.Report("shadow labels", static_cast<double>(k) / scene.views.size());
     if (options.label_shadows) {
-      all_labels[k] = LabelViewShadows(scene.views[k], pixels[k], gathered.view_samples[k], irradiance, sun_color,
-                                       confident_shadow.empty() ? ProxyCastShadowPixels(pixels[k]) : confident_shadow[k],
-                                       options.shadow_labels, evidence_in ? &(*evidence_in)[k] : nullptr);
+      if (segment)
+        (*segments)[k] = SegmentViewForLabels(
+            scene.views[k], pixels[k], gathered.view_samples[k], irradiance, sun_color,
+            confident_shadow.empty() ? ProxyCastShadowPixels(pixels[k]) : confident_shadow[k], options.shadow_labels);
+      all_labels[k] = LabelSegmentedView((*segments)[k], scene.views[k], pixels[k], options.shadow_labels,
+                                         evidence_in ? &(*evidence_in)[k] : nullptr);
     } else {
       all_labels[k].why = "skipped: --no-label-shadows; visibility from the proxy";
     }
@@ -199,9 +205,7 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
                                                            static_cast<int>(scene.proxy.vertex_count()));
     for (size_t k = 0; k < scene.views.size(); ++k)
       if (all_labels[k].ran)
-        all_labels[k] = LabelViewShadows(scene.views[k], pixels[k], gathered.view_samples[k], irradiance, sun_color,
-                                         confident_shadow.empty() ? ProxyCastShadowPixels(pixels[k]) : confident_shadow[k],
-                                         options.shadow_labels, &fused[k]);
+        all_labels[k] = LabelSegmentedView((*segments)[k], scene.views[k], pixels[k], options.shadow_labels, &fused[k]);
   }
   fuse_s = sub_timer.Lap();
   // Multi-view vote at pixel density (intrinsic/multiview_vote.h): at each pixel's proxy point, the
@@ -444,9 +448,10 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                        scene.views.size(), " views"));
   const RayTracer tracer(scene.proxy);
   const EarlyStages early = RunEarlyStages(scene, options, tracer, progress);
+  std::vector<ViewSegments> segments;
   const fs::path lighting_json = fs::path(options.out_dir) / "lighting.json";
   if (!options.second_pass) {
-    const json report = RunLateStages(scene, options, tracer, early, nullptr, nullptr, progress);
+    const json report = RunLateStages(scene, options, tracer, early, &segments, nullptr, nullptr, progress);
     WriteTextAtomically(lighting_json.string(), report.dump(2) + "\n");
     return report;
   }
@@ -454,12 +459,12 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   // pass's other views' voted final v as its prior evidence.
   std::vector<Image> evidence;
   StageTimer timer;
-  const json first = RunLateStages(scene, options, tracer, early, nullptr, &evidence, progress);
+  const json first = RunLateStages(scene, options, tracer, early, &segments, nullptr, &evidence, progress);
   const double first_s = timer.Lap();
   size_t evidence_pixels = 0;
   for (const Image& e : evidence)
     for (const float f : e.values()) evidence_pixels += f >= 0.0f;
-  json report = RunLateStages(scene, options, tracer, early, &evidence, nullptr, progress);
+  json report = RunLateStages(scene, options, tracer, early, &segments, &evidence, nullptr, progress);
   report["second_pass"] = {{"ran", true}, {"oracle", !options.second_pass_voter_v.empty()},
                            {"evidence_pixels", evidence_pixels}};
   report["timings"]["first_pass_s"] = first_s;  // stages 5-7 and the votes, the first time

@@ -139,6 +139,10 @@ def test_second_pass_runs_by_default_with_the_other_views_evidence(cli, native, 
     assert default["second_pass"]["ran"] and not default["second_pass"]["oracle"]
     assert default["second_pass"]["evidence_pixels"] > 0
     assert default["timings"]["first_pass_s"] >= 0
+    # Sub-stage times of each pass (docs/solvers.md, session 8): parts of the pass they time.
+    first, late = default["timings"]["first_pass"], default["timings"]["late_stages"]
+    assert set(first) == set(late) and all(t >= 0 for t in first.values())
+    assert sum(first.values()) <= default["timings"]["first_pass_s"] + 1e-3
     assert "second_pass" not in once
     assert oracle["second_pass"]["oracle"] and oracle["second_pass"]["evidence_pixels"] > 0
     for out in ("a", "b", "c"):

@@ -15,9 +15,15 @@
 namespace sunshift {
 namespace {
 
+// Rows of a w-wide grid in parallel, at least kPixelsPerTask pixels a task: a V-cycle runs some 40
+// such loops, most on coarse grids, and smaller tasks cost more in scheduling than they compute
+// (docs/solvers.md, session 8). Every row is computed alike whatever the split: same bits.
+constexpr int kPixelsPerTask = 16384;
+
 template <typename Body>
-void ForRows(int h, const Body& body) {
-  tbb::parallel_for(tbb::blocked_range<int>(0, h, 8), [&](const tbb::blocked_range<int>& range) {
+void ForRows(int w, int h, const Body& body) {
+  const int grain = std::max(8, kPixelsPerTask / std::max(1, w));
+  tbb::parallel_for(tbb::blocked_range<int>(0, h, grain), [&](const tbb::blocked_range<int>& range) {
     for (int y = range.begin(); y != range.end(); ++y) body(y);
   });
 }
@@ -100,7 +106,7 @@ class Multigrid {
   void Apply(const std::vector<double>& u, std::vector<double>* out) const {
     const Level& l = levels_[0];
     const int w = l.w, h = l.h;
-    ForRows(h, [&](int y) {
+    ForRows(w, h, [&](int y) {
       for (int x = 0; x < w; ++x) {
         const size_t i = static_cast<size_t>(y) * w + x, p = l.At(x, y);
         double s = l.diagonal[p] * u[i];
@@ -125,7 +131,7 @@ class Multigrid {
     l->diagonal.assign(n, 0.0), l->inverse.assign(n, 0.0f);
     l->u.assign(n, 0.0), l->f.assign(n, 0.0), l->r.assign(n, 0.0);
     const int w = l->w;
-    ForRows(l->h, [&](int y) {
+    ForRows(l->w, l->h, [&](int y) {
       for (int x = 0; x < w; ++x) {
         const size_t p = l->At(x, y);
         if (!l->mask[p]) continue;
@@ -142,7 +148,7 @@ class Multigrid {
     Level c;
     c.w = (f.w + 1) / 2, c.h = (f.h + 1) / 2;
     Allocate(&c);
-    ForRows(c.h, [&](int cy) {
+    ForRows(c.w, c.h, [&](int cy) {
       for (int cx = 0; cx < c.w; ++cx) {
         const size_t q = c.At(cx, cy);
         for (int y = 2 * cy; y < std::min(f.h, 2 * cy + 2); ++y)
@@ -169,7 +175,7 @@ class Multigrid {
     auto edge_y = [&](int x, int y0) {
       return y0 >= 0 && y0 + 1 < c.h && x >= 0 && x < c.w && c.south[c.At(x, y0)] > 0.0;
     };
-    ForRows(f->h, [&](int y) {
+    ForRows(f->w, f->h, [&](int y) {
       for (int x = 0; x < f->w; ++x) {
         const size_t p = f->At(x, y);
         if (!f->mask[p]) continue;
@@ -188,7 +194,7 @@ class Multigrid {
   // independent, so rows run in parallel and the result does not depend on the thread count.
   static void Smooth(Level& l, int colour) {
     const int w = l.w;
-    ForRows(l.h, [&](int y) {
+    ForRows(l.w, l.h, [&](int y) {
       const size_t row = l.At(0, y);
       for (int x = (colour + y) & 1; x < w; x += 2) {
         const size_t p = row + x;
@@ -201,7 +207,7 @@ class Multigrid {
 
   static void Residual(Level& l) {
     const int w = l.w;
-    ForRows(l.h, [&](int y) {
+    ForRows(l.w, l.h, [&](int y) {
       const size_t row = l.At(0, y);
       for (int x = 0; x < w; ++x) {
         const size_t p = row + x;
@@ -215,7 +221,7 @@ class Multigrid {
 
   // coarse f = Pᵀ r / 4: each coarse pixel gathers from the 4x4 fine pixels whose stencil reaches it.
   static void Restrict(const Level& f, Level* c) {
-    ForRows(c->h, [&](int cy) {
+    ForRows(c->w, c->h, [&](int cy) {
       for (int cx = 0; cx < c->w; ++cx) {
         const size_t q = c->At(cx, cy);
         double sum = 0.0;
@@ -233,7 +239,7 @@ class Multigrid {
   }
 
   static void Prolong(const Level& c, Level* f) {
-    ForRows(f->h, [&](int y) {
+    ForRows(f->w, f->h, [&](int y) {
       const int cy = y / 2, ny = std::clamp(y % 2 ? cy + 1 : cy - 1, 0, c.h - 1);
       for (int x = 0; x < f->w; ++x) {
         const size_t p = f->At(x, y);
@@ -413,7 +419,7 @@ PoissonResult SolveScreenedPoisson(const Mask& domain, const Image& diagonal, co
       inverse_diagonal[i] = 1.0 / (count + diag[i]);  // > 0: a regular component has an edge or d > 0
     }
   const BlockOperator jacobi = [&](const std::vector<double>& in, std::vector<double>* out) {
-    ForRows(h, [&](int y) {
+    ForRows(w, h, [&](int y) {
       for (size_t i = static_cast<size_t>(y) * w; i < static_cast<size_t>(y + 1) * w; ++i)
         (*out)[i] = inverse_diagonal[i] * in[i];
     });

@@ -31,5 +31,79 @@ TEST(FuseLabels, LeaveOneOutVotesAtTheVertexPixels) {
   EXPECT_FLOAT_EQ(fused[1].at(1, 1), 0.0f);  // only view 0 votes: lit
 }
 
+// Two albedos in 16-px stripes, a shadow over x in [40, 72), the proxy's shadow 4 px to the left.
+// Segmenting once (SegmentViewForLabels) and labelling from it (LabelSegmentedView) must give what
+// a fresh LabelViewShadows gives, with and without prior evidence: decompose's second pass relies
+// on it (docs/solvers.md, session 8).
+TEST(LabelSegmentedView, SegmentsComputedOnceLabelLikeAFreshCall) {
+  constexpr int kW = 96, kH = 64;
+  View view{"v", "", Camera(CameraModel::kPinhole, kW, kH, {60, 60, kW / 2.0, kH / 2.0}), {}};
+  PixelLighting lighting;
+  lighting.covered.Resize(kW, kH, 1, 1);
+  lighting.sun_cosine.Resize(kW, kH, 1, 0.8f);
+  lighting.visibility.Resize(kW, kH, 1, 1.0f);
+  lighting.sky_shading.Resize(kW, kH, 3);
+  lighting.indirect_shading.Resize(kW, kH, 3, 0.0f);
+  view.image.rgb.Resize(kW, kH, 3);
+  view.image.valid.Resize(kW, kH, 1, 1);
+  const Eigen::Vector3d sun(2.0, 1.8, 1.5);
+  const float env[3] = {0.3f, 0.35f, 0.45f};
+  const float albedo[2][3] = {{0.6f, 0.5f, 0.3f}, {0.2f, 0.3f, 0.5f}};
+  for (int y = 0; y < kH; ++y)
+    for (int x = 0; x < kW; ++x) {
+      const bool shadow = x >= 40 && x < 72;
+      lighting.visibility.at(x, y) = x >= 36 && x < 68 ? 0.0f : 1.0f;
+      const float* a = albedo[(x / 16) % 2];
+      for (int c = 0; c < 3; ++c) {
+        lighting.sky_shading.at(x, y, c) = env[c];
+        view.image.rgb.at(x, y, c) = a[c] * ((shadow ? 0.0f : 0.8f * static_cast<float>(sun[c])) + env[c]);
+      }
+    }
+  const VertexIrradiance irradiance;  // unused: pixel_sample_step > 0 samples the lighting maps
+  const ShadowLabelOptions options;
+  const size_t confident = 32 * kH;
+  const ViewSegments segments = SegmentViewForLabels(view, lighting, {}, irradiance, sun, confident, options);
+  ASSERT_TRUE(segments.ran) << segments.why;
+  EXPECT_GT(segments.segmentation.count, 1);
+
+  Image evidence(kW, kH, 1, -1.0f);  // the other views: shadow on x in [68, 72), light on [36, 40)
+  for (int y = 0; y < kH; ++y)
+    for (int x = 36; x < 72; ++x)
+      if (x < 40 || x >= 68) evidence.at(x, y) = x < 40 ? 0.0f : 1.0f;
+  const Image* priors[] = {nullptr, &evidence};
+  std::vector<double> energies;
+  for (const Image* prior : priors) {
+    const ViewShadowLabels fresh = LabelViewShadows(view, lighting, {}, irradiance, sun, confident, options, prior);
+    const ViewShadowLabels cached = LabelSegmentedView(segments, view, lighting, options, prior);
+    ASSERT_TRUE(fresh.ran && cached.ran) << fresh.why;
+    EXPECT_EQ(cached.why, fresh.why);
+    EXPECT_EQ(cached.segments, fresh.segments);
+    EXPECT_EQ(cached.samples, fresh.samples);
+    EXPECT_EQ(cached.labelling.energy, fresh.labelling.energy);
+    ASSERT_TRUE(cached.pixel_labels.SameSize(fresh.pixel_labels));
+    size_t shadow = 0, light = 0;
+    for (size_t p = 0; p < fresh.pixel_labels.pixel_count(); ++p) {
+      EXPECT_EQ(cached.pixel_labels.values()[p], fresh.pixel_labels.values()[p]) << p;
+      shadow += fresh.pixel_labels.values()[p] == 0.0f;
+      light += fresh.pixel_labels.values()[p] == 1.0f;
+    }
+    EXPECT_GT(shadow, 0u);  // both labels present: the comparison is not between two blank images
+    EXPECT_GT(light, 0u);
+    energies.push_back(fresh.labelling.energy);
+  }
+  // The evidence reached the labelling energy (its prior term): the two paths were compared on
+  // a prior that matters, not only on the proxy's.
+  EXPECT_NE(energies[0], energies[1]);
+
+  // A view without enough confident shadow is skipped, for the same reason either way.
+  const ViewSegments skipped = SegmentViewForLabels(view, lighting, {}, irradiance, sun, 0, options);
+  EXPECT_FALSE(skipped.ran);
+  const ViewShadowLabels fresh = LabelViewShadows(view, lighting, {}, irradiance, sun, 0, options);
+  const ViewShadowLabels cached = LabelSegmentedView(skipped, view, lighting, options);
+  EXPECT_FALSE(cached.ran);
+  EXPECT_EQ(cached.why, fresh.why);
+  EXPECT_TRUE(cached.pixel_labels.empty());
+}
+
 }  // namespace
 }  // namespace sunshift

@@ -1,8 +1,14 @@
 #include "pipeline/decompose.h"
 
+#include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+#include <xmmintrin.h>
 
 #include "core/color.h"
 #include "core/error.h"
@@ -43,6 +49,33 @@ class StageTimer {
  private:
   std::chrono::steady_clock::time_point last_ = std::chrono::steady_clock::now();
 };
+
+// body(k) for every view k, the views of a chunk (one per thread) in parallel: each writes only its
+// own slots and every stage inside is deterministic, so the output does not depend on scheduling.
+// The calling thread's SSE control word (flush-to-zero / denormals-are-zero: Embree sets them on
+// the thread that creates its device) is applied in every task: a view's serial code then rounds
+// as it did on the calling thread, and its denormals come out the same bits on any thread.
+// Progress is reported between chunks from the calling thread (Progress is not to be called from
+// two threads at once; the Python callback takes the GIL).
+template <typename Body>
+void ForEachView(size_t views, const char* stage, const Progress& progress, const Body& body) {
+  const size_t chunk = static_cast<size_t>(std::max(1, tbb::this_task_arena::max_concurrency()));
+  const unsigned control = _mm_getcsr();
+  for (size_t start = 0; start < views; start += chunk) {
+    progress.Report(stage, static_cast<double>(start) / views);
+    tbb::parallel_for(start, std::min(views, start + chunk), [&](size_t k) {
+      const unsigned saved = _mm_getcsr();
+      _mm_setcsr(control);
+      try {
+        body(k);
+      } catch (...) {
+        _mm_setcsr(saved);
+        throw;
+      }
+      _mm_setcsr(saved);
+    });
+  }
+}
 
 // The coloured proxy for display: medians scaled so the 99th-percentile luminance is white,
 // sRGB-encoded (PLY viewers show vertex colours as sRGB bytes).
@@ -179,8 +212,7 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
   std::vector<ViewShadowLabels> all_labels(scene.views.size());
   const bool segment = segments->empty();
   if (segment) segments->resize(scene.views.size());
-  for (size_t k = 0; k < scene.views.size(); ++k) {
-    progress.Report("shadow labels", static_cast<double>(k) / scene.views.size());
+  ForEachView(scene.views.size(), "shadow labels", progress, [&](size_t k) {
     if (options.label_shadows) {
       if (segment)
         (*segments)[k] = SegmentViewForLabels(
@@ -191,7 +223,7 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
     } else {
       all_labels[k].why = "skipped: --no-label-shadows; visibility from the proxy";
     }
-  }
+  });
   label_s = sub_timer.Lap();
   // Multi-view fusion: every view relabelled with the other views' votes at its vertices.
   if (options.label_shadows && options.fuse_views && scene.views.size() > 1) {
@@ -226,22 +258,25 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
   vote_s = sub_timer.Lap();
   labels_s = labels_timer.Lap();
   std::vector<IntrinsicLayers> final_layers(scene.views.size());  // written after the final-v vote
-  for (size_t k = 0; k < scene.views.size(); ++k) {
-    progress.Report("layers", static_cast<double>(k) / scene.views.size());
-    StageTimer view_timer;
+  // Per view: the seconds of stage 6, band S_env, stage 7, thin, window, the baseline's write, all.
+  std::vector<std::array<double, 7>> view_s(scene.views.size());
+  std::vector<json> entries(scene.views.size());
+  ForEachView(scene.views.size(), "layers", progress, [&](size_t k) {
+    StageTimer view_timer, step_timer;
+    std::array<double, 7>& t = view_s[k];
     const View& view = scene.views[k];
     const ViewShadowLabels& labels = all_labels[k];
     // Stage 6: penumbra matte from the binary visibility, shadings to pixels, R = I / S.
-    sub_timer.Lap();
+    step_timer.Lap();
     PixelLayersResult layers = ComputePixelLayers(view, pixels[k], labels.pixel_labels, gathered.view_samples[k],
                                                         irradiance, sun_color, options.pixel_layers);
-    stage6_s += sub_timer.Lap();
+    t[0] = step_timer.Lap();
     // S_env on the boundary band gathered per pixel (the dip next to casters), then stage 7.
     BandEnvResult band_env;
     if (options.band_env.enabled)
       band_env = GatherBandEnvShading(tracer, view.image.rgb, pixels[k], gathered.median_radiance, gathered.view_count,
                                       env, options.irradiance, k, options.band_env, &layers.layers);
-    band_env_s += sub_timer.Lap();
+    t[1] = step_timer.Lap();
     // Stage 7: S_env from same-reflectance pairs across the boundaries, penumbra re-solved.
     RefinementResult refined;
     if (options.refine) refined = RefineLayers(view.image.rgb, pixels[k].covered, &layers.layers, options.refinement);
@@ -249,29 +284,29 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
     LatticeLiftResult lattice;
     if (options.refine) lattice = LiftLatticeShadowCap(view.image.rgb, pixels[k].covered, refined.shadow_fit,
                                                        options.lattice, &layers.layers);
-    refine_s += sub_timer.Lap();
+    t[2] = step_timer.Lap();
     // Thin partial cast shadows the labels miss, by their colour (intrinsic/thin_shadows.h).
     ThinShadowResult thin;
     if (options.thin_shadows) {
       StageTimer thin_timer;
       thin = DetectThinShadows(view.image.rgb, view.image.valid, pixels[k], &layers.layers, options.thin);
-      thin_s += thin_timer.Lap();
+      t[3] = thin_timer.Lap();
     }
     // Window-reveal shadows on the back faces the proxy closes (intrinsic/window_shadows.h).
     WindowShadowResult windows;
     if (options.window_shadows.enabled) {
       StageTimer window_timer;
       windows = DetectWindowShadows(view.image.rgb, view.image.valid, pixels[k], &layers.layers, options.window_shadows);
-      window_s += window_timer.Lap();
+      t[4] = window_timer.Lap();
     }
-    layers_s += view_timer.Lap();
+    t[6] = view_timer.Lap();
     const std::string name = view.name + ".exr";
     final_layers[k] = std::move(layers.layers);
     if (!evidence_out) {
-      sub_timer.Lap();
+      step_timer.Lap();
       WriteImage((out / "baselines" / "proxy_only" / name).string(), PackLayers(ProxyOnlyLayers(view, pixels[k], sun_color)),
                  LayerChannelNames(), false);
-      baseline_write_s += sub_timer.Lap();
+      t[5] = step_timer.Lap();
     }
     json entry = {{"name", view.name}, {"shadow_labels", {{"ran", labels.ran}, {"why", labels.why}}}};
     if (labels.ran)
@@ -305,7 +340,14 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
     entry["window_shadows"] = {{"ran", options.window_shadows.enabled}, {"windows", windows.windows},
                                {"used", windows.used}, {"to_shadow", windows.to_shadow}, {"to_light", windows.to_light},
                                {"message", options.window_shadows.enabled ? windows.message : "skipped"}};
-    views_report.push_back(entry);
+    entries[k] = std::move(entry);
+  });
+  layers_s = labels_timer.Lap();  // wall time of the loop, the baselines' writes included
+  for (size_t k = 0; k < scene.views.size(); ++k) {
+    views_report.push_back(std::move(entries[k]));
+    // Sums over the views (thread-seconds: more than the wall time when views run in parallel).
+    stage6_s += view_s[k][0], band_env_s += view_s[k][1], refine_s += view_s[k][2], thin_s += view_s[k][3];
+    window_s += view_s[k][4], baseline_write_s += view_s[k][5];
   }
   // The multi-view vote again on the final v (intrinsic/multiview_vote.h), then the layers written.
   std::string final_vote_message = "off";

@@ -326,8 +326,8 @@ Image ReadImageChannels(const std::string& path, std::vector<std::string>* chann
   return image;
 }
 
-void WriteImage(const std::string& path, const Image& image,
-                const std::vector<std::string>& channel_names, bool half) {
+void WriteImage(const std::string& path, const Image& image, const std::vector<std::string>& channel_names,
+                bool half, ExrCompression compression) {
   if (image.empty()) throw Error(Format(path, ": refusing to write an empty image"));
   if (!channel_names.empty() && static_cast<int>(channel_names.size()) != image.channels())
     throw InternalError(Format(path, ": ", channel_names.size(), " channel names for ",
@@ -338,9 +338,7 @@ void WriteImage(const std::string& path, const Image& image,
     OIIO::ImageSpec spec(image.width(), image.height(), image.channels(),
                          half ? OIIO::TypeDesc::HALF : OIIO::TypeDesc::FLOAT);
     if (!channel_names.empty()) spec.channelnames = channel_names;
-    // ZIPS (one scan line per zlib block), not ZIP (16): the same pixels, 5 % larger files, written
-    // 2-4x faster (OpenEXR compresses the blocks on its thread pool; docs/solvers.md, session 8).
-    spec.attribute("compression", "zips");
+    spec.attribute("compression", compression == ExrCompression::kZipS ? "zips" : "zip");
     // Same input, same bytes: OIIO would otherwise stamp the current time into the header (capDate).
     spec.attribute("DateTime", "");
     if (!output->open(temporary, spec))

@@ -38,10 +38,16 @@ LoadedImage ReadImageRgb(const std::string& path, ColorSpace integer_space = Col
 // Reads all channels of a file as floats (e.g. a layer EXR), with their names.
 Image ReadImageChannels(const std::string& path, std::vector<std::string>* channel_names = nullptr);
 
+// How an EXR's scan lines are compressed (both lossless zlib): kZip, 16 lines a block, the
+// smallest; kZipS, one line a block: 5 % larger and 1.5x less CPU on decompose's 17-channel float
+// layers, 2-4x faster with OpenEXR's threads (docs/solvers.md, session 8).
+enum class ExrCompression { kZip, kZipS };
+
 // Writes a float image; the format follows the extension. EXR is written half or float, ZIP
-// compressed, with the given channel names (default R, G, B, A / Y). Atomic (temporary + rename).
-void WriteImage(const std::string& path, const Image& image,
-                const std::vector<std::string>& channel_names = {}, bool half = true);
+// (or ZIPS) compressed, with the given channel names (default R, G, B, A / Y). Atomic (temporary
+// + rename).
+void WriteImage(const std::string& path, const Image& image, const std::vector<std::string>& channel_names = {},
+                bool half = true, ExrCompression compression = ExrCompression::kZip);
 
 // Writes an 8-bit sRGB PNG preview of a linear RGB image (clamped to [0, 1]).
 void WritePreviewPng(const std::string& path, const Image& linear_rgb);

@@ -173,18 +173,7 @@ std::string ReadError(const testing::TempDir& dir, const std::string& name, cons
 // the file cannot back (fuzz_image found 1.6 GB allocations from a few hundred bytes).
 TEST(ImageIo, ExrHeadersThatWouldMakeOpenExrAllocateAreRefused) {
   testing::TempDir dir;
-  {
-    // The template: RGB halfs, ZIP (16 lines a chunk), as OpenEXR writers commonly store photos
-    // (WriteImage itself writes ZIPS, one line a chunk).
-    OIIO::ImageSpec spec(8, 4, 3, OIIO::TypeDesc::HALF);
-    spec.attribute("compression", "zip");
-    const std::string path = dir.File("s.exr");
-    auto out = OIIO::ImageOutput::create(path);
-    ASSERT_TRUE(out && out->open(path, spec));
-    const std::vector<float> quarter(8 * 4 * 3, 0.25f);
-    ASSERT_TRUE(out->write_image(OIIO::TypeDesc::FLOAT, quarter.data()));
-    out->close();
-  }
+  WriteImage(dir.File("s.exr"), Image(8, 4, 3, 0.25f));
   const std::string good = ReadBytes(dir.File("s.exr"));
   ASSERT_EQ(ReadError(dir, "good.exr", good), "");
   const size_t data_window = ExrValueAt(good, "dataWindow", "box2i");

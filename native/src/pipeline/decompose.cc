@@ -179,8 +179,8 @@ EarlyStages RunEarlyStages(const Scene& scene, const DecomposeOptions& options, 
 }
 
 // Stages 5-8 and the outputs. `segments`: per view, stage 5's evidence-free part, computed by the
-// first pass that runs and reused by the next (SegmentViewForLabels). `evidence_in`: per view, the stage-5 prior evidence of a second pass
-// (OtherViewsShadowEvidence of a first pass), or null. With `evidence_out`, a first pass: stages
+// first pass that runs and reused by the next (SegmentViewForLabels). `evidence_in`: per view, the
+// stage-5 prior evidence of a second pass (OtherViewsShadowEvidence of a first pass), or null. With `evidence_out`, a first pass: stages
 // 5-7 and the final-v vote, then the evidence for the second pass is left there and nothing is
 // written: it returns only {"timings": its sub-stage times} (the evidence in final_v_vote_s).
 // Without it, the layers, baselines, envmap and casters are written and the lighting.json report is
@@ -305,7 +305,7 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
     if (!evidence_out) {
       step_timer.Lap();
       WriteImage((out / "baselines" / "proxy_only" / name).string(), PackLayers(ProxyOnlyLayers(view, pixels[k], sun_color)),
-                 LayerChannelNames(), false);
+                 LayerChannelNames(), false, ExrCompression::kZipS);
       t[5] = step_timer.Lap();
     }
     json entry = {{"name", view.name}, {"shadow_labels", {{"ran", labels.ran}, {"why", labels.why}}}};
@@ -385,7 +385,7 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
   if (evidence_out) return {{"timings", sub_timings}};  // the first pass: its times, nothing written
   for (size_t k = 0; k < scene.views.size(); ++k)
     WriteImage((out / "layers" / (scene.views[k].name + ".exr")).string(), PackLayers(final_layers[k]),
-               LayerChannelNames(), false);
+               LayerChannelNames(), false, ExrCompression::kZipS);
   progress.Report("layers", 1.0);
   timings["shadow_labels_s"] = labels_s;
   timings["pixel_layers_s"] = layers_s;

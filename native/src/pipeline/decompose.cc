@@ -1,8 +1,14 @@
 #include "pipeline/decompose.h"
 
+#include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+#include <xmmintrin.h>
 
 #include "core/color.h"
 #include "core/error.h"
@@ -43,6 +49,33 @@ class StageTimer {
  private:
   std::chrono::steady_clock::time_point last_ = std::chrono::steady_clock::now();
 };
+
+// body(k) for every view k, the views of a chunk (one per thread) in parallel: each writes only its
+// own slots and every stage inside is deterministic, so the output does not depend on scheduling.
+// The calling thread's SSE control word (flush-to-zero / denormals-are-zero: Embree sets them on
+// the thread that creates its device) is applied in every task: a view's serial code then rounds
+// as it did on the calling thread, and its denormals come out the same bits on any thread.
+// Progress is reported between chunks from the calling thread (Progress is not to be called from
+// two threads at once; the Python callback takes the GIL).
+template <typename Body>
+void ForEachView(size_t views, const char* stage, const Progress& progress, const Body& body) {
+  const size_t chunk = static_cast<size_t>(std::max(1, tbb::this_task_arena::max_concurrency()));
+  const unsigned control = _mm_getcsr();
+  for (size_t start = 0; start < views; start += chunk) {
+    progress.Report(stage, static_cast<double>(start) / views);
+    tbb::parallel_for(start, std::min(views, start + chunk), [&](size_t k) {
+      const unsigned saved = _mm_getcsr();
+      _mm_setcsr(control);
+      try {
+        body(k);
+      } catch (...) {
+        _mm_setcsr(saved);
+        throw;
+      }
+      _mm_setcsr(saved);
+    });
+  }
+}
 
 // The coloured proxy for display: medians scaled so the 99th-percentile luminance is white,
 // sRGB-encoded (PLY viewers show vertex colours as sRGB bytes).
@@ -145,14 +178,16 @@ EarlyStages RunEarlyStages(const Scene& scene, const DecomposeOptions& options, 
   return early;
 }
 
-// Stages 5-8 and the outputs. `evidence_in`: per view, the stage-5 prior evidence of a second pass
-// (OtherViewsShadowEvidence of a first pass), or null. With `evidence_out`, a first pass: stages
+// Stages 5-8 and the outputs. `segments`: per view, stage 5's evidence-free part, computed by the
+// first pass that runs and reused by the next (SegmentViewForLabels). `evidence_in`: per view, the
+// stage-5 prior evidence of a second pass (OtherViewsShadowEvidence of a first pass), or null. With `evidence_out`, a first pass: stages
 // 5-7 and the final-v vote, then the evidence for the second pass is left there and nothing is
-// written (returns an empty report). Without it, the layers, baselines, envmap and casters are
-// written and the lighting.json report is returned; Decompose writes it, once.
+// written: it returns only {"timings": its sub-stage times} (the evidence in final_v_vote_s).
+// Without it, the layers, baselines, envmap and casters are written and the lighting.json report is
+// returned; Decompose writes it, once.
 json RunLateStages(const Scene& scene, const DecomposeOptions& options, const RayTracer& tracer,
-                   const EarlyStages& early, const std::vector<Image>* evidence_in, std::vector<Image>* evidence_out,
-                   const Progress& progress) {
+                   const EarlyStages& early, std::vector<ViewSegments>* segments,
+                   const std::vector<Image>* evidence_in, std::vector<Image>* evidence_out, const Progress& progress) {
   const fs::path out(options.out_dir);
   StageTimer timer;
   json timings = early.timings;
@@ -170,18 +205,26 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
   // layers are written beside them as the baseline later stages are measured against.
   json views_report = json::array();
   double labels_s = 0, layers_s = 0, thin_s = 0, window_s = 0;
+  // Sub-stage times (docs/solvers.md, "Session 8: decompose speed").
+  double label_s = 0, fuse_s = 0, vote_s = 0, stage6_s = 0, band_env_s = 0, refine_s = 0, baseline_write_s = 0;
   StageTimer labels_timer;
+  StageTimer sub_timer;
   std::vector<ViewShadowLabels> all_labels(scene.views.size());
-  for (size_t k = 0; k < scene.views.size(); ++k) {
-    progress.Report("shadow labels", static_cast<double>(k) / scene.views.size());
+  const bool segment = segments->empty();
+  if (segment) segments->resize(scene.views.size());
+  ForEachView(scene.views.size(), "shadow labels", progress, [&](size_t k) {
     if (options.label_shadows) {
-      all_labels[k] = LabelViewShadows(scene.views[k], pixels[k], gathered.view_samples[k], irradiance, sun_color,
-                                       confident_shadow.empty() ? ProxyCastShadowPixels(pixels[k]) : confident_shadow[k],
-                                       options.shadow_labels, evidence_in ? &(*evidence_in)[k] : nullptr);
+      if (segment)
+        (*segments)[k] = SegmentViewForLabels(
+            scene.views[k], pixels[k], gathered.view_samples[k], irradiance, sun_color,
+            confident_shadow.empty() ? ProxyCastShadowPixels(pixels[k]) : confident_shadow[k], options.shadow_labels);
+      all_labels[k] = LabelSegmentedView((*segments)[k], scene.views[k], pixels[k], options.shadow_labels,
+                                         evidence_in ? &(*evidence_in)[k] : nullptr);
     } else {
       all_labels[k].why = "skipped: --no-label-shadows; visibility from the proxy";
     }
-  }
+  });
+  label_s = sub_timer.Lap();
   // Multi-view fusion: every view relabelled with the other views' votes at its vertices.
   if (options.label_shadows && options.fuse_views && scene.views.size() > 1) {
     std::vector<Image> first;
@@ -194,10 +237,9 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
                                                            static_cast<int>(scene.proxy.vertex_count()));
     for (size_t k = 0; k < scene.views.size(); ++k)
       if (all_labels[k].ran)
-        all_labels[k] = LabelViewShadows(scene.views[k], pixels[k], gathered.view_samples[k], irradiance, sun_color,
-                                         confident_shadow.empty() ? ProxyCastShadowPixels(pixels[k]) : confident_shadow[k],
-                                         options.shadow_labels, &fused[k]);
+        all_labels[k] = LabelSegmentedView((*segments)[k], scene.views[k], pixels[k], options.shadow_labels, &fused[k]);
   }
+  fuse_s = sub_timer.Lap();
   // Multi-view vote at pixel density (intrinsic/multiview_vote.h): at each pixel's proxy point, the
   // labels of the other views that see it with the same radiance and its own; the majority decides.
   std::vector<MultiViewVoteViewResult> votes(scene.views.size());
@@ -213,14 +255,19 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
     votes = std::move(voted.views);
     vote_message = voted.message;
   }
+  vote_s = sub_timer.Lap();
   labels_s = labels_timer.Lap();
   std::vector<IntrinsicLayers> final_layers(scene.views.size());  // written after the final-v vote
-  for (size_t k = 0; k < scene.views.size(); ++k) {
-    progress.Report("layers", static_cast<double>(k) / scene.views.size());
-    StageTimer view_timer;
+  // Per view: the seconds of stage 6, band S_env, stage 7, thin, window, the baseline's write, all.
+  std::vector<std::array<double, 7>> view_s(scene.views.size());
+  std::vector<json> entries(scene.views.size());
+  ForEachView(scene.views.size(), "layers", progress, [&](size_t k) {
+    StageTimer view_timer, step_timer;
+    std::array<double, 7>& t = view_s[k];
     const View& view = scene.views[k];
     const ViewShadowLabels& labels = all_labels[k];
     // Stage 6: penumbra matte from the binary visibility, shadings to pixels, R = I / S.
+    step_timer.Lap();
     // Session 8: a second pass's evidence also in stage 6's tri-map (pixel_layers.vote_trimap).
     Image trimap_oracle;
     if (evidence_in && !options.vote_trimap_oracle_v.empty())
@@ -230,11 +277,13 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
                                    : options.vote_trimap_oracle_v.empty() ? &(*evidence_in)[k] : &trimap_oracle;
     PixelLayersResult layers = ComputePixelLayers(view, pixels[k], labels.pixel_labels, gathered.view_samples[k],
                                                         irradiance, sun_color, options.pixel_layers, trimap_evidence);
+    t[0] = step_timer.Lap();
     // S_env on the boundary band gathered per pixel (the dip next to casters), then stage 7.
     BandEnvResult band_env;
     if (options.band_env.enabled)
       band_env = GatherBandEnvShading(tracer, view.image.rgb, pixels[k], gathered.median_radiance, gathered.view_count,
                                       env, options.irradiance, k, options.band_env, &layers.layers);
+    t[1] = step_timer.Lap();
     // Stage 7: S_env from same-reflectance pairs across the boundaries, penumbra re-solved.
     RefinementResult refined;
     if (options.refine) refined = RefineLayers(view.image.rgb, pixels[k].covered, &layers.layers, options.refinement);
@@ -242,26 +291,30 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
     LatticeLiftResult lattice;
     if (options.refine) lattice = LiftLatticeShadowCap(view.image.rgb, pixels[k].covered, refined.shadow_fit,
                                                        options.lattice, &layers.layers);
+    t[2] = step_timer.Lap();
     // Thin partial cast shadows the labels miss, by their colour (intrinsic/thin_shadows.h).
     ThinShadowResult thin;
     if (options.thin_shadows) {
       StageTimer thin_timer;
       thin = DetectThinShadows(view.image.rgb, view.image.valid, pixels[k], &layers.layers, options.thin);
-      thin_s += thin_timer.Lap();
+      t[3] = thin_timer.Lap();
     }
     // Window-reveal shadows on the back faces the proxy closes (intrinsic/window_shadows.h).
     WindowShadowResult windows;
     if (options.window_shadows.enabled) {
       StageTimer window_timer;
       windows = DetectWindowShadows(view.image.rgb, view.image.valid, pixels[k], &layers.layers, options.window_shadows);
-      window_s += window_timer.Lap();
+      t[4] = window_timer.Lap();
     }
-    layers_s += view_timer.Lap();
+    t[6] = view_timer.Lap();
     const std::string name = view.name + ".exr";
     final_layers[k] = std::move(layers.layers);
-    if (!evidence_out)
+    if (!evidence_out) {
+      step_timer.Lap();
       WriteImage((out / "baselines" / "proxy_only" / name).string(), PackLayers(ProxyOnlyLayers(view, pixels[k], sun_color)),
-                 LayerChannelNames(), false);
+                 LayerChannelNames(), false, ExrCompression::kZipS);
+      t[5] = step_timer.Lap();
+    }
     json entry = {{"name", view.name}, {"shadow_labels", {{"ran", labels.ran}, {"why", labels.why}}}};
     if (labels.ran)
       entry["shadow_labels"].update({{"segments", labels.segments}, {"samples", labels.samples},
@@ -295,7 +348,14 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
     entry["window_shadows"] = {{"ran", options.window_shadows.enabled}, {"windows", windows.windows},
                                {"used", windows.used}, {"to_shadow", windows.to_shadow}, {"to_light", windows.to_light},
                                {"message", options.window_shadows.enabled ? windows.message : "skipped"}};
-    views_report.push_back(entry);
+    entries[k] = std::move(entry);
+  });
+  layers_s = labels_timer.Lap();  // wall time of the loop, the baselines' writes included
+  for (size_t k = 0; k < scene.views.size(); ++k) {
+    views_report.push_back(std::move(entries[k]));
+    // Sums over the views (thread-seconds: more than the wall time when views run in parallel).
+    stage6_s += view_s[k][0], band_env_s += view_s[k][1], refine_s += view_s[k][2], thin_s += view_s[k][3];
+    window_s += view_s[k][4], baseline_write_s += view_s[k][5];
   }
   // The multi-view vote again on the final v (intrinsic/multiview_vote.h), then the layers written.
   std::string final_vote_message = "off";
@@ -325,12 +385,15 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
                    : options.second_pass_voter_v.empty() ? &final_layers[k].visibility
                                                          : &options.second_pass_voter_v[k]};
     *evidence_out = OtherViewsShadowEvidence(scene.proxy, inputs, options.final_v_vote);
-    return json();
   }
   const double final_vote_s = final_vote_timer.Lap();
+  const json sub_timings = {{"label_s", label_s},           {"fuse_relabel_s", fuse_s}, {"label_vote_s", vote_s},
+                            {"stage6_s", stage6_s},         {"band_env_s", band_env_s}, {"refine_s", refine_s},
+                            {"final_v_vote_s", final_vote_s}};
+  if (evidence_out) return {{"timings", sub_timings}};  // the first pass: its times, nothing written
   for (size_t k = 0; k < scene.views.size(); ++k)
     WriteImage((out / "layers" / (scene.views[k].name + ".exr")).string(), PackLayers(final_layers[k]),
-               LayerChannelNames(), false);
+               LayerChannelNames(), false, ExrCompression::kZipS);
   progress.Report("layers", 1.0);
   timings["shadow_labels_s"] = labels_s;
   timings["pixel_layers_s"] = layers_s;
@@ -338,6 +401,8 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
   timings["window_shadows_s"] = window_s;  // part of pixel_layers_s
   timings["final_v_vote_s"] = final_vote_s;
   timings["layers_write_s"] = timer.Lap() - labels_s - layers_s - final_vote_s;
+  timings["baselines_write_s"] = baseline_write_s;  // part of layers_write_s
+  timings["late_stages"] = sub_timings;
   double white = 1.0;
   WritePly((out / "proxy_colored.ply").string(), ColoredProxy(scene.proxy, gathered, &white));
   WriteImage((out / "envmap.exr").string(), env.radiance, {}, false);
@@ -436,9 +501,10 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                        scene.views.size(), " views"));
   const RayTracer tracer(scene.proxy);
   const EarlyStages early = RunEarlyStages(scene, options, tracer, progress);
+  std::vector<ViewSegments> segments;
   const fs::path lighting_json = fs::path(options.out_dir) / "lighting.json";
   if (!options.second_pass) {
-    const json report = RunLateStages(scene, options, tracer, early, nullptr, nullptr, progress);
+    const json report = RunLateStages(scene, options, tracer, early, &segments, nullptr, nullptr, progress);
     WriteTextAtomically(lighting_json.string(), report.dump(2) + "\n");
     return report;
   }
@@ -446,15 +512,16 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   // pass's other views' voted final v as its prior evidence.
   std::vector<Image> evidence;
   StageTimer timer;
-  RunLateStages(scene, options, tracer, early, nullptr, &evidence, progress);
+  const json first = RunLateStages(scene, options, tracer, early, &segments, nullptr, &evidence, progress);
   const double first_s = timer.Lap();
   size_t evidence_pixels = 0;
   for (const Image& e : evidence)
     for (const float f : e.values()) evidence_pixels += f >= 0.0f;
-  json report = RunLateStages(scene, options, tracer, early, &evidence, nullptr, progress);
+  json report = RunLateStages(scene, options, tracer, early, &segments, &evidence, nullptr, progress);
   report["second_pass"] = {{"ran", true}, {"oracle", !options.second_pass_voter_v.empty()},
                            {"evidence_pixels", evidence_pixels}};
   report["timings"]["first_pass_s"] = first_s;  // stages 5-7 and the votes, the first time
+  report["timings"]["first_pass"] = first["timings"];
   WriteTextAtomically(lighting_json.string(), report.dump(2) + "\n");
   return report;
 }

@@ -87,6 +87,10 @@ int main(int argc, char** argv) {
                         "S_env gathered per pixel through the proxy within this many px of the shadow boundaries "
                         "(before stage 7; 10 covers stage 7's reach); 0 (default) keeps the vertex splat")
       ->check(CLI::Range(0, 1000))->capture_default_str();
+  bool refine_proxy = sunshift::ProxyRefineOptions().enabled;
+  decompose->add_flag("--refine-proxy,!--no-refine-proxy", refine_proxy,
+                      "before stage 1, move the proxy's vertices along their normals to where the photos agree "
+                      "(geometry/proxy_refine.h; writes out/proxy_refined.ply, which relight and eval use)");
   bool split_terminators = sunshift::ShadowLabelOptions().split_terminators;
   decompose->add_flag("--split-terminators,!--no-split-terminators", split_terminators,
                       "relabel shadow at the proxy's terminator lit where the photo is above the midpoint of its "
@@ -174,6 +178,7 @@ int main(int argc, char** argv) {
       options.gather.normal_filter.iterations = normal_filter;
       options.shadow_labels.split_terminators = split_terminators;
       options.fusion.lit_vote = lit_vote == "continuous" ? sunshift::LitVote::kContinuous : sunshift::LitVote::kThreshold;
+      options.proxy_refine.enabled = refine_proxy;
       options.vote_views = vote_views;
       options.vote_final_v = vote_final_v;
       options.final_v_vote.margin = final_v_margin;

@@ -12,6 +12,7 @@
 #include "io/image_io.h"
 #include "io/mesh_io.h"
 #include "pipeline/casters.h"
+#include "pipeline/refined_proxy.h"
 
 namespace sunshift {
 namespace {
@@ -418,8 +419,16 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
 
 }  // namespace
 
-json Decompose(const Scene& scene, const DecomposeOptions& options, const Progress& progress) {
+json Decompose(const Scene& input_scene, const DecomposeOptions& options, const Progress& progress) {
   if (options.out_dir.empty()) throw Error("decompose: no output folder given");
+  // Pre-stage (geometry/proxy_refine.h): every stage below, relight and eval use the refined proxy.
+  Scene refined_scene;
+  json proxy_refine = json{{"ran", false}};
+  if (options.proxy_refine.enabled) {
+    refined_scene = input_scene;
+    proxy_refine = RefineSceneProxy(&refined_scene, options.proxy_refine, options.out_dir);
+  }
+  const Scene& scene = options.proxy_refine.enabled ? refined_scene : input_scene;
   if (!options.second_pass_voter_v.empty() && options.second_pass_voter_v.size() != scene.views.size())
     throw Error(Format("decompose: ", options.second_pass_voter_v.size(), " oracle visibility images for ",
                        scene.views.size(), " views"));
@@ -427,7 +436,8 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   const EarlyStages early = RunEarlyStages(scene, options, tracer, progress);
   const fs::path lighting_json = fs::path(options.out_dir) / "lighting.json";
   if (!options.second_pass) {
-    const json report = RunLateStages(scene, options, tracer, early, nullptr, nullptr, progress);
+    json report = RunLateStages(scene, options, tracer, early, nullptr, nullptr, progress);
+    report["proxy_refine"] = proxy_refine;
     WriteTextAtomically(lighting_json.string(), report.dump(2) + "\n");
     return report;
   }
@@ -444,6 +454,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
   report["second_pass"] = {{"ran", true}, {"oracle", !options.second_pass_voter_v.empty()},
                            {"evidence_pixels", evidence_pixels}};
   report["timings"]["first_pass_s"] = first_s;  // stages 5-7 and the votes, the first time
+  report["proxy_refine"] = proxy_refine;
   WriteTextAtomically(lighting_json.string(), report.dump(2) + "\n");
   return report;
 }

@@ -22,11 +22,14 @@
 #include "lighting/irradiance.h"
 #include "lighting/sun_color.h"
 #include "relight/caster.h"
+#include "geometry/proxy_refine.h"
 
 namespace sunshift {
 
 struct DecomposeOptions {
   std::string out_dir;
+  // Pre-stage: the proxy's vertices moved to where the photos agree (geometry/proxy_refine.h; off).
+  ProxyRefineOptions proxy_refine;
   GatherOptions gather;
   MainPlaneOptions main_plane;
   EnvMapOptions environment;

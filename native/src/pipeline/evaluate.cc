@@ -15,6 +15,7 @@
 #include "intrinsic/layers.h"
 #include "io/image_io.h"
 #include "lighting/gather.h"
+#include "pipeline/refined_proxy.h"
 #include "pipeline/relight.h"
 #include "relight/relight.h"
 
@@ -257,7 +258,11 @@ json RelitShadowErrors(const Mask& predicted, const Mask& truth_new, const Mask&
 
 }  // namespace
 
-json Evaluate(const Scene& scene, const EvaluateOptions& options, const Progress& progress) {
+json Evaluate(const Scene& input_scene, const EvaluateOptions& options, const Progress& progress) {
+  // The proxy decompose used (its --refine-proxy mesh, where it ran): coverage, baselines, relight.
+  Scene recorded_scene = input_scene;
+  UseRecordedProxy(&recorded_scene, options.out_dir);
+  const Scene& scene = recorded_scene;
   if (!scene.gt_path) throw Error(Format(scene.root, ": scene.json has no 'gt' folder: nothing to evaluate against"));
   const fs::path gt_dir(*scene.gt_path), out_dir(options.out_dir);
   std::error_code ec;

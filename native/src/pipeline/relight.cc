@@ -14,6 +14,7 @@
 #include "io/image_io.h"
 #include "lighting/gather.h"
 #include "pipeline/casters.h"
+#include "pipeline/refined_proxy.h"
 #include "relight/caster.h"
 
 namespace sunshift {
@@ -166,6 +167,7 @@ RelightSession::RelightSession(const std::string& out_dir, const std::string& sc
   model_ = ReadLightingModel((fs::path(out_dir) / "lighting.json").string(), &recorded);
   const std::string root = scene_dir.empty() ? ResolveScene(recorded, fs::path(out_dir)) : scene_dir;
   scene_ = LoadScene(root, {}, progress);
+  UseRecordedProxy(&scene_, out_dir);  // decompose --refine-proxy's mesh, where it ran
   proxy_ = std::make_shared<const RayTracer>(scene_.proxy);
   if (fused_casters) fused_caster_ = LoadOrBuildFusedCaster(scene_, proxy_, model_, out_dir, nullptr, &fused_source_);
 }

@@ -19,6 +19,7 @@
 #include "geometry/camera.h"
 #include "geometry/mesh.h"
 #include "geometry/normal_filter.h"
+#include "geometry/proxy_refine.h"
 #include "geometry/raytracer.h"
 #include "geometry/view_maps.h"
 #include "io/image_io.h"
@@ -355,6 +356,36 @@ PYBIND11_MODULE(_native, m) {
           py::gil_scoped_release release;
           return LoadScene(folder, options, p);
         }, py::arg("folder"), py::arg("load_images") = true, py::arg("progress") = py::none());
+  m.def("refine_proxy", [](const Scene& scene, double max_offset_m, double step_m, int rounds, double smoothness,
+                           int patch_radius, double discontinuity_ratio) {
+          ProxyRefineOptions options;
+          options.enabled = true;
+          options.max_offset_m = max_offset_m;
+          options.step_m = step_m;
+          options.rounds = rounds;
+          options.smoothness = smoothness;
+          options.patch_radius = patch_radius;
+          options.visibility.discontinuity_ratio = discontinuity_ratio;
+          ProxyRefineResult r;
+          {
+            py::gil_scoped_release release;
+            r = RefineProxy(scene.proxy, scene.views, options);
+          }
+          py::list rounds_out;
+          for (const ProxyRefineRound& q : r.rounds)
+            rounds_out.append(py::dict(py::arg("searched_vertices") = q.searched_vertices,
+                                       py::arg("mean_cost_at_zero") = q.mean_cost_at_zero,
+                                       py::arg("mean_cost_at_best") = q.mean_cost_at_best,
+                                       py::arg("mean_abs_offset_m") = q.mean_abs_offset_m,
+                                       py::arg("cg_iterations") = q.cg_iterations, py::arg("cg_residual") = q.cg_residual));
+          return py::dict(py::arg("mesh") = r.mesh,
+                          py::arg("offset_m") = py::array_t<float>(r.offset_m.size(), r.offset_m.data()),
+                          py::arg("rounds") = rounds_out);
+        }, py::arg("scene"), py::arg("max_offset_m") = ProxyRefineOptions().max_offset_m,
+        py::arg("step_m") = ProxyRefineOptions().step_m, py::arg("rounds") = ProxyRefineOptions().rounds,
+        py::arg("smoothness") = ProxyRefineOptions().smoothness, py::arg("patch_radius") = ProxyRefineOptions().patch_radius,
+        py::arg("discontinuity_ratio") = GatherOptions().discontinuity_ratio,
+        "geometry/proxy_refine.h on a loaded scene: dict(mesh, offset_m, rounds); the scene is not changed");
   m.def("decompose", [](const Scene& scene, const std::string& out_dir, int rays_per_vertex, bool label_shadows,
                         const py::object& progress) {
           const Progress p = ProgressFrom(progress);

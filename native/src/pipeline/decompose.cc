@@ -18,6 +18,7 @@
 #include "io/image_io.h"
 #include "io/mesh_io.h"
 #include "pipeline/casters.h"
+#include "pipeline/refined_proxy.h"
 
 namespace sunshift {
 namespace {
@@ -491,20 +492,29 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
 
 }  // namespace
 
-json Decompose(const Scene& scene, const DecomposeOptions& options, const Progress& progress) {
+json Decompose(const Scene& input_scene, const DecomposeOptions& options, const Progress& progress) {
   if (options.out_dir.empty()) throw Error("decompose: no output folder given");
-  if (!options.vote_trimap_oracle_v.empty() && options.vote_trimap_oracle_v.size() != scene.views.size())
+  if (!options.vote_trimap_oracle_v.empty() && options.vote_trimap_oracle_v.size() != input_scene.views.size())
     throw Error(Format("decompose: ", options.vote_trimap_oracle_v.size(), " tri-map oracle images for ",
-                       scene.views.size(), " views"));
-  if (!options.second_pass_voter_v.empty() && options.second_pass_voter_v.size() != scene.views.size())
+                       input_scene.views.size(), " views"));
+  if (!options.second_pass_voter_v.empty() && options.second_pass_voter_v.size() != input_scene.views.size())
     throw Error(Format("decompose: ", options.second_pass_voter_v.size(), " oracle visibility images for ",
-                       scene.views.size(), " views"));
+                       input_scene.views.size(), " views"));
+  // Pre-stage (geometry/proxy_refine.h): every stage below, relight and eval use the refined proxy.
+  Scene refined_scene;
+  json proxy_refine = json{{"ran", false}};
+  if (options.proxy_refine.enabled) {
+    refined_scene = input_scene;
+    proxy_refine = RefineSceneProxy(&refined_scene, options.proxy_refine, options.out_dir);
+  }
+  const Scene& scene = options.proxy_refine.enabled ? refined_scene : input_scene;
   const RayTracer tracer(scene.proxy);
   const EarlyStages early = RunEarlyStages(scene, options, tracer, progress);
   std::vector<ViewSegments> segments;
   const fs::path lighting_json = fs::path(options.out_dir) / "lighting.json";
   if (!options.second_pass) {
-    const json report = RunLateStages(scene, options, tracer, early, &segments, nullptr, nullptr, progress);
+    json report = RunLateStages(scene, options, tracer, early, &segments, nullptr, nullptr, progress);
+    report["proxy_refine"] = proxy_refine;
     WriteTextAtomically(lighting_json.string(), report.dump(2) + "\n");
     return report;
   }
@@ -522,6 +532,7 @@ json Decompose(const Scene& scene, const DecomposeOptions& options, const Progre
                            {"evidence_pixels", evidence_pixels}};
   report["timings"]["first_pass_s"] = first_s;  // stages 5-7 and the votes, the first time
   report["timings"]["first_pass"] = first["timings"];
+  report["proxy_refine"] = proxy_refine;
   WriteTextAtomically(lighting_json.string(), report.dump(2) + "\n");
   return report;
 }

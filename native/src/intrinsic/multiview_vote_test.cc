@@ -6,21 +6,12 @@
 #include <limits>
 
 #include "core/error.h"
+#include "testing/look_at.h"
 
 namespace sunshift {
 namespace {
 
-// A pinhole camera at `eye` looking at `target`, world +Z up (COLMAP frame: x right, y down).
-Camera LookAt(const Eigen::Vector3d& eye, const Eigen::Vector3d& target, int w, int h, double f) {
-  const Eigen::Vector3d z = (target - eye).normalized();
-  const Eigen::Vector3d x = z.cross(Eigen::Vector3d::UnitZ()).normalized();
-  const Eigen::Vector3d y = z.cross(x);
-  Eigen::Matrix3d r;
-  r.row(0) = x.transpose();
-  r.row(1) = y.transpose();
-  r.row(2) = z.transpose();
-  return Camera(CameraModel::kPinhole, w, h, {f, f, w / 2.0, h / 2.0}, Eigen::Quaterniond(r), -r * eye);
-}
+using testing::LookAt;
 
 // The ground square [-2, 2]^2 at z = 0, plus (optionally) a wall x in [-6, 6], y = 0.5, z in [0, 3]
 // standing between the camera on the -y side and the two on the +y side (triangles 2 and 3).

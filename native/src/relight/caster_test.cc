@@ -9,26 +9,17 @@
 #include "core/error.h"
 #include "geometry/view_maps.h"
 #include "lighting/gather.h"
+#include "testing/look_at.h"
 #include "testing/sun.h"
 
 namespace sunshift {
 namespace {
 
+using testing::LookAt;
+
 // These tests lay the box out by the mathematical azimuth, counter-clockwise from +x.
 Eigen::Vector3d SunFrom(double azimuth_deg, double elevation_deg) {
   return testing::Sun(elevation_deg, 90.0 - azimuth_deg);
-}
-
-// A pinhole camera at `eye` looking at `target`, world +Z up (COLMAP frame: x right, y down).
-Camera LookAt(const Eigen::Vector3d& eye, const Eigen::Vector3d& target, int w, int h, double f) {
-  const Eigen::Vector3d z = (target - eye).normalized();
-  const Eigen::Vector3d x = z.cross(Eigen::Vector3d::UnitZ()).normalized();
-  const Eigen::Vector3d y = z.cross(x);
-  Eigen::Matrix3d r;
-  r.row(0) = x.transpose();
-  r.row(1) = y.transpose();
-  r.row(2) = z.transpose();
-  return Camera(CameraModel::kPinhole, w, h, {f, f, w / 2.0, h / 2.0}, Eigen::Quaterniond(r), -r * eye);
 }
 
 // The ground square [-s, s]^2 at z = 0.

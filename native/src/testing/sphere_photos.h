@@ -12,6 +12,7 @@
 #include "geometry/raytracer.h"
 #include "geometry/view_maps.h"
 #include "io/scene.h"
+#include "testing/look_at.h"
 
 namespace sunshift::testing {
 
@@ -46,14 +47,7 @@ inline Mesh Sphere(double radius, int rings = 20, int segments = 40) {
 }
 
 inline Camera LookAtOrigin(const Eigen::Vector3d& eye, int w, int h, double f) {
-  const Eigen::Vector3d z = (-eye).normalized();
-  const Eigen::Vector3d x = z.cross(Eigen::Vector3d::UnitZ()).normalized();
-  const Eigen::Vector3d y = z.cross(x);
-  Eigen::Matrix3d r;
-  r.row(0) = x.transpose();
-  r.row(1) = y.transpose();
-  r.row(2) = z.transpose();
-  return Camera(CameraModel::kPinhole, w, h, {f, f, w / 2.0, h / 2.0}, Eigen::Quaterniond(r), -r * eye);
+  return LookAt(eye, Eigen::Vector3d::Zero(), w, h, f);
 }
 
 // Photos of the true sphere: a position-dependent albedo under view-independent (Lambertian)

@@ -15,21 +15,14 @@ import argparse
 import json
 import os
 import shutil
-import subprocess
 import sys
 import tempfile
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from caster_swap import evaluate  # noqa: E402  (eval of OUT through its own casters when casters == out)
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 VOTES = ("threshold", "continuous")
-
-
-def evaluate(cli, scene, out, path):
-    args = [cli, "-q", "eval", scene, out, "--json", path]
-    r = subprocess.run(args, capture_output=True, text=True)
-    if r.returncode != 0:
-        sys.exit(f"bench/lit_vote: {' '.join(args)} failed (exit {r.returncode}): {r.stderr.strip()}")
-    with open(path) as f:
-        return json.load(f)
 
 
 def with_vote(out, dst, vote):
@@ -67,7 +60,7 @@ def main():
             for vote in VOTES:
                 dst = os.path.join(tmp, f"{n}_{vote}")
                 with_vote(out, dst, vote)
-                report = evaluate(args.cli, scene, dst, dst + ".json")
+                report = evaluate(args.cli, scene, dst, dst, dst + ".json")
                 result[out][vote] = figures(report)
                 result[out][vote + "_fusion"] = report.get("caster_fusion")
             fused = {v: result[out][v + "_fusion"] or {} for v in VOTES}

@@ -6,6 +6,8 @@
 #include <cstdio>
 #include <vector>
 
+#include "testing/flat_lighting.h"
+
 namespace sunshift {
 namespace {
 
@@ -30,20 +32,14 @@ TEST(BoundaryBand, MarksBothSidesAndDilates) {
 struct PenumbraCase {
   static constexpr int kW = 64, kH = 48;
   View view{"v", "", Camera(CameraModel::kPinhole, kW, kH, {50, 50, kW / 2.0, kH / 2.0}), {}};
-  PixelLighting lighting;
+  PixelLighting lighting = testing::FlatLighting(kW, kH, 0.8f);
   VertexIrradiance irradiance;
   Image true_v{kW, kH, 1, 1.0f};
   Eigen::Vector3d sun{2.0, 1.8, 1.5};
   Eigen::Vector3f albedo{0.5f, 0.4f, 0.3f}, env{0.3f, 0.35f, 0.45f};
 
   PenumbraCase() {
-    lighting.covered.Resize(kW, kH, 1, 1);
-    lighting.sun_cosine.Resize(kW, kH, 1, 0.8f);
-    lighting.visibility.Resize(kW, kH, 1, 1.0f);
-    lighting.sky_shading.Resize(kW, kH, 3);
-    lighting.indirect_shading.Resize(kW, kH, 3, 0.0f);
-    view.image.rgb.Resize(kW, kH, 3);
-    view.image.valid.Resize(kW, kH, 1, 1);
+    testing::BlankPhoto(&view, kW, kH);
     for (int y = 0; y < kH; ++y)
       for (int x = 0; x < kW; ++x) {
         // Penumbra x in [30, 34): v from 0 to 1; the binary edge at x = 32.

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include "testing/flat_lighting.h"
+
 namespace sunshift {
 namespace {
 
@@ -38,14 +40,8 @@ TEST(FuseLabels, LeaveOneOutVotesAtTheVertexPixels) {
 TEST(LabelSegmentedView, SegmentsComputedOnceLabelLikeAFreshCall) {
   constexpr int kW = 96, kH = 64;
   View view{"v", "", Camera(CameraModel::kPinhole, kW, kH, {60, 60, kW / 2.0, kH / 2.0}), {}};
-  PixelLighting lighting;
-  lighting.covered.Resize(kW, kH, 1, 1);
-  lighting.sun_cosine.Resize(kW, kH, 1, 0.8f);
-  lighting.visibility.Resize(kW, kH, 1, 1.0f);
-  lighting.sky_shading.Resize(kW, kH, 3);
-  lighting.indirect_shading.Resize(kW, kH, 3, 0.0f);
-  view.image.rgb.Resize(kW, kH, 3);
-  view.image.valid.Resize(kW, kH, 1, 1);
+  PixelLighting lighting = testing::FlatLighting(kW, kH, 0.8f);
+  testing::BlankPhoto(&view, kW, kH);
   const Eigen::Vector3d sun(2.0, 1.8, 1.5);
   const float env[3] = {0.3f, 0.35f, 0.45f};
   const float albedo[2][3] = {{0.6f, 0.5f, 0.3f}, {0.2f, 0.3f, 0.5f}};

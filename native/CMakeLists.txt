@@ -43,3 +43,10 @@ if(SUNSHIFT_BUILD_TESTS)
   target_link_libraries(caster_sensitivity PRIVATE sunshift_core)
   set_target_properties(caster_sensitivity PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
 endif()
+# Measurement harness of the camera-ray (silhouette) free-space evidence (bench/silhouette_bench.cc):
+# reports, never asserts; built with the tests so CI compiles it.
+if(SUNSHIFT_BUILD_TESTS)
+  add_executable(silhouette_bench ${PROJECT_SOURCE_DIR}/bench/silhouette_bench.cc)
+  target_link_libraries(silhouette_bench PRIVATE sunshift_core TBB::tbb nlohmann_json::nlohmann_json)
+  set_target_properties(silhouette_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
+endif()

@@ -1,0 +1,295 @@
+// Measures the camera-ray (silhouette) free-space evidence (geometry/silhouette_evidence.h) against
+// the truth (docs/labelling.md "Session 9: camera-ray (silhouette) evidence"):
+//
+//   build/bin/silhouette_bench SCENE --truth L0.ply [--proxy P.ply] [--parts DIR] [--segments OUT.ply]
+//       [--json OUT.json] [--match 0.15] [--mismatch 0.40] [--min-b-views 2] [--min-e-views 1]
+//       [--pixel-step 1] [--sweep]
+//
+// SCENE's photos and cameras with the proxy P (default: SCENE's own) give the segments; the truth is
+// L0.ply, the near-exact level-0 proxy (bench/degradation.py's make_proxy, or make_scene.py
+// --only-proxy --degradation 0), ray-cast along every candidate's pixel ray: its first hit t0.
+//  - A candidate (a ray e -> x -> b through P) truly sees through when nothing true lies before the
+//    segment's end: t0 >= t_to = t_b - margin. A segment is correct exactly then (a false one would
+//    carve true geometry). Precision = correct / emitted, weighted precision = sum of the correct
+//    weights / sum of all weights, recall = emitted true see-through / true see-through candidates.
+//  - Also counted over ALL pixels: P's first hit t_p finite and t0 > t_p + 5 cm ("sees deeper than
+//    e"), and t0 = inf ("sees sky through P").
+// --parts DIR (bench/silhouette_parts_blender.py's output) splits the figures by the part the ray
+// enters at e: "crown" when e lies within its crown sphere's radius + 0.25 m (crowns.json), else the
+// class of the level-0 object nearest e (class_<name>.ply, distance probed by 26 rays, <= 0.6 m), else
+// "other".
+// --segments writes the segments (WriteFreeSegmentsPly); --sweep re-scores the kept candidates at
+// other thresholds (no re-tracing). Reports, never asserts.
+#include <tbb/parallel_for.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "core/error.h"
+#include "geometry/raytracer.h"
+#include "geometry/silhouette_evidence.h"
+#include "io/mesh_io.h"
+#include "io/scene.h"
+
+namespace fs = std::filesystem;
+using namespace sunshift;
+
+namespace {
+
+struct Part {
+  std::string name;
+  std::unique_ptr<RayTracer> tracer;
+};
+
+struct Crown {
+  Eigen::Vector3d centre;
+  double radius;
+};
+
+double FirstHit(const RayTracer& tracer, const std::vector<Eigen::Vector3d>& o, const std::vector<Eigen::Vector3d>& d,
+                std::vector<double>* t) {
+  RayBatch batch;
+  batch.origins.resize(static_cast<Eigen::Index>(o.size()), 3);
+  batch.directions.resize(static_cast<Eigen::Index>(o.size()), 3);
+  for (size_t k = 0; k < o.size(); ++k) {
+    batch.origins.row(static_cast<Eigen::Index>(k)) = o[k].cast<float>().transpose();
+    batch.directions.row(static_cast<Eigen::Index>(k)) = d[k].cast<float>().transpose();
+  }
+  const HitBatch hits = tracer.Intersect(batch);
+  t->resize(o.size());
+  for (size_t k = 0; k < o.size(); ++k) (*t)[k] = hits.triangle[k] >= 0 ? hits.t[k] : INFINITY;
+  return 0;
+}
+
+// Approximate distance from p to a mesh: the nearest hit of 26 rays (cube directions), capped.
+double ProbeDistance(const RayTracer& tracer, const Eigen::Vector3d& p, double cap) {
+  std::vector<Eigen::Vector3d> o, d;
+  for (int a = -1; a <= 1; ++a)
+    for (int b = -1; b <= 1; ++b)
+      for (int c = -1; c <= 1; ++c)
+        if (a || b || c) {
+          o.push_back(p);
+          d.push_back(Eigen::Vector3d(a, b, c).normalized());
+        }
+  std::vector<double> t;
+  FirstHit(tracer, o, d, &t);
+  double best = cap;
+  for (const double x : t) best = std::min(best, x);
+  return best;
+}
+
+struct Tally {
+  size_t truth = 0, candidates = 0, emitted = 0, correct = 0, recalled = 0;
+  double weight = 0, weight_correct = 0;
+};
+
+nlohmann::json TallyJson(const Tally& t) {
+  return {{"true_see_through", t.truth}, {"candidates", t.candidates}, {"emitted", t.emitted},
+          {"correct", t.correct}, {"precision", t.emitted ? double(t.correct) / t.emitted : NAN},
+          {"weighted_precision", t.weight > 0 ? t.weight_correct / t.weight : NAN},
+          {"recall", t.truth ? double(t.recalled) / t.truth : NAN}, {"weight", t.weight}};
+}
+
+void PrintTally(const std::string& name, const Tally& t) {
+  std::printf("  %-10s true see-through %7zu of %7zu candidates | emitted %6zu, correct %6zu: precision %.3f, "
+              "weighted %.3f, recall %.3f\n",
+              name.c_str(), t.truth, t.candidates, t.emitted, t.correct, t.emitted ? double(t.correct) / t.emitted : NAN,
+              t.weight > 0 ? t.weight_correct / t.weight : NAN, t.truth ? double(t.recalled) / t.truth : NAN);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    std::string scene_dir, proxy_path, truth_path, parts_dir, segments_path, json_path;
+    SilhouetteEvidenceOptions options;
+    bool sweep = false;
+    for (int a = 1; a < argc; ++a) {
+      const std::string arg = argv[a];
+      auto value = [&]() -> std::string {
+        if (a + 1 >= argc) throw Error(Format(arg, " needs a value"));
+        return argv[++a];
+      };
+      if (arg == "--proxy") proxy_path = value();
+      else if (arg == "--truth") truth_path = value();
+      else if (arg == "--parts") parts_dir = value();
+      else if (arg == "--segments") segments_path = value();
+      else if (arg == "--json") json_path = value();
+      else if (arg == "--match") options.match_tolerance = std::stod(value());
+      else if (arg == "--mismatch") options.mismatch_min = std::stod(value());
+      else if (arg == "--min-b-views") options.min_b_views = std::stoi(value());
+      else if (arg == "--min-e-views") options.min_e_views = std::stoi(value());
+      else if (arg == "--min-thickness") options.min_thickness_m = std::stod(value());
+      else if (arg == "--pixel-step") options.pixel_step = std::stoi(value());
+      else if (arg == "--sweep") sweep = true;
+      else if (arg.rfind("--", 0) == 0) throw Error(Format("unknown option ", arg));
+      else scene_dir = arg;
+    }
+    if (scene_dir.empty() || truth_path.empty())
+      throw Error("usage: silhouette_bench SCENE --truth L0.ply [--proxy P.ply] [--parts DIR] [--segments OUT.ply] "
+                  "[--json OUT.json] [--match X] [--mismatch X] [--min-b-views N] [--min-e-views N] [--sweep]");
+    Scene scene = LoadScene(scene_dir);
+    if (!proxy_path.empty()) scene.proxy = ReadMesh(proxy_path);
+    ValidateMesh(scene.proxy, proxy_path.empty() ? scene.proxy_path : proxy_path);
+    const RayTracer proxy(scene.proxy, "proxy");
+    const Mesh truth_mesh = ReadMesh(truth_path);
+    const RayTracer truth(truth_mesh, truth_path);
+    std::vector<Crown> crowns;
+    std::vector<Part> parts;
+    if (!parts_dir.empty()) {
+      std::ifstream in(fs::path(parts_dir) / "crowns.json");
+      if (!in) throw Error(Format(parts_dir, "/crowns.json: cannot open"));
+      const nlohmann::json doc = nlohmann::json::parse(in);
+      for (const auto& c : doc.at("crowns"))
+        crowns.push_back({Eigen::Vector3d(c.at("centre")[0], c.at("centre")[1], c.at("centre")[2]), c.at("radius")});
+      for (const auto& entry : fs::directory_iterator(parts_dir)) {
+        const std::string f = entry.path().filename().string();
+        if (f.rfind("class_", 0) != 0 || entry.path().extension() != ".ply") continue;
+        Part p;
+        p.name = f.substr(6, f.size() - 10);
+        p.tracer = std::make_unique<RayTracer>(ReadMesh(entry.path().string()), f);
+        parts.push_back(std::move(p));
+      }
+    }
+    options.keep_candidates = true;
+    SilhouetteReport report;
+    const FreeSegments segments = SilhouetteFreeSegments(scene.views, proxy, options, &report);
+    std::printf("%s\n", report.Summary().c_str());
+
+    // Truth along every candidate ray.
+    const auto& cands = report.candidate_list;
+    std::vector<Eigen::Vector3d> o, d;
+    for (const auto& c : cands) {
+      o.push_back(c.origin);
+      d.push_back(c.direction);
+    }
+    std::vector<double> t0;
+    FirstHit(truth, o, d, &t0);
+    // Part of every candidate (by its entry point e).
+    std::vector<std::string> part(cands.size(), "all");
+    if (!parts_dir.empty())
+      tbb::parallel_for(size_t(0), cands.size(), [&](size_t k) {
+        const Eigen::Vector3d e = cands[k].origin + cands[k].t_entry * cands[k].direction;
+        for (const Crown& c : crowns)
+          if ((e - c.centre).norm() <= c.radius + 0.25) {
+            part[k] = "crown";
+            return;
+          }
+        double best = 0.6;
+        std::string name = "other";
+        for (const Part& p : parts) {
+          if (p.name == "crown") continue;
+          const double dist = ProbeDistance(*p.tracer, e, 0.6);
+          if (dist < best) {
+            best = dist;
+            name = p.name;
+          }
+        }
+        part[k] = name;
+      });
+    auto margin_of = [&](double t_b) { return std::max(options.end_margin_m, options.end_margin_rel * t_b); };
+    std::vector<uint8_t> is_true(cands.size());
+    for (size_t k = 0; k < cands.size(); ++k) is_true[k] = t0[k] >= cands[k].t_behind - margin_of(cands[k].t_behind);
+
+    std::map<std::string, Tally> tallies;
+    for (size_t k = 0; k < cands.size(); ++k) {
+      std::vector<std::string> keys = {"all"};
+      if (part[k] != "all") keys.push_back(part[k]);
+      for (const std::string& key : keys) {
+        Tally& t = tallies[key];
+        ++t.candidates;
+        t.truth += is_true[k];
+        if (!cands[k].emitted) continue;
+        ++t.emitted;
+        t.weight += cands[k].weight;
+        if (is_true[k]) {
+          ++t.correct;
+          ++t.recalled;
+          t.weight_correct += cands[k].weight;
+        }
+      }
+    }
+    // All pixels: deeper than the proxy's first hit, or sky through the proxy.
+    size_t pixels = 0, deeper = 0, sky_through = 0;
+    for (const View& view : scene.views) {
+      std::vector<Eigen::Vector3d> po, pd;
+      for (int y = 0; y < view.camera.height(); y += options.pixel_step)
+        for (int x = 0; x < view.camera.width(); x += options.pixel_step) {
+          const auto ray = view.camera.WorldRayFromImage({x + 0.5, y + 0.5});
+          if (!ray) continue;
+          po.push_back(view.camera.center_world());
+          pd.push_back(ray->normalized());
+        }
+      std::vector<double> tp, tt;
+      FirstHit(proxy, po, pd, &tp);
+      FirstHit(truth, po, pd, &tt);
+      for (size_t k = 0; k < tp.size(); ++k) {
+        ++pixels;
+        if (!std::isfinite(tp[k])) continue;
+        if (!std::isfinite(tt[k])) ++sky_through;
+        else if (tt[k] > tp[k] + 0.05) ++deeper;
+      }
+    }
+    std::printf("all pixels %zu: %zu see deeper than the proxy's first hit (+5 cm), %zu see sky through it\n", pixels,
+                deeper, sky_through);
+    std::printf("candidates (e -> x -> b rays) by part of e; a segment is correct when the truth's first hit lies "
+                "at or beyond its end:\n");
+    for (const auto& [name, t] : tallies) PrintTally(name, t);
+    nlohmann::json out = {{"scene", scene_dir}, {"proxy", proxy_path.empty() ? scene.proxy_path : proxy_path},
+                          {"truth", truth_path}, {"summary", report.Summary()}, {"segments", segments.size()},
+                          {"pixels", pixels}, {"deeper_than_proxy", deeper}, {"sky_through_proxy", sky_through},
+                          {"options", {{"match_tolerance", options.match_tolerance}, {"mismatch_min", options.mismatch_min},
+                                       {"min_b_views", options.min_b_views}, {"min_e_views", options.min_e_views}}}};
+    for (const auto& [name, t] : tallies) out["parts"][name] = TallyJson(t);
+    if (sweep) {
+      std::printf("sweep (all parts): match mismatch min_b -> emitted precision weighted recall\n");
+      for (const double match : {0.08, 0.10, 0.15, 0.20, 0.30})
+        for (const double mismatch : {0.3, 0.4, 0.6, 0.8, 1.0})
+          for (const int min_b : {1, 2, 3}) {
+            if (!(mismatch > match)) continue;
+            Tally t;
+            for (size_t k = 0; k < cands.size(); ++k) {
+              const auto& c = cands[k];
+              t.truth += is_true[k];
+              if (c.n_b < min_b || c.n_e < options.min_e_views || !(c.d_b <= match)) continue;
+              const double de = c.n_e > 0 ? c.d_e : mismatch;
+              if (!(de >= mismatch)) continue;
+              const double w = std::clamp((de - c.d_b) / options.weight_scale, 0.0, 1.0) * std::min(1.0, c.n_b / 3.0);
+              if (!(w > 0)) continue;
+              ++t.emitted;
+              t.weight += w;
+              if (is_true[k]) {
+                ++t.correct;
+                ++t.recalled;
+                t.weight_correct += w;
+              }
+            }
+            std::printf("  %.2f %.2f %d -> %6zu %.3f %.3f %.3f\n", match, mismatch, min_b, t.emitted,
+                        t.emitted ? double(t.correct) / t.emitted : NAN, t.weight > 0 ? t.weight_correct / t.weight : NAN,
+                        t.truth ? double(t.recalled) / t.truth : NAN);
+            out["sweep"].push_back({{"match", match}, {"mismatch", mismatch}, {"min_b_views", min_b},
+                                    {"tally", TallyJson(t)}});
+          }
+    }
+    if (!segments_path.empty()) {
+      WriteFreeSegmentsPly(segments_path, segments);
+      std::printf("wrote %zu segments to %s\n", segments.size(), segments_path.c_str());
+    }
+    if (!json_path.empty()) {
+      std::ofstream f(json_path);
+      f << out.dump(2) << "\n";
+      if (!f) throw Error(Format(json_path, ": write failed"));
+    }
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "silhouette_bench: %s\n", e.what());
+    return 1;
+  }
+}

@@ -3,15 +3,18 @@
 //
 //   build/bin/silhouette_bench SCENE --truth L0.ply [--proxy P.ply] [--parts DIR] [--segments OUT.ply]
 //       [--json OUT.json] [--match 0.15] [--mismatch 0.40] [--min-b-views 2] [--min-e-views 1]
-//       [--pixel-step 1] [--sweep]
+//       [--pixel-step 1] [--no-sky-behind] [--sweep] [--dump CANDIDATES.csv]
 //
 // SCENE's photos and cameras with the proxy P (default: SCENE's own) give the segments; the truth is
 // L0.ply, the near-exact level-0 proxy (bench/degradation.py's make_proxy, or make_scene.py
 // --only-proxy --degradation 0), ray-cast along every candidate's pixel ray: its first hit t0.
-//  - A candidate (a ray e -> x -> b through P) truly sees through when nothing true lies before the
-//    segment's end: t0 >= t_to = t_b - margin. A segment is correct exactly then (a false one would
-//    carve true geometry). Precision = correct / emitted, weighted precision = sum of the correct
-//    weights / sum of all weights, recall = emitted true see-through / true see-through candidates.
+//  - A candidate (a ray e -> x -> b through P, b the sky where nothing lies behind) truly sees through
+//    when nothing true lies before the segment's end: t0 >= t_end (b - margin, or x + 0.5 m before the
+//    sky). A segment is correct exactly then. Precision = correct / emitted, weighted precision = sum
+//    of the correct weights / sum of all weights, recall = emitted true see-through / true
+//    see-through candidates. "Harmful": a false segment whose true material [t0, t1] (t1 the truth's
+//    next surface) overlaps the proxy's material [e, x]: a carving would remove true geometry there
+//    (a false segment through geometry the proxy lacks, a dropped pole, carves nothing).
 //  - Also counted over ALL pixels: P's first hit t_p finite and t0 > t_p + 5 cm ("sees deeper than
 //    e"), and t0 = inf ("sees sky through P").
 // --parts DIR (bench/silhouette_parts_blender.py's output) splits the figures by the part the ray
@@ -85,8 +88,43 @@ double ProbeDistance(const RayTracer& tracer, const Eigen::Vector3d& p, double c
   return best;
 }
 
+
+// Inside a closed (possibly overlapping) mesh: walking from p to infinity along a fixed, slightly
+// tilted direction, (back faces crossed) - (front faces crossed) > 0. Up to 64 surfaces per walk.
+std::vector<uint8_t> Inside(const RayTracer& tracer, const std::vector<Eigen::Vector3d>& points) {
+  const Eigen::Vector3d dir = Eigen::Vector3d(0.0131, 0.0217, 1.0).normalized();
+  std::vector<int> depth(points.size(), 0);
+  std::vector<double> t(points.size(), 0.0);
+  std::vector<size_t> active(points.size());
+  for (size_t k = 0; k < points.size(); ++k) active[k] = k;
+  const Points3f& normals = tracer.triangle_normals();
+  for (int pass = 0; pass < 64 && !active.empty(); ++pass) {
+    RayBatch batch;
+    batch.origins.resize(static_cast<Eigen::Index>(active.size()), 3);
+    batch.directions.resize(static_cast<Eigen::Index>(active.size()), 3);
+    for (size_t a = 0; a < active.size(); ++a) {
+      batch.origins.row(static_cast<Eigen::Index>(a)) = (points[active[a]] + t[active[a]] * dir).cast<float>().transpose();
+      batch.directions.row(static_cast<Eigen::Index>(a)) = dir.cast<float>().transpose();
+    }
+    const HitBatch hits = tracer.Intersect(batch);
+    std::vector<size_t> next;
+    for (size_t a = 0; a < active.size(); ++a) {
+      if (hits.triangle[a] < 0) continue;
+      const size_t k = active[a];
+      t[k] += hits.t[a] + 1e-4;
+      const double f = normals.row(hits.triangle[a]).cast<double>().dot(dir);
+      depth[k] += f > 0 ? 1 : f < 0 ? -1 : 0;
+      next.push_back(k);
+    }
+    active.swap(next);
+  }
+  std::vector<uint8_t> out(points.size());
+  for (size_t k = 0; k < points.size(); ++k) out[k] = depth[k] > 0;
+  return out;
+}
+
 struct Tally {
-  size_t truth = 0, candidates = 0, emitted = 0, correct = 0, recalled = 0;
+  size_t truth = 0, candidates = 0, emitted = 0, correct = 0, recalled = 0, harmful = 0;
   double weight = 0, weight_correct = 0;
 };
 
@@ -94,21 +132,21 @@ nlohmann::json TallyJson(const Tally& t) {
   return {{"true_see_through", t.truth}, {"candidates", t.candidates}, {"emitted", t.emitted},
           {"correct", t.correct}, {"precision", t.emitted ? double(t.correct) / t.emitted : NAN},
           {"weighted_precision", t.weight > 0 ? t.weight_correct / t.weight : NAN},
-          {"recall", t.truth ? double(t.recalled) / t.truth : NAN}, {"weight", t.weight}};
+          {"recall", t.truth ? double(t.recalled) / t.truth : NAN}, {"weight", t.weight}, {"harmful", t.harmful}};
 }
 
 void PrintTally(const std::string& name, const Tally& t) {
-  std::printf("  %-10s true see-through %7zu of %7zu candidates | emitted %6zu, correct %6zu: precision %.3f, "
-              "weighted %.3f, recall %.3f\n",
+  std::printf("  %-10s true see-through %6zu of %6zu candidates | emitted %5zu, correct %5zu: precision %.3f, "
+              "weighted %.3f, recall %.3f; harmful %zu\n",
               name.c_str(), t.truth, t.candidates, t.emitted, t.correct, t.emitted ? double(t.correct) / t.emitted : NAN,
-              t.weight > 0 ? t.weight_correct / t.weight : NAN, t.truth ? double(t.recalled) / t.truth : NAN);
+              t.weight > 0 ? t.weight_correct / t.weight : NAN, t.truth ? double(t.recalled) / t.truth : NAN, t.harmful);
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
   try {
-    std::string scene_dir, proxy_path, truth_path, parts_dir, segments_path, json_path;
+    std::string dump_path, scene_dir, proxy_path, truth_path, parts_dir, segments_path, json_path;
     SilhouetteEvidenceOptions options;
     bool sweep = false;
     for (int a = 1; a < argc; ++a) {
@@ -129,6 +167,8 @@ int main(int argc, char** argv) {
       else if (arg == "--min-thickness") options.min_thickness_m = std::stod(value());
       else if (arg == "--pixel-step") options.pixel_step = std::stoi(value());
       else if (arg == "--sweep") sweep = true;
+      else if (arg == "--no-sky-behind") options.sky_behind = false;
+      else if (arg == "--dump") dump_path = value();
       else if (arg.rfind("--", 0) == 0) throw Error(Format("unknown option ", arg));
       else scene_dir = arg;
     }
@@ -170,8 +210,14 @@ int main(int argc, char** argv) {
       o.push_back(c.origin);
       d.push_back(c.direction);
     }
-    std::vector<double> t0;
+    std::vector<double> t0, t1;
     FirstHit(truth, o, d, &t0);
+    {  // the truth's next surface after t0: [t0, t1] is true material when t0 enters a solid
+      std::vector<Eigen::Vector3d> o2;
+      for (size_t k = 0; k < o.size(); ++k) o2.push_back(o[k] + (std::isfinite(t0[k]) ? t0[k] + 1e-4 : 0.0) * d[k]);
+      FirstHit(truth, o2, d, &t1);
+      for (size_t k = 0; k < o.size(); ++k) t1[k] = std::isfinite(t0[k]) ? t0[k] + 1e-4 + t1[k] : INFINITY;
+    }
     // Part of every candidate (by its entry point e).
     std::vector<std::string> part(cands.size(), "all");
     if (!parts_dir.empty())
@@ -194,9 +240,14 @@ int main(int argc, char** argv) {
         }
         part[k] = name;
       });
-    auto margin_of = [&](double t_b) { return std::max(options.end_margin_m, options.end_margin_rel * t_b); };
-    std::vector<uint8_t> is_true(cands.size());
-    for (size_t k = 0; k < cands.size(); ++k) is_true[k] = t0[k] >= cands[k].t_behind - margin_of(cands[k].t_behind);
+    std::vector<uint8_t> is_true(cands.size()), harmful(cands.size());
+    for (size_t k = 0; k < cands.size(); ++k) {
+      is_true[k] = t0[k] >= cands[k].t_end;
+      // Harmful: true material [t0, t1] overlaps the proxy's material [e, x] along the ray (a carving
+      // on this segment would remove true geometry; a false segment through geometry the proxy lacks,
+      // a dropped pole, carves nothing).
+      harmful[k] = !is_true[k] && t0[k] < cands[k].t_exit && t1[k] > cands[k].t_entry;
+    }
 
     std::map<std::string, Tally> tallies;
     for (size_t k = 0; k < cands.size(); ++k) {
@@ -208,6 +259,7 @@ int main(int argc, char** argv) {
         t.truth += is_true[k];
         if (!cands[k].emitted) continue;
         ++t.emitted;
+        t.harmful += harmful[k];
         t.weight += cands[k].weight;
         if (is_true[k]) {
           ++t.correct;
@@ -248,8 +300,79 @@ int main(int argc, char** argv) {
                           {"options", {{"match_tolerance", options.match_tolerance}, {"mismatch_min", options.mismatch_min},
                                        {"min_b_views", options.min_b_views}, {"min_e_views", options.min_e_views}}}};
     for (const auto& [name, t] : tallies) out["parts"][name] = TallyJson(t);
+    // Crown excess covered: 5-cm grid cells within each crown sphere (radius + 0.25 m) that lie inside
+    // the proxy but outside the level-0 crown (the excess a carving should remove), and the share of
+    // them a segment passes through; cells inside the level-0 geometry that a segment passes through
+    // (what a carving on this evidence alone would wrongly remove).
+    if (!crowns.empty()) {
+      const Part* crown_part = nullptr;
+      for (const Part& p : parts)
+        if (p.name == "crown") crown_part = &p;
+      if (!crown_part) throw Error(Format(parts_dir, ": no class_crown.ply"));
+      const double cell = 0.05;
+      for (size_t ci = 0; ci < crowns.size(); ++ci) {
+        const Crown& c = crowns[ci];
+        const double r = c.radius + 0.25;
+        const int n = static_cast<int>(std::ceil(2 * r / cell));
+        const Eigen::Vector3d lo = c.centre - Eigen::Vector3d::Constant(r);
+        std::vector<Eigen::Vector3d> pts;
+        std::vector<int> index(static_cast<size_t>(n) * n * n, -1);
+        for (int i = 0; i < n; ++i)
+          for (int j = 0; j < n; ++j)
+            for (int k = 0; k < n; ++k) {
+              const Eigen::Vector3d p = lo + cell * Eigen::Vector3d(i + 0.5, j + 0.5, k + 0.5);
+              if ((p - c.centre).norm() > r) continue;
+              index[(static_cast<size_t>(i) * n + j) * n + k] = static_cast<int>(pts.size());
+              pts.push_back(p);
+            }
+        const std::vector<uint8_t> in_proxy = Inside(proxy, pts), in_crown = Inside(*crown_part->tracer, pts),
+                                   in_truth = Inside(truth, pts);
+        std::vector<float> hit(pts.size(), 0.0f);
+        for (const FreeSegment& s : segments) {
+          // Clip the segment to the sphere, then step through it at a quarter cell.
+          const Eigen::Vector3d seg = s.to - s.from;
+          const double len = seg.norm();
+          if (!(len > 0)) continue;
+          const Eigen::Vector3d u = seg / len;
+          const double b = u.dot(s.from - c.centre), q = (s.from - c.centre).squaredNorm() - r * r;
+          const double disc = b * b - q;
+          if (disc <= 0) continue;
+          const double t_in = std::max(0.0, -b - std::sqrt(disc)), t_out = std::min(len, -b + std::sqrt(disc));
+          for (double t = t_in; t <= t_out; t += 0.25 * cell) {
+            const Eigen::Vector3d g = (s.from + t * u - lo) / cell;
+            const int i = static_cast<int>(std::floor(g.x())), j = static_cast<int>(std::floor(g.y())),
+                      k = static_cast<int>(std::floor(g.z()));
+            if (i < 0 || j < 0 || k < 0 || i >= n || j >= n || k >= n) continue;
+            const int id = index[(static_cast<size_t>(i) * n + j) * n + k];
+            if (id >= 0) hit[id] = std::max(hit[id], s.weight);
+          }
+        }
+        size_t excess = 0, covered = 0, true_cells = 0, wrongly = 0, proxy_cells = 0;
+        double covered_w = 0;
+        for (size_t p = 0; p < pts.size(); ++p) {
+          proxy_cells += in_proxy[p];
+          if (in_proxy[p] && !in_crown[p]) {
+            ++excess;
+            covered += hit[p] > 0;
+            covered_w += hit[p];
+          }
+          if (in_truth[p]) {
+            ++true_cells;
+            wrongly += hit[p] > 0;
+          }
+        }
+        std::printf("crown %zu: %zu proxy cells, %zu excess (outside the level-0 crown, %.3f m^3), %zu covered by a "
+                    "segment (%.3f; max-weight sum %.3f), %zu of %zu true cells crossed by a segment\n",
+                    ci, proxy_cells, excess, excess * cell * cell * cell, covered,
+                    excess ? double(covered) / excess : NAN, excess ? covered_w / excess : NAN, wrongly, true_cells);
+        out["crown_excess"].push_back({{"proxy_cells", proxy_cells}, {"excess_cells", excess}, {"covered", covered},
+                                       {"covered_share", excess ? double(covered) / excess : NAN},
+                                       {"covered_weighted", excess ? covered_w / excess : NAN},
+                                       {"true_cells", true_cells}, {"true_cells_crossed", wrongly}, {"cell_m", cell}});
+      }
+    }
     if (sweep) {
-      std::printf("sweep (all parts): match mismatch min_b -> emitted precision weighted recall\n");
+      std::printf("sweep (all parts): match mismatch min_b -> emitted precision weighted recall harmful\n");
       for (const double match : {0.08, 0.10, 0.15, 0.20, 0.30})
         for (const double mismatch : {0.3, 0.4, 0.6, 0.8, 1.0})
           for (const int min_b : {1, 2, 3}) {
@@ -258,12 +381,14 @@ int main(int argc, char** argv) {
             for (size_t k = 0; k < cands.size(); ++k) {
               const auto& c = cands[k];
               t.truth += is_true[k];
-              if (c.n_b < min_b || c.n_e < options.min_e_views || !(c.d_b <= match)) continue;
+              if (c.n_b < (c.sky ? options.sky_min_views : min_b) || c.n_e < options.min_e_views || !(c.d_b <= match))
+                continue;
               const double de = c.n_e > 0 ? c.d_e : mismatch;
               if (!(de >= mismatch)) continue;
               const double w = std::clamp((de - c.d_b) / options.weight_scale, 0.0, 1.0) * std::min(1.0, c.n_b / 3.0);
               if (!(w > 0)) continue;
               ++t.emitted;
+              t.harmful += harmful[k];
               t.weight += w;
               if (is_true[k]) {
                 ++t.correct;
@@ -271,12 +396,24 @@ int main(int argc, char** argv) {
                 t.weight_correct += w;
               }
             }
-            std::printf("  %.2f %.2f %d -> %6zu %.3f %.3f %.3f\n", match, mismatch, min_b, t.emitted,
+            std::printf("  %.2f %.2f %d -> %6zu %.3f %.3f %.3f %zu\n", match, mismatch, min_b, t.emitted,
                         t.emitted ? double(t.correct) / t.emitted : NAN, t.weight > 0 ? t.weight_correct / t.weight : NAN,
-                        t.truth ? double(t.recalled) / t.truth : NAN);
+                        t.truth ? double(t.recalled) / t.truth : NAN, t.harmful);
             out["sweep"].push_back({{"match", match}, {"mismatch", mismatch}, {"min_b_views", min_b},
                                     {"tally", TallyJson(t)}});
           }
+    }
+    if (!dump_path.empty()) {  // one line per candidate, for analysis
+      std::ofstream f(dump_path);
+      f << "sky,view,x,y,part,t_entry,t_exit,t_behind,t_truth,t_truth_next,d_b,d_e,spread_b,spread_e,n_b,n_e,weight,emitted,true\n";
+      for (size_t k = 0; k < cands.size(); ++k) {
+        const auto& c = cands[k];
+        f << int(c.sky) << "," << c.view << "," << c.x << "," << c.y << "," << part[k] << "," << c.t_entry << "," << c.t_exit << ","
+          << c.t_behind << "," << t0[k] << "," << t1[k] << "," << c.d_b << "," << c.d_e << "," << c.spread_b << ","
+          << c.spread_e << "," << c.n_b << "," << c.n_e << ","
+          << c.weight << "," << c.emitted << "," << int(is_true[k]) << "\n";
+      }
+      if (!f) throw Error(Format(dump_path, ": write failed"));
     }
     if (!segments_path.empty()) {
       WriteFreeSegmentsPly(segments_path, segments);

@@ -23,14 +23,14 @@ constexpr double kRetraceStep = 1e-4;  // m past a hit before tracing on (the BV
 
 void CheckOptions(const SilhouetteEvidenceOptions& o) {
   if (!(o.match_tolerance > 0) || !(o.mismatch_min > o.match_tolerance) || !(o.weight_scale > 0) ||
-      o.min_b_views < 1 || o.min_e_views < 0 || !(o.min_thickness_m >= 0) || !(o.end_margin_m >= 0) ||
+      o.min_b_views < 1 || o.sky_min_views < 1 || !(o.sky_past_exit_m >= 0) || o.min_e_views < 0 || !(o.min_thickness_m >= 0) || !(o.end_margin_m >= 0) ||
       !(o.end_margin_rel >= 0 && o.end_margin_rel < 1) || !(o.depth_slack > 0 && o.depth_slack < 1) ||
       !(o.min_view_cosine >= 0 && o.min_view_cosine < 1) || !(o.log_epsilon > 0) || o.max_hits < 3 ||
       o.max_hits > 4096 || o.pixel_step < 1 || !std::isfinite(o.match_tolerance + o.mismatch_min + o.weight_scale +
                                                                   o.min_thickness_m + o.end_margin_m))
     throw Error(
         "silhouette evidence: options out of range (0 < match_tolerance < mismatch_min, weight_scale > 0, "
-        "min_b_views >= 1, min_e_views >= 0, min_thickness_m >= 0, end_margin_m >= 0, 0 <= end_margin_rel < 1, "
+        "min_b_views >= 1, sky_min_views >= 1, sky_past_exit_m >= 0, min_e_views >= 0, min_thickness_m >= 0, end_margin_m >= 0, 0 <= end_margin_rel < 1, "
         "0 < depth_slack < 1, 0 <= min_view_cosine < 1, log_epsilon > 0, 3 <= max_hits <= 4096, pixel_step >= 1, "
         "all finite)");
 }
@@ -63,6 +63,29 @@ bool SampleView(const View& view, const ViewMaps& maps, const Eigen::Vector3d& X
     for (int c = 0; c < 3; ++c) (*rgb)[c] += weight[k] * view.image.rgb.at(xs[k], ys[k], c);
   }
   if (!(std::abs(pc.z() - depth) <= o.depth_slack * pc.z())) return false;
+  return rgb->allFinite();
+}
+
+// Another view's radiance of the sky in world direction d (a point at infinity: the same sky radiance
+// from every camera): d must project inside the view and the four pixels around the projection must
+// be valid, finite and missed by the proxy (the view sees sky there too).
+bool SampleSky(const View& view, const ViewMaps& maps, const Eigen::Vector3d& d, Eigen::Vector3d* rgb) {
+  const Eigen::Vector3d dc = view.camera.camera_from_world_rotation() * d;
+  const std::optional<Eigen::Vector2d> p = view.camera.ImageFromCamera(dc);
+  if (!p) return false;
+  const int w = view.camera.width(), h = view.camera.height();
+  const double x = (*p)[0] - 0.5, y = (*p)[1] - 0.5;
+  if (!(x >= 0.0 && y >= 0.0 && x < w - 1 && y < h - 1)) return false;
+  const int x0 = static_cast<int>(x), y0 = static_cast<int>(y);
+  const double fx = x - x0, fy = y - y0;
+  const double weight[4] = {(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy};
+  const int xs[4] = {x0, x0 + 1, x0, x0 + 1}, ys[4] = {y0, y0, y0 + 1, y0 + 1};
+  rgb->setZero();
+  for (int k = 0; k < 4; ++k) {
+    if (maps.triangle_id.at(xs[k], ys[k]) >= 0) return false;
+    if (!view.image.valid.empty() && !view.image.valid.at(xs[k], ys[k])) return false;
+    for (int c = 0; c < 3; ++c) (*rgb)[c] += weight[k] * view.image.rgb.at(xs[k], ys[k], c);
+  }
   return rgb->allFinite();
 }
 
@@ -104,7 +127,8 @@ std::string SilhouetteReport::Summary() const {
   s << "silhouette evidence: " << pixels << " pixels (" << invalid_pixels << " invalid), " << misses << " miss, "
     << back_first << " back face first, " << open_blob << " open blob, " << sky_behind << " sky behind, " << too_thin
     << " too thin; " << candidates << " candidates: " << few_views << " too few views, " << ambiguous
-    << " ambiguous, " << emitted << " segments (weight " << weight_sum << "), " << seconds << " s";
+    << " ambiguous, " << emitted << " segments (weight " << weight_sum << "; sky behind: " << sky_candidates
+    << " candidates, " << sky_emitted << " segments), " << seconds << " s";
   return s.str();
 }
 
@@ -229,7 +253,10 @@ FreeSegments SilhouetteFreeSegments(const std::vector<View>& views, const RayTra
         case Outcome::kMiss: ++rep.misses; break;
         case Outcome::kBackFirst: ++rep.back_first; break;
         case Outcome::kOpen: case Outcome::kNone: ++rep.open_blob; break;
-        case Outcome::kSky: ++rep.sky_behind; break;
+        case Outcome::kSky:
+          ++rep.sky_behind;
+          if (options.sky_behind && r.t_exit - r.t_entry >= options.min_thickness_m) cand.push_back(k);
+          break;
         case Outcome::kCandidate:
           if (r.t_behind - r.t_entry < options.min_thickness_m) ++rep.too_thin;
           else cand.push_back(k);
@@ -247,26 +274,45 @@ FreeSegments SilhouetteFreeSegments(const std::vector<View>& views, const RayTra
       out.direction = r.direction;
       out.t_entry = r.t_entry;
       out.t_exit = r.t_exit;
-      out.t_behind = r.t_behind;
+      const bool sky = r.outcome == Outcome::kSky;
+      out.sky = sky;
+      out.t_behind = sky ? kInf : r.t_behind;
+      out.t_end = sky ? r.t_exit + options.sky_past_exit_m
+                      : std::max(0.0, r.t_behind - std::max(options.end_margin_m, options.end_margin_rel * r.t_behind));
       const float* px = view.image.rgb.pixel(r.x, r.y);
       const Eigen::Vector3d colour(px[0], px[1], px[2]);
-      const Eigen::Vector3d e = centre + r.t_entry * r.direction, b = centre + r.t_behind * r.direction;
-      Eigen::Vector3d n_e = tri_normals.row(r.tri_entry).cast<double>().transpose();
-      Eigen::Vector3d n_b = tri_normals.row(r.tri_behind).cast<double>().transpose();
+      const Eigen::Vector3d e = centre + r.t_entry * r.direction, b = centre + (sky ? 0.0 : r.t_behind) * r.direction;
+      const Eigen::Vector3d n_e = tri_normals.row(r.tri_entry).cast<double>().transpose();
+      const Eigen::Vector3d n_b =
+          sky ? Eigen::Vector3d::Zero() : Eigen::Vector3d(tri_normals.row(r.tri_behind).cast<double>().transpose());
       std::vector<double> db, de;
+      std::vector<Eigen::Vector3d> cb, ce;
       for (size_t j = 0; j < views.size(); ++j) {
         if (j == i) continue;
         Eigen::Vector3d rgb;
-        if (SampleView(views[j], maps[j], b, n_b, options, &rgb))
+        if (sky ? SampleSky(views[j], maps[j], r.direction, &rgb) : SampleView(views[j], maps[j], b, n_b, options, &rgb)) {
           db.push_back(SilhouetteColourDistance(colour, rgb, options.log_epsilon));
-        if (SampleView(views[j], maps[j], e, n_e, options, &rgb))
+          cb.push_back(rgb);
+        }
+        if (SampleView(views[j], maps[j], e, n_e, options, &rgb)) {
           de.push_back(SilhouetteColourDistance(colour, rgb, options.log_epsilon));
+          ce.push_back(rgb);
+        }
       }
+      const auto spread = [&](const std::vector<Eigen::Vector3d>& samples) {
+        std::vector<double> pairs;
+        for (size_t u = 0; u < samples.size(); ++u)
+          for (size_t v = u + 1; v < samples.size(); ++v)
+            pairs.push_back(SilhouetteColourDistance(samples[u], samples[v], options.log_epsilon));
+        return static_cast<float>(Median(&pairs));
+      };
+      out.spread_b = spread(cb);
+      out.spread_e = spread(ce);
       out.n_b = static_cast<int>(db.size());
       out.n_e = static_cast<int>(de.size());
       out.d_b = static_cast<float>(Median(&db));
       out.d_e = static_cast<float>(Median(&de));
-      if (out.n_b < options.min_b_views || out.n_e < options.min_e_views) return;
+      if (out.n_b < (sky ? options.sky_min_views : options.min_b_views) || out.n_e < options.min_e_views) return;
       if (!(out.d_b <= options.match_tolerance)) return;
       // e seen by no other view (min_e_views 0): only b's match counts, at d_e = mismatch_min.
       const double d_e = out.n_e > 0 ? out.d_e : options.mismatch_min;
@@ -278,13 +324,14 @@ FreeSegments SilhouetteFreeSegments(const std::vector<View>& views, const RayTra
     });
     for (const SilhouetteCandidate& c : tested) {
       ++rep.candidates;
-      if (c.n_b < options.min_b_views || c.n_e < options.min_e_views) ++rep.few_views;
+      rep.sky_candidates += c.sky;
+      rep.sky_emitted += c.sky && c.emitted;
+      if (c.n_b < (c.sky ? options.sky_min_views : options.min_b_views) || c.n_e < options.min_e_views) ++rep.few_views;
       else if (!c.emitted && c.d_b <= options.match_tolerance) ++rep.ambiguous;
       if (c.emitted) {
         FreeSegment s;
         s.from = c.origin;
-        const double margin = std::max(options.end_margin_m, options.end_margin_rel * c.t_behind);
-        s.to = c.origin + std::max(0.0, c.t_behind - margin) * c.direction;
+        s.to = c.origin + c.t_end * c.direction;
         s.weight = c.weight;
         s.view = c.view;
         segments.push_back(s);

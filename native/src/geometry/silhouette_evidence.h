@@ -20,12 +20,13 @@
 // (how much better b explains the pixel than e, and how many views attest b). A uniform-colour scene
 // gives d_e ~ d_b ~ 0: nothing is emitted.
 //
+// A ray that leaves the blob and meets nothing has the sky as b: the sky is at infinity, so the
+// views that see the sky in the ray's direction are its witnesses (options.sky_behind, on).
 // Not evidence (counted in the report, never emitted): a ray that misses the proxy, whose first hit
 // is a back face (a hole in front), that meets a second front face before any back face (a hole at
-// the blob's back: its thickness is unknown), that leaves the blob and meets nothing (sky behind:
-// the sky is at infinity, no other view photographs the same sky point, so the colour test cannot
-// be made; decided: none), a blob thinner than min_thickness_m, invalid or non-finite pixels, and
-// views whose photo is not loaded or not of the camera's size (an Error).
+// the blob's back: its thickness is unknown, or the open ground sheet), a blob thinner than
+// min_thickness_m, invalid or non-finite pixels; views whose photo is not loaded or not of the
+// camera's size are an Error.
 #pragma once
 
 #include <string>
@@ -40,11 +41,14 @@
 namespace sunshift {
 
 struct SilhouetteEvidenceOptions {
-  double match_tolerance = 0.15;  // d_b at most this (ln units: ~16 % per channel)
-  double mismatch_min = 0.40;     // d_e at least this (~50 % in some channel)
-  double weight_scale = 0.60;     // d_e - d_b at which the colour factor of the weight reaches 1
+  // Defaults chosen on the courtyard at proxy levels 1-3 against the level-0 truth (docs/labelling.md
+  // "Session 9"): 0.15 / 0.40 / 1 e-view kept 93 % (L2) and 76 % (L3) precision; these keep 98 % and
+  // 87 %, with 0.4 % and 0.8 % of the segments crossing true material inside the proxy.
+  double match_tolerance = 0.10;  // d_b at most this (ln units: ~10 % per channel)
+  double mismatch_min = 0.80;     // d_e at least this (a factor 2.2 in some channel)
+  double weight_scale = 1.50;     // d_e - d_b at which the colour factor of the weight reaches 1
   int min_b_views = 2;            // other views that see b (z-buffer) and sample it
-  int min_e_views = 1;            // other views that see e
+  int min_e_views = 2;            // other views that see e
   double min_thickness_m = 0.05;  // t_b - t_e along the ray
   // The segment stops this short of b: max(end_margin_m, end_margin_rel * t_b).
   double end_margin_m = 0.05;
@@ -54,6 +58,16 @@ struct SilhouetteEvidenceOptions {
   double log_epsilon = 1e-3;      // eps of D's logarithms (radiance units; the labelling's)
   int max_hits = 32;              // surfaces traced per ray before giving up on finding b
   int pixel_step = 1;             // every pixel_step-th pixel in x and y
+  // A blob with nothing behind it (the ray leaves it and meets nothing: a crown against the sky): b
+  // is the sky in the ray's direction, which every view photographs with the same radiance where it
+  // too sees sky there (its proxy misses the four pixels around the direction's projection); the
+  // same tests, with at least sky_min_views such witnesses, and the segment ends sky_past_exit_m past
+  // the blob's exit x. Measured (docs/labelling.md "Session 9"): precision 1.00 / 1.00 / 0.99 at
+  // levels 1 / 2 / 3 with one witness; few rays have two (the cameras look down). false: such rays
+  // give no evidence.
+  bool sky_behind = true;
+  int sky_min_views = 1;
+  double sky_past_exit_m = 0.5;
   bool keep_candidates = false;   // fill SilhouetteReport::candidates (the bench's truth check)
 };
 
@@ -62,8 +76,13 @@ struct SilhouetteCandidate {
   int view = -1, x = -1, y = -1;
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();     // camera centre
   Eigen::Vector3d direction = Eigen::Vector3d::Zero();  // unit world ray
-  double t_entry = 0, t_exit = 0, t_behind = 0;         // e, x, b along the ray (metres)
+  double t_entry = 0, t_exit = 0, t_behind = 0;         // e, x, b along the ray (metres; b +inf: sky)
+  double t_end = 0;                                     // the segment's end, were it emitted
+  bool sky = false;                                     // nothing behind the blob (options.sky_behind)
   float d_b = -1, d_e = -1;                             // medians (-1: no view)
+  // Spread of the other views' samples among themselves: the median of D over their pairs (-1 with
+  // fewer than two): small at a true surface point, large at a point of empty space.
+  float spread_b = -1, spread_e = -1;
   int n_b = 0, n_e = 0;                                 // views that sampled b, e
   float weight = 0;                                     // 0 where not emitted
   bool emitted = false;
@@ -81,6 +100,7 @@ struct SilhouetteReport {
   size_t few_views = 0;          // ... with fewer than min_b_views / min_e_views views
   size_t ambiguous = 0;          // ... where b matches but e does not mismatch (uniform colour)
   size_t emitted = 0;            // segments
+  size_t sky_candidates = 0, sky_emitted = 0;  // ... of them with sky behind (options.sky_behind)
   double weight_sum = 0;
   std::vector<size_t> emitted_per_view;
   double seconds = 0;

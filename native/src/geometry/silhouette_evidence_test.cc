@@ -150,16 +150,34 @@ TEST(SilhouetteEvidence, AUniformColourSceneGivesNoEvidence) {
   EXPECT_EQ(report.weight_sum, 0.0);
 }
 
-TEST(SilhouetteEvidence, NoSurfaceBehindTheBlobIsSkyAndGivesNothing) {
+TEST(SilhouetteEvidence, NothingBehindTheBlobIsTestedAgainstTheSkyOrGivesNothing) {
   const Mesh truth = Ball(0.3);
   const std::vector<View> views = Photos(truth, 4);
   const RayTracer proxy(Ball(0.5));
+  const RayTracer truth_tracer(truth);
+  // Off: such rays are counted and give nothing.
+  SilhouetteEvidenceOptions off;
+  off.sky_behind = false;
   SilhouetteReport report;
-  const FreeSegments segments = SilhouetteFreeSegments(views, proxy, {}, &report);
+  FreeSegments segments = SilhouetteFreeSegments(views, proxy, off, &report);
   EXPECT_TRUE(segments.empty());
   EXPECT_EQ(report.candidates, 0u);
   EXPECT_GT(report.sky_behind, 500u) << report.Summary();
   EXPECT_GT(report.misses, 0u);
+  // On (the default): the sky in the ray's direction, as the other views photograph it, is b.
+  segments = SilhouetteFreeSegments(views, proxy, {}, &report);
+  EXPECT_GT(report.sky_candidates, 500u);
+  EXPECT_EQ(report.sky_candidates, report.candidates);
+  ASSERT_GT(segments.size(), 50u) << report.Summary();
+  EXPECT_EQ(report.sky_emitted, segments.size());
+  size_t free = 0;
+  for (const FreeSegment& s : segments) {
+    free += TrulyFree(truth_tracer, s);
+    EXPECT_GT(LineDistanceToOrigin(s), 0.28);
+    EXPECT_LT(LineDistanceToOrigin(s), 0.52);
+    EXPECT_GT(s.weight, 0.0f);
+  }
+  EXPECT_GE(free, segments.size() * 97 / 100) << free << " of " << segments.size();
 }
 
 TEST(SilhouetteEvidence, ASingleViewHasNoWitnessAndGivesNothing) {
@@ -176,28 +194,27 @@ TEST(SilhouetteEvidence, ASingleViewHasNoWitnessAndGivesNothing) {
 
 TEST(SilhouetteEvidence, NonFinitePixelsAreSkippedNeverEmitted) {
   const Mesh truth = Join(Wall(), Ball(0.3));
-  std::vector<View> views = Photos(truth, 4);
+  std::vector<View> views = Photos(truth, 5);
   const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
   // View 0 entirely non-finite (NaN and inf, still marked valid); a block of view 1 masked invalid.
   for (int y = 0; y < kH; ++y)
     for (int x = 0; x < kW; ++x) views[0].image.rgb.at(x, y, (x + y) % 3) = (x % 2) ? nan : inf;
-  for (int y = 20; y < 50; ++y)
-    for (int x = 30; x < 70; ++x) views[1].image.valid.at(x, y) = 0;
-  const std::vector<View> originals = Photos(truth, 4);
+  for (int y = 0; y < 15; ++y)
+    for (int x = 0; x < 20; ++x) views[1].image.valid.at(x, y) = 0;
   const RayTracer proxy(Join(Wall(), Ball(0.5)));
   const RayTracer truth_tracer(truth);
   SilhouetteReport report;
   const FreeSegments segments = SilhouetteFreeSegments(views, proxy, {}, &report);
-  EXPECT_EQ(report.invalid_pixels, static_cast<size_t>(kW * kH + 30 * 40));
+  EXPECT_EQ(report.invalid_pixels, static_cast<size_t>(kW * kH + 20 * 15));
   EXPECT_EQ(report.emitted_per_view[0], 0u);
-  EXPECT_GT(segments.size(), 50u) << report.Summary();  // views 2 and 3 still see through
+  EXPECT_GT(segments.size(), 50u) << report.Summary();  // views 1-4 still see through
   for (const FreeSegment& s : segments) {
     EXPECT_TRUE(s.from.allFinite() && s.to.allFinite() && std::isfinite(s.weight));
     EXPECT_NE(s.view, 0);
   }
   // The input is not modified.
   EXPECT_TRUE(std::isnan(views[0].image.rgb.at(1, 0, 1)));
-  EXPECT_EQ(views[1].image.valid.at(30, 20), 0);
+  EXPECT_EQ(views[1].image.valid.at(5, 5), 0);
 }
 
 TEST(SilhouetteEvidence, DegenerateTrianglesAndGrazingRaysDoNotBreakTheWalk) {

@@ -1,8 +1,8 @@
 // Measures the camera-ray (silhouette) free-space evidence (geometry/silhouette_evidence.h) against
 // the truth (docs/labelling.md "Session 9: camera-ray (silhouette) evidence"):
 //
-//   build/bin/silhouette_bench SCENE --truth L0.ply [--proxy P.ply] [--parts DIR] [--segments OUT.ply]
-//       [--json OUT.json] [--match 0.15] [--mismatch 0.40] [--min-b-views 2] [--min-e-views 1]
+//   build/bin/silhouette_bench SCENE (--truth L0.ply | --segments OUT.ply) [--proxy P.ply] [--parts DIR]
+//       [--json OUT.json] [--match 0.10] [--mismatch 0.80] [--min-b-views 2] [--min-e-views 2]
 //       [--pixel-step 1] [--no-sky-behind] [--sweep] [--dump CANDIDATES.csv]
 //
 // SCENE's photos and cameras with the proxy P (default: SCENE's own) give the segments; the truth is
@@ -21,7 +21,8 @@
 // enters at e: "crown" when e lies within its crown sphere's radius + 0.25 m (crowns.json), else the
 // class of the level-0 object nearest e (class_<name>.ply, distance probed by 26 rays, <= 0.6 m), else
 // "other".
-// --segments writes the segments (WriteFreeSegmentsPly); --sweep re-scores the kept candidates at
+// --segments writes the segments (WriteFreeSegmentsPly); without --truth that is all it does (a
+// scene without ground truth: the segments for the carving); --sweep re-scores the kept candidates at
 // other thresholds (no re-tracing). Reports, never asserts.
 #include <tbb/parallel_for.h>
 
@@ -172,13 +173,22 @@ int main(int argc, char** argv) {
       else if (arg.rfind("--", 0) == 0) throw Error(Format("unknown option ", arg));
       else scene_dir = arg;
     }
-    if (scene_dir.empty() || truth_path.empty())
-      throw Error("usage: silhouette_bench SCENE --truth L0.ply [--proxy P.ply] [--parts DIR] [--segments OUT.ply] "
-                  "[--json OUT.json] [--match X] [--mismatch X] [--min-b-views N] [--min-e-views N] [--sweep]");
+    if (scene_dir.empty() || (truth_path.empty() && segments_path.empty()))
+      throw Error("usage: silhouette_bench SCENE (--truth L0.ply | --segments OUT.ply) [--proxy P.ply] [--parts DIR] "
+                  "[--segments OUT.ply] [--json OUT.json] [--match X] [--mismatch X] [--min-b-views N] "
+                  "[--min-e-views N] [--no-sky-behind] [--sweep] [--dump FILE.csv]");
     Scene scene = LoadScene(scene_dir);
     if (!proxy_path.empty()) scene.proxy = ReadMesh(proxy_path);
     ValidateMesh(scene.proxy, proxy_path.empty() ? scene.proxy_path : proxy_path);
     const RayTracer proxy(scene.proxy, "proxy");
+    if (truth_path.empty()) {  // no truth: the segments alone, for the carving
+      SilhouetteReport report;
+      const FreeSegments segments = SilhouetteFreeSegments(scene.views, proxy, options, &report);
+      std::printf("%s\n", report.Summary().c_str());
+      WriteFreeSegmentsPly(segments_path, segments);
+      std::printf("wrote %zu segments to %s\n", segments.size(), segments_path.c_str());
+      return 0;
+    }
     const Mesh truth_mesh = ReadMesh(truth_path);
     const RayTracer truth(truth_mesh, truth_path);
     std::vector<Crown> crowns;

@@ -315,6 +315,14 @@ int main(int argc, char** argv) {
     // them a segment passes through; cells inside the level-0 geometry that a segment passes through
     // (what a carving on this evidence alone would wrongly remove).
     if (!crowns.empty()) {
+      FreeSegments oracle;
+      for (size_t k = 0; k < cands.size(); ++k)
+        if (is_true[k]) {
+          FreeSegment s;
+          s.from = cands[k].origin;
+          s.to = cands[k].origin + cands[k].t_end * cands[k].direction;
+          oracle.push_back(s);
+        }
       const Part* crown_part = nullptr;
       for (const Part& p : parts)
         if (p.name == "crown") crown_part = &p;
@@ -337,26 +345,34 @@ int main(int argc, char** argv) {
             }
         const std::vector<uint8_t> in_proxy = Inside(proxy, pts), in_crown = Inside(*crown_part->tracer, pts),
                                    in_truth = Inside(truth, pts);
-        std::vector<float> hit(pts.size(), 0.0f);
-        for (const FreeSegment& s : segments) {
-          // Clip the segment to the sphere, then step through it at a quarter cell.
-          const Eigen::Vector3d seg = s.to - s.from;
-          const double len = seg.norm();
-          if (!(len > 0)) continue;
-          const Eigen::Vector3d u = seg / len;
-          const double b = u.dot(s.from - c.centre), q = (s.from - c.centre).squaredNorm() - r * r;
-          const double disc = b * b - q;
-          if (disc <= 0) continue;
-          const double t_in = std::max(0.0, -b - std::sqrt(disc)), t_out = std::min(len, -b + std::sqrt(disc));
-          for (double t = t_in; t <= t_out; t += 0.25 * cell) {
-            const Eigen::Vector3d g = (s.from + t * u - lo) / cell;
-            const int i = static_cast<int>(std::floor(g.x())), j = static_cast<int>(std::floor(g.y())),
-                      k = static_cast<int>(std::floor(g.z()));
-            if (i < 0 || j < 0 || k < 0 || i >= n || j >= n || k >= n) continue;
-            const int id = index[(static_cast<size_t>(i) * n + j) * n + k];
-            if (id >= 0) hit[id] = std::max(hit[id], s.weight);
+        // Max segment weight per cell, for the emitted segments and for the oracle set (every truly
+        // see-through candidate's segment: what perfect camera-ray evidence could cover).
+        const auto rasterise = [&](const FreeSegments& set) {
+          std::vector<float> hit(pts.size(), 0.0f);
+          for (const FreeSegment& s : set) {
+            // Clip the segment to the sphere, then step through it at a quarter cell.
+            const Eigen::Vector3d seg = s.to - s.from;
+            const double len = seg.norm();
+            if (!(len > 0)) continue;
+            const Eigen::Vector3d u = seg / len;
+            const double b = u.dot(s.from - c.centre), q = (s.from - c.centre).squaredNorm() - r * r;
+            const double disc = b * b - q;
+            if (disc <= 0) continue;
+            const double t_in = std::max(0.0, -b - std::sqrt(disc)), t_out = std::min(len, -b + std::sqrt(disc));
+            for (double t = t_in; t <= t_out; t += 0.25 * cell) {
+              const Eigen::Vector3d g = (s.from + t * u - lo) / cell;
+              const int i = static_cast<int>(std::floor(g.x())), j = static_cast<int>(std::floor(g.y())),
+                        k = static_cast<int>(std::floor(g.z()));
+              if (i < 0 || j < 0 || k < 0 || i >= n || j >= n || k >= n) continue;
+              const int id = index[(static_cast<size_t>(i) * n + j) * n + k];
+              if (id >= 0) hit[id] = std::max(hit[id], s.weight);
+            }
           }
-        }
+          return hit;
+        };
+        const std::vector<float> hit = rasterise(segments), oracle_hit = rasterise(oracle);
+        size_t oracle_covered = 0;
+        for (size_t p = 0; p < pts.size(); ++p) oracle_covered += in_proxy[p] && !in_crown[p] && oracle_hit[p] > 0;
         size_t excess = 0, covered = 0, true_cells = 0, wrongly = 0, proxy_cells = 0;
         double covered_w = 0;
         for (size_t p = 0; p < pts.size(); ++p) {
@@ -372,12 +388,15 @@ int main(int argc, char** argv) {
           }
         }
         std::printf("crown %zu: %zu proxy cells, %zu excess (outside the level-0 crown, %.3f m^3), %zu covered by a "
-                    "segment (%.3f; max-weight sum %.3f), %zu of %zu true cells crossed by a segment\n",
+                    "segment (%.3f; max-weight sum %.3f; all truly see-through candidates: %.3f), %zu of %zu true "
+                    "cells crossed by a segment\n",
                     ci, proxy_cells, excess, excess * cell * cell * cell, covered,
-                    excess ? double(covered) / excess : NAN, excess ? covered_w / excess : NAN, wrongly, true_cells);
+                    excess ? double(covered) / excess : NAN, excess ? covered_w / excess : NAN,
+                    excess ? double(oracle_covered) / excess : NAN, wrongly, true_cells);
         out["crown_excess"].push_back({{"proxy_cells", proxy_cells}, {"excess_cells", excess}, {"covered", covered},
                                        {"covered_share", excess ? double(covered) / excess : NAN},
                                        {"covered_weighted", excess ? covered_w / excess : NAN},
+                                       {"oracle_covered_share", excess ? double(oracle_covered) / excess : NAN},
                                        {"true_cells", true_cells}, {"true_cells_crossed", wrongly}, {"cell_m", cell}});
       }
     }

@@ -410,7 +410,8 @@ int main(int argc, char** argv) {
             for (size_t k = 0; k < cands.size(); ++k) {
               const auto& c = cands[k];
               t.truth += is_true[k];
-              if (c.n_b < (c.sky ? options.sky_min_views : min_b) || c.n_e < options.min_e_views || !(c.d_b <= match))
+              if (c.n_b < (c.sky ? options.sky_min_views : min_b) ||
+                  c.n_e < (c.sky ? options.sky_min_e_views : options.min_e_views) || !(c.d_b <= match))
                 continue;
               const double de = c.n_e > 0 ? c.d_e : mismatch;
               if (!(de >= mismatch)) continue;

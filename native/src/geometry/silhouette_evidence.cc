@@ -23,14 +23,14 @@ constexpr double kRetraceStep = 1e-4;  // m past a hit before tracing on (the BV
 
 void CheckOptions(const SilhouetteEvidenceOptions& o) {
   if (!(o.match_tolerance > 0) || !(o.mismatch_min > o.match_tolerance) || !(o.weight_scale > 0) ||
-      o.min_b_views < 1 || o.sky_min_views < 1 || !(o.sky_past_exit_m >= 0) || o.min_e_views < 0 || !(o.min_thickness_m >= 0) || !(o.end_margin_m >= 0) ||
+      o.min_b_views < 1 || o.sky_min_views < 1 || o.sky_min_e_views < 0 || !(o.sky_past_exit_m >= 0) || o.min_e_views < 0 || !(o.min_thickness_m >= 0) || !(o.end_margin_m >= 0) ||
       !(o.end_margin_rel >= 0 && o.end_margin_rel < 1) || !(o.depth_slack > 0 && o.depth_slack < 1) ||
       !(o.min_view_cosine >= 0 && o.min_view_cosine < 1) || !(o.log_epsilon > 0) || o.max_hits < 3 ||
       o.max_hits > 4096 || o.pixel_step < 1 || !std::isfinite(o.match_tolerance + o.mismatch_min + o.weight_scale +
                                                                   o.min_thickness_m + o.end_margin_m))
     throw Error(
         "silhouette evidence: options out of range (0 < match_tolerance < mismatch_min, weight_scale > 0, "
-        "min_b_views >= 1, sky_min_views >= 1, sky_past_exit_m >= 0, min_e_views >= 0, min_thickness_m >= 0, end_margin_m >= 0, 0 <= end_margin_rel < 1, "
+        "min_b_views >= 1, sky_min_views >= 1, sky_min_e_views >= 0, sky_past_exit_m >= 0, min_e_views >= 0, min_thickness_m >= 0, end_margin_m >= 0, 0 <= end_margin_rel < 1, "
         "0 < depth_slack < 1, 0 <= min_view_cosine < 1, log_epsilon > 0, 3 <= max_hits <= 4096, pixel_step >= 1, "
         "all finite)");
 }
@@ -312,7 +312,9 @@ FreeSegments SilhouetteFreeSegments(const std::vector<View>& views, const RayTra
       out.n_e = static_cast<int>(de.size());
       out.d_b = static_cast<float>(Median(&db));
       out.d_e = static_cast<float>(Median(&de));
-      if (out.n_b < (sky ? options.sky_min_views : options.min_b_views) || out.n_e < options.min_e_views) return;
+      if (out.n_b < (sky ? options.sky_min_views : options.min_b_views) ||
+          out.n_e < (sky ? options.sky_min_e_views : options.min_e_views))
+        return;
       if (!(out.d_b <= options.match_tolerance)) return;
       // e seen by no other view (min_e_views 0): only b's match counts, at d_e = mismatch_min.
       const double d_e = out.n_e > 0 ? out.d_e : options.mismatch_min;
@@ -326,7 +328,9 @@ FreeSegments SilhouetteFreeSegments(const std::vector<View>& views, const RayTra
       ++rep.candidates;
       rep.sky_candidates += c.sky;
       rep.sky_emitted += c.sky && c.emitted;
-      if (c.n_b < (c.sky ? options.sky_min_views : options.min_b_views) || c.n_e < options.min_e_views) ++rep.few_views;
+      if (c.n_b < (c.sky ? options.sky_min_views : options.min_b_views) ||
+          c.n_e < (c.sky ? options.sky_min_e_views : options.min_e_views))
+        ++rep.few_views;
       else if (!c.emitted && c.d_b <= options.match_tolerance) ++rep.ambiguous;
       if (c.emitted) {
         FreeSegment s;

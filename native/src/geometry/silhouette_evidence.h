@@ -61,12 +61,13 @@ struct SilhouetteEvidenceOptions {
   // A blob with nothing behind it (the ray leaves it and meets nothing: a crown against the sky): b
   // is the sky in the ray's direction, which every view photographs with the same radiance where it
   // too sees sky there (its proxy misses the four pixels around the direction's projection); the
-  // same tests, with at least sky_min_views such witnesses, and the segment ends sky_past_exit_m past
-  // the blob's exit x. Measured (docs/labelling.md "Session 9"): precision 1.00 / 1.00 / 0.99 at
-  // levels 1 / 2 / 3 with one witness; few rays have two (the cameras look down). false: such rays
-  // give no evidence.
+  // same tests, with at least sky_min_views such witnesses and sky_min_e_views views of e, and the
+  // segment ends sky_past_exit_m past the blob's exit x. Measured (docs/labelling.md "Session 9"):
+  // precision 1.00 / 1.00 / 0.99 at levels 1 / 2 / 3 with one witness and one view of e; few rays
+  // have two witnesses (the cameras look down). false: such rays give no evidence.
   bool sky_behind = true;
   int sky_min_views = 1;
+  int sky_min_e_views = 1;
   double sky_past_exit_m = 0.5;
   bool keep_candidates = false;   // fill SilhouetteReport::candidates (the bench's truth check)
 };

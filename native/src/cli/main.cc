@@ -101,6 +101,30 @@ int main(int argc, char** argv) {
                         "the fused caster's lit-ray vote: continuous in v_sun, or a whole vote per pixel with "
                         "v >= 0.8 (docs/casters.md; relight and eval fuse as lighting.json records)")
       ->check(CLI::IsMember({"threshold", "continuous"}))->capture_default_str();
+  sunshift::ProxyCarveStageOptions carve;
+  decompose->add_flag("--carve-proxy,!--no-carve-proxy", carve.enabled,
+                      "between the passes, carve the proxy where the first pass's confidently lit pixels' sun rays "
+                      "cross it; the second pass, casters, relight and eval use out/proxy_carved.ply "
+                      "(docs/labelling.md, session 9)");
+  std::string carve_evidence = "labels";
+  decompose->add_option("--carve-evidence", carve_evidence,
+                        "diagnostic: 'gt' carves from the GT visibility (gt/<view>/visibility.exr) instead of the "
+                        "first pass's labels")
+      ->check(CLI::IsMember({"labels", "gt"}))->capture_default_str();
+  decompose->add_option("--carve-lit-v", carve.evidence.lit_v, "--carve-proxy: final v at or above which a pixel is confidently lit")
+      ->check(CLI::Range(0.5, 1.0))->capture_default_str();
+  decompose->add_option("--carve-min-free", carve.carve.min_free, "--carve-proxy: free weight (lit rays) a voxel needs")
+      ->check(CLI::Range(0.01, 1000.0))->capture_default_str();
+  decompose->add_option("--carve-support-ratio", carve.carve.support_ratio,
+                        "--carve-proxy: a voxel is free where its free weight >= this x its support (shadowed rays)")
+      ->check(CLI::Range(0.0, 1000.0))->capture_default_str();
+  decompose->add_option("--carve-max-offset", carve.carve.max_offset_m, "--carve-proxy: cap of a vertex's inward move (m)")
+      ->check(CLI::Range(0.001, 5.0))->capture_default_str();
+  decompose->add_option("--carve-voxel", carve.carve.voxel_m, "--carve-proxy: grid spacing (m)")
+      ->check(CLI::Range(0.005, 1.0))->capture_default_str();
+  decompose->add_option("--carve-smoothness", carve.carve.smoothing.smoothness,
+                        "--carve-proxy: smoothness weight of the offsets' denoising")
+      ->check(CLI::Range(0.0, 100.0))->capture_default_str();
   bool vote_views = true;
   decompose->add_flag("--vote-views,!--no-vote-views", vote_views,
                       "multi-view vote on the stage-5 labels through the proxy (default); --no-vote-views labels each view alone");
@@ -215,6 +239,11 @@ int main(int argc, char** argv) {
         return out;
       };
       if (second_pass_oracle) options.second_pass_voter_v = read_gt_visibility("--second-pass-oracle-gt");
+      options.proxy_carve = carve;
+      if (carve_evidence == "gt") {
+        if (!carve.enabled) throw sunshift::Error("--carve-evidence gt needs --carve-proxy");
+        options.proxy_carve.oracle_v = read_gt_visibility("--carve-evidence gt");
+      }
       vote_trimap.demote = !vote_trimap_no_demote;
       if (!vote_trimap_oracle.empty()) {
         vote_trimap.enabled = true;

@@ -96,10 +96,22 @@ double PhotoCost(const std::vector<View>& views, const std::vector<int>& seeing,
   return samples > 0 ? total / samples : std::numeric_limits<double>::quiet_NaN();
 }
 
-// Screened graph-Laplacian smoothing of the per-vertex offsets: (W + μI + λL) x = W d.
-Eigen::VectorXd SmoothOffsets(const Mesh& mesh, const Eigen::VectorXd& best, const Eigen::VectorXd& weight,
-                              const ProxyRefineOptions& options, ProxyRefineRound* round) {
+}  // namespace
+
+// Screened graph-Laplacian smoothing (proxy_refine.h): (W + μI + λL) x = W d by conjugate gradients.
+Eigen::VectorXd SmoothVertexOffsets(const Mesh& mesh, const Eigen::VectorXd& target, const Eigen::VectorXd& weight,
+                                    const ScreenedSmoothing& options, SmoothingSolve* solve) {
   const Eigen::Index n = static_cast<Eigen::Index>(mesh.vertex_count());
+  if (target.size() != n || weight.size() != n)
+    throw Error(Format("offset smoothing: ", target.size(), " offsets and ", weight.size(), " weights for ", n,
+                       " vertices"));
+  if (!(options.smoothness >= 0) || !(options.screening > 0) || !(options.cg_tolerance > 0) ||
+      options.cg_max_iterations < 1)
+    throw Error("offset smoothing: options out of range (smoothness >= 0, screening > 0, cg_tolerance > 0, "
+                "cg_max_iterations >= 1)");
+  SmoothingSolve local;
+  SmoothingSolve& out = solve ? *solve : local;
+  out = SmoothingSolve();
   std::vector<Eigen::Triplet<double>> entries;
   entries.reserve(static_cast<size_t>(mesh.triangles.rows()) * 12 + static_cast<size_t>(n));
   for (Eigen::Index v = 0; v < n; ++v) entries.emplace_back(v, v, weight[v] + options.screening);
@@ -117,9 +129,9 @@ Eigen::VectorXd SmoothOffsets(const Mesh& mesh, const Eigen::VectorXd& best, con
     }
   Eigen::SparseMatrix<double, Eigen::RowMajor> a(n, n);
   a.setFromTriplets(entries.begin(), entries.end());
-  const Eigen::VectorXd b = weight.cwiseProduct(best);
+  const Eigen::VectorXd b = weight.cwiseProduct(target);
   if (!(b.squaredNorm() > 0)) {
-    round->cg_converged = true;
+    out.converged = true;
     return Eigen::VectorXd::Zero(n);
   }
   Eigen::ConjugateGradient<Eigen::SparseMatrix<double, Eigen::RowMajor>, Eigen::Lower | Eigen::Upper> cg;
@@ -127,13 +139,11 @@ Eigen::VectorXd SmoothOffsets(const Mesh& mesh, const Eigen::VectorXd& best, con
   cg.setMaxIterations(options.cg_max_iterations);
   cg.compute(a);
   const Eigen::VectorXd x = cg.solve(b);
-  round->cg_iterations = static_cast<int>(cg.iterations());
-  round->cg_residual = (b - a * x).norm() / b.norm();
-  round->cg_converged = cg.info() == Eigen::Success;
+  out.iterations = static_cast<int>(cg.iterations());
+  out.residual = (b - a * x).norm() / b.norm();
+  out.converged = cg.info() == Eigen::Success;
   return x;
 }
-
-}  // namespace
 
 ProxyRefineResult RefineProxy(const Mesh& mesh, const std::vector<View>& views, const ProxyRefineOptions& options) {
   ValidateMesh(mesh, "proxy refinement");
@@ -213,7 +223,13 @@ ProxyRefineResult RefineProxy(const Mesh& mesh, const std::vector<View>& views, 
       round.mean_cost_at_zero = zero_sum / round.searched_vertices;
       round.mean_cost_at_best = best_sum / round.searched_vertices;
     }
-    const Eigen::VectorXd x = SmoothOffsets(current, best, weight, options, &round);
+    SmoothingSolve solve;
+    const Eigen::VectorXd x = SmoothVertexOffsets(
+        current, best, weight, {options.smoothness, options.screening, options.cg_tolerance, options.cg_max_iterations},
+        &solve);
+    round.cg_iterations = solve.iterations;
+    round.cg_residual = solve.residual;
+    round.cg_converged = solve.converged;
 
     // Apply, within the cumulative bound; statistics over the searched vertices.
     Mesh moved = current;

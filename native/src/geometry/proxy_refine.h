@@ -23,6 +23,8 @@
 #include <string>
 #include <vector>
 
+#include <Eigen/Core>
+
 #include "geometry/mesh.h"
 #include "io/scene.h"
 #include "lighting/gather.h"
@@ -71,6 +73,25 @@ struct ProxyRefineResult {
   size_t moved_vertices = 0;          // |total offset| >= step_m / 2
   double mean_abs_offset_m = 0;       // over all vertices
 };
+
+// The screened graph-Laplacian smoothing of per-vertex offsets both proxy stages use (this one and
+// geometry/proxy_carve.h): (W + μI + λL) x = W d, W = diag(weight), L the mesh's edge graph Laplacian
+// (an interior edge counted once per triangle side), by conjugate gradients to a relative residual
+// |b − Ax| / |b| of cg_tolerance or cg_max_iterations. W d = 0 gives x = 0 without a solve.
+struct ScreenedSmoothing {
+  double smoothness = 1.0;  // λ
+  double screening = 1e-3;  // μ > 0
+  double cg_tolerance = 1e-8;
+  int cg_max_iterations = 2000;
+};
+struct SmoothingSolve {
+  int iterations = 0;
+  double residual = 0;
+  bool converged = false;
+};
+// Throws Error for sizes that do not match the mesh or options out of range.
+Eigen::VectorXd SmoothVertexOffsets(const Mesh& mesh, const Eigen::VectorXd& target, const Eigen::VectorXd& weight,
+                                    const ScreenedSmoothing& options, SmoothingSolve* solve = nullptr);
 
 // Throws Error for no views, views without loaded images, or an invalid mesh. Vertices without a
 // normal (unreferenced, degenerate neighbourhood) keep their position.

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <memory>
 
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
@@ -179,6 +180,31 @@ EarlyStages RunEarlyStages(const Scene& scene, const DecomposeOptions& options, 
   return early;
 }
 
+// After the carving (session 9): what stages 1 and 3 give from the proxy's geometry, recomputed on
+// the carved mesh (view maps, the vertices' views and normals, irradiance and proxy visibility, the
+// per-pixel splat); the lighting estimate (environment map, main plane, sun colour) is kept.
+EarlyStages RecomputeGeometry(const Scene& scene, const DecomposeOptions& options, const RayTracer& tracer,
+                              const EarlyStages& first, const Progress& progress) {
+  StageTimer timer;
+  EarlyStages early;
+  early.plane = first.plane;
+  early.env = first.env;
+  early.sun_report = first.sun_report;
+  early.sun_color = first.sun_color;
+  early.confident_shadow = first.confident_shadow;
+  early.timings = first.timings;
+  for (const View& view : scene.views) early.maps.push_back(RenderViewMaps(tracer, view.camera, progress));
+  early.gathered = GatherVertexRadiance(scene.proxy, scene.views, early.maps, options.gather, progress);
+  early.irradiance = ComputeVertexIrradiance(tracer, early.gathered.normals, early.gathered.median_radiance,
+                                             early.gathered.view_count, early.env, scene.sun_direction,
+                                             options.irradiance, progress);
+  for (size_t k = 0; k < scene.views.size(); ++k)
+    early.pixels.push_back(SplatVertexLighting(tracer, scene.views[k].camera, early.maps[k], early.gathered.normals,
+                                               early.irradiance, scene.sun_direction, options.pixels));
+  early.timings["carved_geometry_s"] = timer.Lap();
+  return early;
+}
+
 // Stages 5-8 and the outputs. `segments`: per view, stage 5's evidence-free part, computed by the
 // first pass that runs and reused by the next (SegmentViewForLabels). `evidence_in`: per view, the
 // stage-5 prior evidence of a second pass (OtherViewsShadowEvidence of a first pass), or null. With `evidence_out`, a first pass: stages
@@ -188,7 +214,8 @@ EarlyStages RunEarlyStages(const Scene& scene, const DecomposeOptions& options, 
 // returned; Decompose writes it, once.
 json RunLateStages(const Scene& scene, const DecomposeOptions& options, const RayTracer& tracer,
                    const EarlyStages& early, std::vector<ViewSegments>* segments,
-                   const std::vector<Image>* evidence_in, std::vector<Image>* evidence_out, const Progress& progress) {
+                   const std::vector<Image>* evidence_in, std::vector<Image>* evidence_out, const Progress& progress,
+                   std::vector<Image>* final_v_out = nullptr) {
   const fs::path out(options.out_dir);
   StageTimer timer;
   json timings = early.timings;
@@ -387,6 +414,11 @@ json RunLateStages(const Scene& scene, const DecomposeOptions& options, const Ra
                                                          : &options.second_pass_voter_v[k]};
     *evidence_out = OtherViewsShadowEvidence(scene.proxy, inputs, options.final_v_vote);
   }
+  if (final_v_out) {  // the first pass's final v, for the carving (empty where labels did not run)
+    final_v_out->assign(scene.views.size(), Image());
+    for (size_t k = 0; k < scene.views.size(); ++k)
+      if (all_labels[k].ran) (*final_v_out)[k] = final_layers[k].visibility;
+  }
   const double final_vote_s = final_vote_timer.Lap();
   const json sub_timings = {{"label_s", label_s},           {"fuse_relabel_s", fuse_s}, {"label_vote_s", vote_s},
                             {"stage6_s", stage6_s},         {"band_env_s", band_env_s}, {"refine_s", refine_s},
@@ -512,6 +544,11 @@ json Decompose(const Scene& input_scene, const DecomposeOptions& options, const 
   const EarlyStages early = RunEarlyStages(scene, options, tracer, progress);
   std::vector<ViewSegments> segments;
   const fs::path lighting_json = fs::path(options.out_dir) / "lighting.json";
+  if (options.proxy_carve.enabled && !options.second_pass)
+    throw Error("decompose: the proxy carving needs the second pass (it carves from the first pass's labels)");
+  if (!options.proxy_carve.oracle_v.empty() && options.proxy_carve.oracle_v.size() != input_scene.views.size())
+    throw Error(Format("decompose: ", options.proxy_carve.oracle_v.size(), " carving oracle images for ",
+                       input_scene.views.size(), " views"));
   if (!options.second_pass) {
     json report = RunLateStages(scene, options, tracer, early, &segments, nullptr, nullptr, progress);
     report["proxy_refine"] = proxy_refine;
@@ -520,19 +557,51 @@ json Decompose(const Scene& input_scene, const DecomposeOptions& options, const 
   }
   // Session 7 (docs/multiview_vote.md): stages 5-7 twice; the second pass's stage 5 takes the first
   // pass's other views' voted final v as its prior evidence.
-  std::vector<Image> evidence;
+  std::vector<Image> evidence, first_v;
   StageTimer timer;
-  const json first = RunLateStages(scene, options, tracer, early, &segments, nullptr, &evidence, progress);
+  const json first = RunLateStages(scene, options, tracer, early, &segments, nullptr, &evidence, progress,
+                                   options.proxy_carve.enabled ? &first_v : nullptr);
   const double first_s = timer.Lap();
+  // Session 9 (geometry/proxy_carve.h): the proxy carved from the first pass's sun-ray evidence; the
+  // second pass runs on the carved mesh, with the geometry-dependent inputs recomputed from it.
+  json proxy_carve = json{{"ran", false}};
+  Scene carved_scene;
+  std::unique_ptr<RayTracer> carved_tracer;
+  EarlyStages carved_early;
+  if (options.proxy_carve.enabled) {
+    carved_scene = scene;
+    const std::vector<Image>& carve_v = options.proxy_carve.oracle_v.empty() ? first_v : options.proxy_carve.oracle_v;
+    proxy_carve = CarveSceneProxy(&carved_scene, tracer, early.maps, carve_v, options.proxy_carve,
+                                  MeshFingerprint(input_scene.proxy), options.out_dir);
+    carved_tracer = std::make_unique<RayTracer>(carved_scene.proxy);
+    carved_early = RecomputeGeometry(carved_scene, options, *carved_tracer, early, progress);
+    // The other views' evidence again, the first pass's final v at the carved mesh's pixels.
+    std::vector<MultiViewVoteView> inputs(carved_scene.views.size());
+    const Image none;
+    for (size_t k = 0; k < carved_scene.views.size(); ++k)
+      inputs[k] = {&carved_scene.views[k].camera, &carved_scene.views[k].image.rgb, &carved_scene.views[k].image.valid,
+                   &carved_early.maps[k],
+                   first_v[k].empty()                    ? &none
+                   : options.second_pass_voter_v.empty() ? &first_v[k]
+                                                         : &options.second_pass_voter_v[k]};
+    evidence = OtherViewsShadowEvidence(carved_scene.proxy, inputs, options.final_v_vote);
+    segments.clear();  // stage 5's segmentation reads the per-pixel proxy lighting: redone
+    proxy_carve["second_pass_geometry_s"] = timer.Lap();
+  }
+  const Scene& second_scene = options.proxy_carve.enabled ? carved_scene : scene;
+  const RayTracer& second_tracer = options.proxy_carve.enabled ? *carved_tracer : tracer;
+  const EarlyStages& second_early = options.proxy_carve.enabled ? carved_early : early;
   size_t evidence_pixels = 0;
   for (const Image& e : evidence)
     for (const float f : e.values()) evidence_pixels += f >= 0.0f;
-  json report = RunLateStages(scene, options, tracer, early, &segments, &evidence, nullptr, progress);
+  json report =
+      RunLateStages(second_scene, options, second_tracer, second_early, &segments, &evidence, nullptr, progress);
   report["second_pass"] = {{"ran", true}, {"oracle", !options.second_pass_voter_v.empty()},
                            {"evidence_pixels", evidence_pixels}};
   report["timings"]["first_pass_s"] = first_s;  // stages 5-7 and the votes, the first time
   report["timings"]["first_pass"] = first["timings"];
   report["proxy_refine"] = proxy_refine;
+  report["proxy_carve"] = proxy_carve;
   WriteTextAtomically(lighting_json.string(), report.dump(2) + "\n");
   return report;
 }

@@ -23,6 +23,7 @@
 #include "lighting/sun_color.h"
 #include "relight/caster.h"
 #include "geometry/proxy_refine.h"
+#include "pipeline/refined_proxy.h"
 
 namespace sunshift {
 
@@ -62,6 +63,10 @@ struct DecomposeOptions {
   // 0.9426 -> 0.9440, levels 0 / 1 / 3 +0.0005 / +0.0013 / +0.0109, reflectance LMSE lower at every
   // level, relit PSNR -0.041 to +0.231 dB; decompose ~1.2-1.4x (docs/multiview_vote.md, "Session 7").
   bool second_pass = true;
+  // Session 9 (geometry/proxy_carve.h, off): between the first and the second pass, the proxy carved
+  // where the first pass's confidently lit pixels' sun rays cross it; the second pass, stage 8,
+  // relight and eval use the carved mesh (out/proxy_carved.ply). Needs the second pass.
+  ProxyCarveStageOptions proxy_carve;
   // Oracle (diagnostic): one image per view (the GT visibility) as the second pass's voters instead
   // of the first run's final v; empty for the real second pass.
   std::vector<Image> second_pass_voter_v;

@@ -273,8 +273,12 @@ TEST(ProxyCarve, AThinSlabCrossedRightThroughCollapsesOntoItsMiddleNotThrough) {
     const float z0 = slab.vertices(v, 2), z = carved.vertices(v, 2);
     ASSERT_TRUE(std::isfinite(z));
     // Top vertices move down, bottom ones up, none past the middle.
-    if (z0 > 1.01f) EXPECT_GE(z, 1.0f - 1e-4f) << v;
-    if (z0 < 0.99f) EXPECT_LE(z, 1.0f + 1e-4f) << v;
+    if (z0 > 1.01f) {
+      EXPECT_GE(z, 1.0f - 1e-4f) << v;
+    }
+    if (z0 < 0.99f) {
+      EXPECT_LE(z, 1.0f + 1e-4f) << v;
+    }
   }
   // With a cap below half the thickness, the cap holds.
   options.max_offset_m = 0.01;

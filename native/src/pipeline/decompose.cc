@@ -552,6 +552,7 @@ json Decompose(const Scene& input_scene, const DecomposeOptions& options, const 
   if (!options.second_pass) {
     json report = RunLateStages(scene, options, tracer, early, &segments, nullptr, nullptr, progress);
     report["proxy_refine"] = proxy_refine;
+    report["proxy_carve"] = json{{"ran", false}};
     WriteTextAtomically(lighting_json.string(), report.dump(2) + "\n");
     return report;
   }

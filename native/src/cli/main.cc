@@ -106,6 +106,11 @@ int main(int argc, char** argv) {
                       "between the passes, carve the proxy where the first pass's confidently lit pixels' sun rays "
                       "cross it; the second pass, casters, relight and eval use out/proxy_carved.ply "
                       "(docs/labelling.md, session 9)");
+  std::string carve_rays = "sun";
+  decompose->add_option("--carve-rays", carve_rays,
+                        "--carve-proxy: the free-space evidence that carves: 'sun' (the first pass's lit pixels' sun "
+                        "rays), 'camera' (pixels that see through a proxy blob, from the photos), or 'both'")
+      ->check(CLI::IsMember({"sun", "camera", "both"}));
   std::string carve_evidence = "labels";
   decompose->add_option("--carve-evidence", carve_evidence,
                         "diagnostic: 'gt' carves from the GT visibility (gt/<view>/visibility.exr) instead of the "
@@ -240,6 +245,9 @@ int main(int argc, char** argv) {
       };
       if (second_pass_oracle) options.second_pass_voter_v = read_gt_visibility("--second-pass-oracle-gt");
       options.proxy_carve = carve;
+      options.proxy_carve.sun_rays = carve_rays != "camera";
+      options.proxy_carve.camera_rays = carve_rays != "sun";
+      options.proxy_carve.camera_weight = carve.carve.min_free;
       if (carve_evidence == "gt") {
         if (!carve.enabled) throw sunshift::Error("--carve-evidence gt needs --carve-proxy");
         options.proxy_carve.oracle_v = read_gt_visibility("--carve-evidence gt");

@@ -109,6 +109,33 @@ void UseRecordedProxy(Scene* scene, const std::string& out_dir) {
   }
 }
 
+// Spreads each camera-ray segment (from the camera centre to where the pixel's ray stops being free)
+// over subpixel² rays from the same centre across the pixel's footprint at the segment's end (the
+// footprint is |to - from| / focal wide), each with the segment's weight × weight: one ray per
+// pixel would leave most of a few-cm grid's voxels between the pixels' rays untouched.
+void AppendCameraRaySubrays(const FreeSegments& rays, const std::vector<View>& views, int subpixel, double weight,
+                            FreeSegments* out) {
+  for (const FreeSegment& s : rays) {
+    if (s.view < 0 || s.view >= static_cast<int>(views.size()) || !(s.weight > 0.0f)) continue;
+    const Camera& camera = views[static_cast<size_t>(s.view)].camera;
+    const Eigen::Vector3d d = s.to - s.from;
+    const double length = d.norm();
+    const double focal = std::max(camera.focal_x(), camera.focal_y());
+    if (!(length > 0.0) || !std::isfinite(length) || !(focal > 0.0)) continue;
+    const Eigen::Vector3d axis = d / length;
+    const Eigen::Vector3d u = axis.unitOrthogonal(), v = axis.cross(u);
+    const double pixel = length / focal;  // the footprint's width at the segment's end
+    for (int i = 0; i < subpixel; ++i)
+      for (int j = 0; j < subpixel; ++j) {
+        const double a = ((i + 0.5) / subpixel - 0.5) * pixel, b = ((j + 0.5) / subpixel - 0.5) * pixel;
+        FreeSegment sub = s;
+        sub.to = s.to + a * u + b * v;
+        sub.weight = static_cast<float>(s.weight * weight);
+        out->push_back(sub);
+      }
+  }
+}
+
 json CarveSceneProxy(Scene* scene, const RayTracer& tracer, const std::vector<ViewMaps>& maps,
                      const std::vector<Image>& visibility, const ProxyCarveStageOptions& options,
                      const std::string& input_fingerprint, const std::string& out_dir) {
@@ -118,9 +145,14 @@ json CarveSceneProxy(Scene* scene, const RayTracer& tracer, const std::vector<Vi
     throw Error(Format("proxy carving: ", maps.size(), " view maps and ", visibility.size(), " visibility images for ",
                        scene->views.size(), " views"));
   const Eigen::AlignedBox3d bounds = CarveBounds(scene->proxy, options.carve);
+  if (!options.sun_rays && !options.camera_rays)
+    throw Error("proxy carving: neither sun rays nor camera rays selected as evidence");
+  if (options.camera_subpixel < 1 || !(options.camera_weight > 0.0) || !std::isfinite(options.camera_weight))
+    throw Error(Format("proxy carving: camera_subpixel ", options.camera_subpixel, " and camera_weight ",
+                       options.camera_weight, " must be >= 1 and > 0"));
   FreeSegments free, support;
   json per_view = json::array();
-  for (size_t k = 0; k < scene->views.size(); ++k) {
+  for (size_t k = 0; k < scene->views.size() && options.sun_rays; ++k) {
     if (visibility[k].empty()) {
       per_view.push_back({{"name", scene->views[k].name}, {"ran", false}});
       continue;
@@ -132,6 +164,17 @@ json CarveSceneProxy(Scene* scene, const RayTracer& tracer, const std::vector<Vi
                         {"nonfinite", e.nonfinite_pixels}});
     free.insert(free.end(), e.free.begin(), e.free.end());
     support.insert(support.end(), e.support.begin(), e.support.end());
+  }
+  const size_t sun_segments = free.size();
+  json camera = {{"ran", false}};
+  if (options.camera_rays) {
+    SilhouetteReport sr;
+    const FreeSegments rays = SilhouetteFreeSegments(scene->views, tracer, options.silhouette, &sr);
+    const size_t before = free.size();
+    AppendCameraRaySubrays(rays, scene->views, options.camera_subpixel, options.camera_weight, &free);
+    camera = {{"ran", true}, {"segments", rays.size()}, {"subrays", free.size() - before},
+              {"subpixel", options.camera_subpixel}, {"weight", options.camera_weight},
+              {"pixels", sr.pixels}, {"misses", sr.misses}};
   }
   const double evidence_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   CarveReport r;
@@ -147,7 +190,8 @@ json CarveSceneProxy(Scene* scene, const RayTracer& tracer, const std::vector<Vi
           {"input_proxy", scene->proxy_path},
           {"input_fingerprint", input_fingerprint},
           {"refined_fingerprint", MeshFingerprint(scene->proxy)},
-          {"evidence_source", options.oracle_v.empty() ? "first pass final v" : "GT visibility (oracle)"},
+          {"evidence_source", !options.sun_rays ? "camera rays only"
+                              : options.oracle_v.empty() ? "first pass final v" : "GT visibility (oracle)"},
           {"options", {{"lit_v", eo.lit_v}, {"shadow_v", eo.shadow_v}, {"min_sun_cosine", eo.min_sun_cosine},
                        {"start_offset_m", eo.start_offset_m}, {"support_depth_m", eo.support_depth_m}, {"subpixel", eo.subpixel},
                        {"voxel_m", co.voxel_m}, {"min_free", co.min_free}, {"support_ratio", co.support_ratio},
@@ -155,6 +199,9 @@ json CarveSceneProxy(Scene* scene, const RayTracer& tracer, const std::vector<Vi
                        {"screening", co.smoothing.screening}, {"cg_tolerance", co.smoothing.cg_tolerance},
                        {"cg_max_iterations", co.smoothing.cg_max_iterations}}},
           {"views", per_view},
+          {"sun_rays", options.sun_rays},
+          {"sun_segments", sun_segments},
+          {"camera_rays", camera},
           {"free_segments", r.evidence_segments},
           {"support_segments", r.support_segments},
           {"rejected_segments", r.rejected_segments},

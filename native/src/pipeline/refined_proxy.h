@@ -9,6 +9,7 @@
 
 #include "geometry/proxy_carve.h"
 #include "geometry/proxy_refine.h"
+#include "geometry/silhouette_evidence.h"
 #include "geometry/view_maps.h"
 #include "io/scene.h"
 
@@ -26,6 +27,18 @@ struct ProxyCarveStageOptions {
   // Oracle (bench/carve_oracle.py, `--carve-evidence gt`): one GT visibility image per view instead
   // of the first pass's final v; empty for the real carving.
   std::vector<Image> oracle_v;
+  // Which free-space evidence carves (session 9, integrator; docs/labelling.md "Session 9: both
+  // evidences"): the first pass's sun rays (geometry/proxy_carve.h), the camera rays of pixels that
+  // see through a proxy blob (geometry/silhouette_evidence.h, from the photos alone), or both.
+  bool sun_rays = true;
+  bool camera_rays = false;
+  SilhouetteEvidenceOptions silhouette;
+  // A camera-ray segment is one pixel's ray; it is spread over camera_subpixel² rays across the
+  // pixel's footprint (as the sun rays are) and each carries weight × camera_weight, so one
+  // confident segment frees the voxels it crosses (camera_weight = min_free; the segments' precision
+  // is 0.99 at level 2).
+  int camera_subpixel = 3;
+  double camera_weight = 2.0;
 };
 
 // Carves scene->proxy from each view's sun-ray evidence (`visibility[k]`: the first pass's final v
@@ -36,6 +49,12 @@ struct ProxyCarveStageOptions {
 nlohmann::json CarveSceneProxy(Scene* scene, const RayTracer& tracer, const std::vector<ViewMaps>& maps,
                                const std::vector<Image>& visibility, const ProxyCarveStageOptions& options,
                                const std::string& input_fingerprint, const std::string& out_dir);
+
+// Appends each camera-ray segment of `rays` (SilhouetteFreeSegments; its view indexes `views`) as
+// subpixel² rays from its camera centre across the pixel's footprint at its end, each with weight
+// segment weight × `weight`. Segments without a valid view, with weight <= 0 or zero length are skipped.
+void AppendCameraRaySubrays(const FreeSegments& rays, const std::vector<View>& views, int subpixel, double weight,
+                            FreeSegments* out);
 
 // Fingerprint64 (farmhash) of a mesh's positions and triangles, as the records hold it.
 std::string MeshFingerprint(const Mesh& mesh);

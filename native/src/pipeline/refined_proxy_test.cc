@@ -85,5 +85,46 @@ TEST(RefinedProxy, RelightAndEvalReadBackTheMeshDecomposeUsed) {
   EXPECT_EQ(again.proxy.vertices, input.vertices);
 }
 
+// The camera-ray evidence (session 9, integrator): one pixel's segment becomes subpixel² rays from
+// the same camera centre across the pixel's footprint at its end, each weighted weight × the
+// segment's; segments without a view, without weight or without length are dropped.
+TEST(CarveCameraRays, SubraysSpanThePixelFootprintAndCarryTheWeight) {
+  const Scene scene = SphereScene(1.05);
+  const Camera& camera = scene.views[0].camera;
+  const Eigen::Vector3d from = camera.center_world();
+  const Eigen::Vector3d to = from + Eigen::Vector3d(0.0, 0.0, -10.0);
+  FreeSegments rays = {{from, to, 0.5f, 0}, {from, to, 0.0f, 0}, {from, to, 1.0f, 99}, {from, from, 1.0f, 0}};
+  FreeSegments out;
+  AppendCameraRaySubrays(rays, scene.views, 3, 2.0, &out);
+  ASSERT_EQ(out.size(), 9u);
+  const double footprint = 10.0 / std::max(camera.focal_x(), camera.focal_y());
+  double max_spread = 0.0;
+  for (const FreeSegment& s : out) {
+    EXPECT_EQ(s.from, from);
+    EXPECT_FLOAT_EQ(s.weight, 1.0f);
+    EXPECT_EQ(s.view, 0);
+    EXPECT_NEAR((s.to - to).dot(Eigen::Vector3d::UnitZ()), 0.0, 1e-12);  // across the ray, not along it
+    max_spread = std::max(max_spread, (s.to - to).cwiseAbs().maxCoeff());
+  }
+  EXPECT_GT(max_spread, 0.2 * footprint);
+  EXPECT_LT(max_spread, 0.5 * footprint);
+}
+
+TEST(CarveCameraRays, NoEvidenceSelectedIsAnError) {
+  const testing::TempDir dir;
+  Scene scene = SphereScene(1.05);
+  const RayTracer tracer(scene.proxy);
+  ProxyCarveStageOptions options;
+  options.enabled = true;
+  options.sun_rays = false;
+  options.camera_rays = false;
+  const std::vector<ViewMaps> maps(scene.views.size());
+  const std::vector<Image> v(scene.views.size());
+  EXPECT_THROW(CarveSceneProxy(&scene, tracer, maps, v, options, "f", dir.path().string()), Error);
+  options.camera_rays = true;
+  options.camera_subpixel = 0;
+  EXPECT_THROW(CarveSceneProxy(&scene, tracer, maps, v, options, "f", dir.path().string()), Error);
+}
+
 }  // namespace
 }  // namespace sunshift

@@ -44,13 +44,22 @@ def main():
     ap.add_argument("--cli", default=os.path.join(ROOT, "build", "bin", "sunshift"))
     ap.add_argument("--json", help="write the four reports' relit figures here")
     args = ap.parse_args()
-    outs = {"A": args.out_a, "B": args.out_b}
-    reports = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for layers in "AB":
-            for casters in "AB":
-                reports[layers + casters] = evaluate(args.cli, args.scene, outs[layers], outs[casters],
-                                                     os.path.join(tmp, f"{layers}{casters}.json"))
+        result = swap(args.cli, args.scene, args.out_a, args.out_b, tmp)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(result, f, indent=1)
+
+
+def swap(cli, scene, out_a, out_b, tmp):
+    """The four evals (A's and B's layers through A's and B's casters; reports in `tmp`), printed;
+    returns the figures."""
+    outs = {"A": out_a, "B": out_b}
+    reports = {}
+    for layers in "AB":
+        for casters in "AB":
+            reports[layers + casters] = evaluate(cli, scene, outs[layers], outs[casters],
+                                                 os.path.join(tmp, f"{layers}{casters}.json"))
     tags = reports["AA"]["relit_tags"]
     result = {}
     print("layers/casters: mean relit PSNR linear (dB) and relit shadow F1; swing = mean over views of "
@@ -70,10 +79,9 @@ def main():
                   f"B {sum(swing['B']) / len(names):.4f} (max {max(swing['B']):.3f})")
             result.setdefault(key, {})[tag] = {"mean": mean, "per_view": pv, "layer_effect": layer_effect,
                                                "caster_effect": caster_effect,
-                                               "swing_mean": {k: sum(s) / len(s) for k, s in swing.items()}}
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(result, f, indent=1)
+                                               "swing_mean": {k: sum(s) / len(s) for k, s in swing.items()},
+                                               "swing_max": {k: max(s) for k, s in swing.items()}}
+    return result
 
 
 if __name__ == "__main__":

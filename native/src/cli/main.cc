@@ -95,12 +95,16 @@ int main(int argc, char** argv) {
   decompose->add_flag("--split-terminators,!--no-split-terminators", split_terminators,
                       "relabel shadow at the proxy's terminator lit where the photo is above the midpoint of its "
                       "same-material shadow and lit levels (docs/labelling.md)");
-  std::string lit_vote =
-      sunshift::FusionOptions().lit_vote == sunshift::LitVote::kContinuous ? "continuous" : "threshold";
+  const sunshift::LitVote default_vote = sunshift::FusionOptions().lit_vote;
+  std::string lit_vote = default_vote == sunshift::LitVote::kContinuous ? "continuous"
+                         : default_vote == sunshift::LitVote::kNarrow   ? "narrow"
+                                                                        : "threshold";
   decompose->add_option("--lit-vote", lit_vote,
-                        "the fused caster's lit-ray vote: continuous in v_sun, or a whole vote per pixel with "
-                        "v >= 0.8 (docs/casters.md; relight and eval fuse as lighting.json records)")
-      ->check(CLI::IsMember({"threshold", "continuous"}))->capture_default_str();
+                        "the fused caster's lit-ray vote: a whole vote per pixel with v >= 0.8 (threshold), "
+                        "smoothsteps across the mask's two thresholds (continuous), or the same ramps narrowed "
+                        "to keep the threshold's evidence (narrow) (docs/casters.md; relight and eval fuse as "
+                        "lighting.json records)")
+      ->check(CLI::IsMember({"threshold", "continuous", "narrow"}))->capture_default_str();
   bool vote_views = true;
   decompose->add_flag("--vote-views,!--no-vote-views", vote_views,
                       "multi-view vote on the stage-5 labels through the proxy (default); --no-vote-views labels each view alone");
@@ -193,7 +197,9 @@ int main(int argc, char** argv) {
       options.band_env.band_px = band_env_px;
       options.gather.normal_filter.iterations = normal_filter;
       options.shadow_labels.split_terminators = split_terminators;
-      options.fusion.lit_vote = lit_vote == "continuous" ? sunshift::LitVote::kContinuous : sunshift::LitVote::kThreshold;
+      options.fusion.lit_vote = lit_vote == "continuous" ? sunshift::LitVote::kContinuous
+                                : lit_vote == "narrow"     ? sunshift::LitVote::kNarrow
+                                                           : sunshift::LitVote::kThreshold;
       options.proxy_refine.enabled = refine_proxy;
       options.vote_views = vote_views;
       options.vote_final_v = vote_final_v;

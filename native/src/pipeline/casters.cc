@@ -161,7 +161,13 @@ json BuildAndWriteCasters(const Scene& scene, const RayTracer& proxy, const std:
   fused_report["stamp"] = "casters/fused.json";
   fused_report["vertices"] = fused.vertex_count();
   fused_report["triangles"] = fused.triangle_count();
-  fused_report["lit_vote"] = fusion.lit_vote == LitVote::kContinuous ? "continuous" : "threshold";
+  fused_report["lit_vote"] = fusion.lit_vote == LitVote::kContinuous ? "continuous"
+                             : fusion.lit_vote == LitVote::kNarrow   ? "narrow"
+                                                                     : "threshold";
+  if (fusion.lit_vote == LitVote::kNarrow)
+    fused_report["narrow_vote"] = {{"v_ramp", fusion.narrow_v_ramp},
+                                   {"cluster_ramp", fusion.narrow_cluster_ramp},
+                                   {"max_lit", fusion.narrow_max_lit}};
   progress.Report("casters", 1.0);
   return {{"views", report}, {"fused", fused_report}};
 }
@@ -232,6 +238,8 @@ std::string FusedCasterFingerprint(const Scene& scene, const Eigen::Vector3d& su
     f.Text("lit_vote");
     f.Number(double(int(fusion.lit_vote)));
     f.Number(fusion.shadow_visibility);
+    if (fusion.lit_vote == LitVote::kNarrow)
+      for (const double x : {fusion.narrow_v_ramp, fusion.narrow_cluster_ramp, fusion.narrow_max_lit}) f.Number(x);
   }
   const NewSunOptions n;
   for (const double x : {double(n.max_lit_hits), n.ray_offset}) f.Number(x);

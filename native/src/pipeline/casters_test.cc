@@ -210,6 +210,24 @@ TEST(FusedCaster, TheLitVoteChangesTheFingerprintOnlyWhenContinuous) {
   const std::string plain = FusedCasterFingerprint(scene, kSun, kUp, layers);
   EXPECT_EQ(FusedCasterFingerprint(scene, kSun, kUp, layers, threshold), plain);
   EXPECT_NE(FusedCasterFingerprint(scene, kSun, kUp, layers, continuous), plain);
+  // The narrow vote: its own fingerprint, and each of its parameters in it; its parameters change
+  // neither the threshold's nor the continuous vote's fingerprint.
+  FusionOptions narrow;
+  narrow.lit_vote = LitVote::kNarrow;
+  const std::string n = FusedCasterFingerprint(scene, kSun, kUp, layers, narrow);
+  EXPECT_NE(n, plain);
+  EXPECT_NE(n, FusedCasterFingerprint(scene, kSun, kUp, layers, continuous));
+  for (double FusionOptions::*field :
+       {&FusionOptions::narrow_v_ramp, &FusionOptions::narrow_cluster_ramp, &FusionOptions::narrow_max_lit}) {
+    FusionOptions changed = narrow, t = threshold, c = continuous;
+    changed.*field += 0.01;
+    t.*field += 0.01;
+    c.*field += 0.01;
+    EXPECT_NE(FusedCasterFingerprint(scene, kSun, kUp, layers, changed), n);
+    EXPECT_EQ(FusedCasterFingerprint(scene, kSun, kUp, layers, t), plain);
+    EXPECT_EQ(FusedCasterFingerprint(scene, kSun, kUp, layers, c),
+              FusedCasterFingerprint(scene, kSun, kUp, layers, continuous));
+  }
 }
 
 }  // namespace

@@ -112,15 +112,33 @@ LightingModel ReadLightingModel(const std::string& path, std::string* scene_root
   }
   // The fusion's lit vote decompose ran (casters.fused.lit_vote); absent in outputs written before
   // it existed: the default.
-  model.continuous_lit_vote = FusionOptions().lit_vote == LitVote::kContinuous;
+  model.fusion = FusionOptions();
   const json* fused = doc.contains("casters") && doc["casters"].is_object() && doc["casters"].contains("fused")
                           ? &doc["casters"]["fused"]
                           : nullptr;
   if (fused && fused->is_object() && fused->contains("lit_vote")) {
     const json& vote = (*fused)["lit_vote"];
-    if (vote != "threshold" && vote != "continuous")
-      throw Error(Format(path, ": 'casters.fused.lit_vote' must be \"threshold\" or \"continuous\", got ", vote.dump()));
-    model.continuous_lit_vote = vote == "continuous";
+    if (vote != "threshold" && vote != "continuous" && vote != "narrow")
+      throw Error(Format(path, ": 'casters.fused.lit_vote' must be \"threshold\", \"continuous\" or \"narrow\", got ",
+                         vote.dump()));
+    model.fusion.lit_vote = vote == "continuous" ? LitVote::kContinuous
+                            : vote == "narrow"   ? LitVote::kNarrow
+                                                 : LitVote::kThreshold;
+    // kNarrow's parameters (casters.fused.narrow_vote; absent: the defaults).
+    if (model.fusion.lit_vote == LitVote::kNarrow && fused->contains("narrow_vote")) {
+      const json& n = (*fused)["narrow_vote"];
+      const auto number = [&](const char* key, double* value) {
+        if (!n.is_object() || !n.contains(key)) return;
+        if (!n[key].is_number()) throw Error(Format(path, ": 'casters.fused.narrow_vote.", key, "' must be a number"));
+        *value = n[key].get<double>();
+      };
+      number("v_ramp", &model.fusion.narrow_v_ramp);
+      number("cluster_ramp", &model.fusion.narrow_cluster_ramp);
+      number("max_lit", &model.fusion.narrow_max_lit);
+      if (!n.is_object() || !NarrowVoteValid(model.fusion))
+        throw Error(Format(path, ": 'casters.fused.narrow_vote' must be an object with v_ramp and cluster_ramp in "
+                                 "[0, 1] and max_lit >= 0, got ", n.dump()));
+    }
   }
   if (scene_root) *scene_root = Field(doc, {"scene"}, path).get<std::string>();
   return model;
@@ -242,9 +260,7 @@ ViewRelighter MakeViewRelighter(const View& view, const Mesh& proxy_mesh, std::s
 }
 
 FusionOptions FusionOptionsOf(const LightingModel& model) {
-  FusionOptions options;
-  options.lit_vote = model.continuous_lit_vote ? LitVote::kContinuous : LitVote::kThreshold;
-  return options;
+  return model.fusion;
 }
 
 std::shared_ptr<const Mesh> BuildFusedCaster(const Scene& scene, std::shared_ptr<const RayTracer> proxy,

@@ -45,7 +45,7 @@ ViewRelighter MakeViewRelighter(const View& view, const Mesh& proxy_mesh, std::s
                                 std::shared_ptr<const Mesh> shared_caster = nullptr,
                                 const std::string& caster_layers_path = "");
 
-// The fusion's options for `model` (its lit vote, LightingModel::continuous_lit_vote; the rest default).
+// The fusion's options for `model` (its lit vote, LightingModel::fusion; the rest default).
 FusionOptions FusionOptionsOf(const LightingModel& model);
 
 // One caster for all views (issue 6 item 2): every view's relight caster rebuilt from

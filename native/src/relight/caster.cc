@@ -513,13 +513,43 @@ ViewCaster CasterWhereProxyDisagrees(const ViewCaster& caster, const std::vector
   return out;
 }
 
+namespace {
+double Smoothstep(double t) {
+  t = std::clamp(t, 0.0, 1.0);
+  return t * t * (3.0 - 2.0 * t);
+}
+}  // namespace
+
+bool NarrowVoteValid(const FusionOptions& o) {
+  return std::isfinite(o.narrow_v_ramp) && o.narrow_v_ramp >= 0.0 && o.narrow_v_ramp <= 1.0 &&
+         std::isfinite(o.narrow_cluster_ramp) && o.narrow_cluster_ramp >= 0.0 && o.narrow_cluster_ramp <= 1.0 &&
+         std::isfinite(o.narrow_max_lit) && o.narrow_max_lit >= 0.0;
+}
+
 double LitRayWeight(double v, const FusionOptions& options) {
   if (options.lit_vote == LitVote::kThreshold) return 1.0;
   if (!std::isfinite(v)) return 0.0;
+  if (options.lit_vote == LitVote::kNarrow) {
+    // A ramp of 0 (or none left above τ_s): the threshold's step.
+    const double span = std::min(options.narrow_v_ramp, 1.0 - options.shadow_visibility);
+    if (!(span > 1e-9)) return v >= options.shadow_visibility ? 1.0 : 0.0;
+    return Smoothstep((v - options.shadow_visibility) / span);
+  }
   const double span = 1.0 - options.shadow_visibility;
   if (!(span > 1e-9)) return v >= options.shadow_visibility ? 1.0 : 0.0;  // τ_s = 1: no ramp left
   const double t = std::clamp((v - options.shadow_visibility) / span, 0.0, 1.0);
   return t * t * (3.0 - 2.0 * t);
+}
+
+double RemovedClusterWeight(size_t size, int min_cluster_pixels, const FusionOptions& options) {
+  if (options.lit_vote == LitVote::kThreshold || min_cluster_pixels <= 0) return 1.0;
+  const double m = static_cast<double>(min_cluster_pixels), s = static_cast<double>(size);
+  if (options.lit_vote == LitVote::kNarrow) {
+    const double span = options.narrow_cluster_ramp * m;
+    if (!(span > 1e-9)) return s < m ? 1.0 : 0.0;  // no ramp: the threshold's whole vote
+    return Smoothstep((m - s) / span);
+  }
+  return std::clamp(1.0 - s / m, 0.0, 1.0);
 }
 
 Mesh FuseCasters(const std::vector<const ViewCaster*>& casters, const std::vector<FusionView>& views,
@@ -557,7 +587,11 @@ Mesh FuseCasters(const std::vector<const ViewCaster*>& casters, const std::vecto
   }
 
   // Lit rays of every view, with their weights (LitRayWeight).
-  const bool continuous = options.lit_vote == LitVote::kContinuous;
+  const bool continuous = options.lit_vote != LitVote::kThreshold;  // weighted: kContinuous or kNarrow
+  if (options.lit_vote == LitVote::kNarrow && !NarrowVoteValid(options))
+    throw Error(Format("caster fusion: the narrow lit vote's ramps must be in [0, 1] and its max_lit finite and >= 0 "
+                       "(got v_ramp ", options.narrow_v_ramp, ", cluster_ramp ", options.narrow_cluster_ramp,
+                       ", max_lit ", options.narrow_max_lit, ")"));
   const float offset = static_cast<float>(options.ray_offset * BboxDiagonal(proxy.mesh()));
   std::vector<Vec3f> origins;
   std::vector<float> weights;
@@ -571,7 +605,7 @@ Mesh FuseCasters(const std::vector<const ViewCaster*>& casters, const std::vecto
     CheckSize("fusion normal map", L.normal_world.width(), L.normal_world.height(), L.normal_world.channels(), w, h, 3);
     if (continuous) {
       if (!view.visibility || !view.moved_to_light)
-        throw InternalError("caster fusion: the continuous lit vote needs each view's visibility and moved_to_light");
+        throw InternalError("caster fusion: the weighted lit vote needs each view's visibility and moved_to_light");
       CheckSize("fusion visibility", view.visibility->width(), view.visibility->height(), view.visibility->channels(),
                 w, h, 1);
       CheckSize("fusion moved-to-light mask", view.moved_to_light->width(), view.moved_to_light->height(),
@@ -602,8 +636,7 @@ Mesh FuseCasters(const std::vector<const ViewCaster*>& casters, const std::vecto
             }
           }
         }
-        const float weight = static_cast<float>(
-            std::clamp(1.0 - static_cast<double>(component.size()) / view.min_cluster_pixels, 0.0, 1.0));
+        const float weight = static_cast<float>(RemovedClusterWeight(component.size(), view.min_cluster_pixels, options));
         for (const size_t q : component) moved_weight[q] = weight;
       }
     }
@@ -658,9 +691,11 @@ Mesh FuseCasters(const std::vector<const ViewCaster*>& casters, const std::vecto
       }
   }
   std::vector<uint8_t> keep(source.size(), 1);
+  const double max_lit =
+      options.lit_vote == LitVote::kNarrow ? options.narrow_max_lit : static_cast<double>(options.max_lit_hits);
   for (size_t t = 0; t < source.size(); ++t) {
     const auto& [c, pixel] = source[t];
-    if (pixel >= 0 && window_votes[c][static_cast<size_t>(pixel)] > options.max_lit_hits) {
+    if (pixel >= 0 && window_votes[c][static_cast<size_t>(pixel)] > max_lit) {
       keep[t] = 0;
       ++local.triangles_removed;
     }

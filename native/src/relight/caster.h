@@ -163,6 +163,14 @@ enum class LitVote {
   // they must stay full evidence) and attached ones (n·ω ≤ kGrazingSunCosine, never in the mask,
   // their v near 0) count 1 as with kThreshold. Session 8, docs/casters.md "continuous lit-ray vote".
   kContinuous,
+  // kContinuous's continuity with the threshold's evidence (session 9, docs/casters.md "narrow
+  // ramps"): the same two ramps, but narrow, so only pixels near a threshold lose weight.
+  // A pixel where v decides the mask weighs smoothstep((v − τ_s) / narrow_v_ramp) (1 from
+  // τ_s + narrow_v_ramp on); a removed cluster of s pixels smoothstep((m − s) / (narrow_cluster_ramp
+  // · m)) with m its view's min_cluster_pixels (1 below (1 − narrow_cluster_ramp) · m, 0 at m, where
+  // the cluster is kept); attached pixels 1; and a triangle goes when its window holds more than
+  // narrow_max_lit. A ramp of 0 is the threshold's step on that side.
+  kNarrow,
 };
 
 struct FusionOptions {
@@ -170,12 +178,24 @@ struct FusionOptions {
   int max_lit_hits = 3;       // a triangle goes when its window holds more (weighted) lit-ray crossings
   double ray_offset = 1e-4;   // as CasterOptions::ray_offset
   LitVote lit_vote = LitVote::kThreshold;
-  double shadow_visibility = 0.8;  // τ_s of kContinuous, as CasterOptions::shadow_visibility
+  double shadow_visibility = 0.8;  // τ_s of kContinuous and kNarrow, as CasterOptions::shadow_visibility
+  // kNarrow only (see LitVote::kNarrow).
+  double narrow_v_ramp = 0.05;
+  double narrow_cluster_ramp = 0.25;
+  double narrow_max_lit = 3.0;
 };
 
-// The weight of a lit pixel's ray under `options` (kContinuous: the smoothstep above; kThreshold:
-// 1). v outside [0, 1] is clamped; a non-finite v weighs 0.
+// Whether `options`' kNarrow parameters are usable (finite; ramps in [0, 1], max_lit ≥ 0).
+bool NarrowVoteValid(const FusionOptions& options);
+
+// The weight of a lit pixel's ray under `options` (kContinuous, kNarrow: the smoothsteps above;
+// kThreshold: 1). v outside [0, 1] is clamped; a non-finite v weighs 0.
 double LitRayWeight(double v, const FusionOptions& options);
+
+// The weight of each pixel of a removed small cluster of `size` pixels, its view's minimum being
+// `min_cluster_pixels` (kContinuous: 1 − size/min; kNarrow: the narrow smoothstep; kThreshold, or
+// no minimum given (≤ 0): 1).
+double RemovedClusterWeight(size_t size, int min_cluster_pixels, const FusionOptions& options);
 
 struct FusionCounts {
   size_t triangles_in = 0;        // sum over the views

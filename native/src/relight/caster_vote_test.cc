@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdio>
 #include <random>
+#include <tuple>
 #include <vector>
 
 #include "core/error.h"
@@ -140,7 +141,8 @@ std::vector<int> ExpectedKept(const Image& b_visibility, LitVote vote) {
       for (int dy = -2; dy <= 2; ++dy)
         for (int dx = -2; dx <= 2; ++dx)
           if (x + dx >= 0 && x + dx < kA && y + dy >= 0 && y + dy < kA) sum += votes[(y + dy) * kA + x + dx];
-      kept[y * kA + x] = sum > options.max_lit_hits + 1e-9 ? 0 : 2;
+      const double max_lit = vote == LitVote::kNarrow ? options.narrow_max_lit : options.max_lit_hits;
+      kept[y * kA + x] = sum > max_lit + 1e-9 ? 0 : 2;
     }
   return kept;
 }
@@ -170,7 +172,7 @@ TEST(CasterVote, LitRayWeightIsASmoothstepFromTauToOne) {
 TEST(CasterVote, BothVotesMatchTheRuleByHand) {
   Fusion f;
   const Image v = RandomVisibility(7);
-  for (const LitVote vote : {LitVote::kThreshold, LitVote::kContinuous}) {
+  for (const LitVote vote : {LitVote::kThreshold, LitVote::kContinuous, LitVote::kNarrow}) {
     FusionCounts counts;
     const Mesh fused = f.Run(v, vote, &counts);
     const std::vector<int> want = ExpectedKept(v, vote);
@@ -195,6 +197,9 @@ TEST(CasterVote, BothVotesMatchTheRuleByHand) {
   const Mesh c = f.Run(ones, LitVote::kContinuous);
   EXPECT_EQ(b.vertices, c.vertices);
   EXPECT_EQ(b.triangles, c.triangles);
+  const Mesh c2 = f.Run(ones, LitVote::kNarrow);
+  EXPECT_EQ(b.vertices, c2.vertices);
+  EXPECT_EQ(b.triangles, c2.triangles);
   // Same input, same bytes.
   const Mesh d = f.Run(v, LitVote::kContinuous), e = f.Run(v, LitVote::kContinuous);
   EXPECT_EQ(d.vertices, e.vertices);
@@ -268,6 +273,139 @@ TEST(CasterVote, RemovedClusterWeighsByItsSize) {
   EXPECT_EQ(fused(LitVote::kContinuous, 0), threshold);   // no minimum given: full weight
   EXPECT_EQ(fused(LitVote::kContinuous, 12), 0u);         // 9 × (1 − 9/12) = 2.25 ≤ ε
   EXPECT_EQ(fused(LitVote::kContinuous, 1000), threshold);  // 9 × 0.991 > ε
+}
+
+TEST(CasterVote, NarrowWeightsAreSmoothstepsOverTheirRampsOnly) {
+  FusionOptions narrow;
+  narrow.lit_vote = LitVote::kNarrow;
+  narrow.narrow_v_ramp = 0.05;
+  EXPECT_EQ(LitRayWeight(0.8, narrow), 0.0);
+  EXPECT_NEAR(LitRayWeight(0.825, narrow), 0.5, 1e-12);
+  EXPECT_EQ(LitRayWeight(0.85, narrow), 1.0);  // full weight from τ_s + ramp: the threshold's evidence
+  EXPECT_EQ(LitRayWeight(0.9, narrow), 1.0);
+  EXPECT_EQ(LitRayWeight(std::nan(""), narrow), 0.0);
+  EXPECT_NEAR(LitRayWeight(0.81, narrow), 0.104, 1e-12);  // 3t² − 2t³ at t = 0.2: a little, not a whole vote
+  double last = 0.0;
+  for (double v = 0.8; v <= 0.851; v += 0.001) {  // monotone and continuous: no step above 0.02 per 0.001
+    EXPECT_GE(LitRayWeight(v, narrow), last);
+    EXPECT_LE(LitRayWeight(v, narrow) - last, 0.05) << v;
+    last = LitRayWeight(v, narrow);
+  }
+  narrow.narrow_v_ramp = 0.0;  // no ramp: the threshold's step
+  EXPECT_EQ(LitRayWeight(0.8, narrow), 1.0);
+  EXPECT_EQ(LitRayWeight(0.79, narrow), 0.0);
+  // Removed clusters: full weight below (1 − ramp) · m, 0 at m (where the cluster is kept).
+  narrow.narrow_cluster_ramp = 0.25;
+  EXPECT_EQ(RemovedClusterWeight(9, 12, narrow), 1.0);
+  EXPECT_EQ(RemovedClusterWeight(12, 12, narrow), 0.0);
+  EXPECT_NEAR(RemovedClusterWeight(70, 80, narrow), 0.5, 1e-12);
+  EXPECT_NEAR(RemovedClusterWeight(79, 80, narrow), 3 * 0.05 * 0.05 - 2 * 0.05 * 0.05 * 0.05, 1e-12);
+  EXPECT_EQ(RemovedClusterWeight(9, 0, narrow), 1.0);  // no minimum given
+  narrow.narrow_cluster_ramp = 0.0;
+  EXPECT_EQ(RemovedClusterWeight(11, 12, narrow), 1.0);
+  FusionOptions continuous, threshold;
+  continuous.lit_vote = LitVote::kContinuous;
+  EXPECT_NEAR(RemovedClusterWeight(9, 12, continuous), 0.25, 1e-12);
+  EXPECT_EQ(RemovedClusterWeight(9, 12, threshold), 1.0);
+}
+
+// The narrow vote keeps the threshold's evidence away from τ_s: on a view whose lit pixels mostly
+// have v = 1 (99.5 % on the courtyard at L0), the narrow vote removes about what the threshold
+// removes, where the continuous vote loses the evidence of every lit pixel below v = 1; and one
+// pixel crossing τ_s (v 0.79 → 0.81) still moves it by a little.
+TEST(CasterVote, NarrowVoteKeepsTheThresholdsEvidenceAndIsContinuous) {
+  Fusion f;
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> u(0.0f, 1.0f);
+  Image v(kB, kB, 1);
+  for (size_t p = 0; p < v.pixel_count(); ++p) {
+    const float r = u(rng);
+    v.values()[p] = r < 0.05f ? 1.0f : r < 0.07f ? 0.8f + 0.2f * u(rng) : 0.75f * u(rng);
+  }
+  FusionCounts t, c, n;
+  f.Run(v, LitVote::kThreshold, &t);
+  f.Run(v, LitVote::kContinuous, &c);
+  f.Run(v, LitVote::kNarrow, &n);
+  std::printf("[ measured ] triangles removed: threshold %zu, continuous %zu, narrow %zu\n", t.triangles_removed,
+              c.triangles_removed, n.triangles_removed);
+  ASSERT_GT(t.triangles_removed, 100u);
+  const double lost_continuous = double(t.triangles_removed) - double(c.triangles_removed);
+  const double lost_narrow = std::abs(double(t.triangles_removed) - double(n.triangles_removed));
+  EXPECT_GT(lost_continuous, 0.0);
+  EXPECT_LT(3.0 * lost_narrow, lost_continuous);  // most of the continuous vote's loss is kept
+  size_t sum_threshold = 0, sum_narrow = 0, max_narrow = 0, trials = 0;
+  for (int j = 8; j < kB - 8; j += 3)
+    for (int i = 8; i < kB - 8; i += 3) {
+      if (v.at(i, j) >= 0.8f) continue;
+      Image before = v, after = v;
+      before.at(i, j) = 0.79f;
+      after.at(i, j) = 0.81f;
+      const auto removed = [&](LitVote vote) {
+        const Mesh a = f.Run(before, vote), b = f.Run(after, vote);
+        EXPECT_GE(a.triangle_count(), b.triangle_count());
+        return a.triangle_count() - b.triangle_count();
+      };
+      sum_threshold += removed(LitVote::kThreshold);
+      const size_t k = removed(LitVote::kNarrow);
+      sum_narrow += k;
+      max_narrow = std::max(max_narrow, k);
+      ++trials;
+    }
+  std::printf("[ measured ] %zu pixels 0.79 -> 0.81: triangles removed in total: threshold %zu, narrow %zu (max %zu)\n",
+              trials, sum_threshold, sum_narrow, max_narrow);
+  ASSERT_GT(trials, 50u);
+  EXPECT_GT(sum_threshold, 0u);
+  EXPECT_LT(3 * sum_narrow, sum_threshold);
+}
+
+// A removed cluster under the narrow vote: full evidence unless near the size threshold, and
+// about none just below it (continuous with the kept cluster's 0).
+TEST(CasterVote, NarrowVoteWeighsOnlyClustersNearTheSizeThreshold) {
+  Fusion f;
+  Image v(kB, kB, 1, 0.1f);
+  Mask mask = ShadowMaskOf(v), moved(kB, kB, 1);
+  for (int j = 20; j < 23; ++j)
+    for (int i = 20; i < 23; ++i) {
+      mask.at(i, j) = 0;
+      moved.at(i, j) = 1;
+    }
+  const auto fused = [&](LitVote vote, int min_cluster_pixels) {
+    FusionOptions options;
+    options.lit_vote = vote;
+    FusionView b{f.b_geometry, mask, &v, &moved, min_cluster_pixels};
+    FusionCounts counts;
+    FuseCasters({&f.sheet, &f.empty}, {{f.a_geometry, f.sheet.shadow_mask, &f.a_visibility, &f.sheet.moved_to_light}, b},
+                f.proxy, kUp, kUp, options, &counts);
+    return counts.triangles_removed;
+  };
+  const size_t threshold = fused(LitVote::kThreshold, 12);
+  EXPECT_GT(threshold, 0u);
+  EXPECT_EQ(fused(LitVote::kContinuous, 12), 0u);  // session 8's loss: 9 × 0.25 ≤ ε
+  EXPECT_EQ(fused(LitVote::kNarrow, 12), threshold);  // 9 ≤ 0.75 × 12: full weight
+  EXPECT_EQ(fused(LitVote::kNarrow, 10), threshold);  // 9 × smoothstep(0.4) = 3.17 > ε
+  EXPECT_EQ(fused(LitVote::kNarrow, 9), 0u);        // at the minimum (a 9-px cluster would be kept): 0
+}
+
+TEST(CasterVote, NarrowVoteRefusesBadParameters) {
+  Fusion f;
+  const Image v = RandomVisibility(3);
+  const Mask mask = ShadowMaskOf(v);
+  for (const auto& [v_ramp, cluster_ramp, max_lit] :
+       {std::tuple{-0.1, 0.25, 3.0}, std::tuple{0.05, 1.5, 3.0}, std::tuple{0.05, 0.25, -1.0},
+        std::tuple{std::nan(""), 0.25, 3.0}, std::tuple{0.05, 0.25, HUGE_VAL}}) {
+    FusionOptions options;
+    options.lit_vote = LitVote::kNarrow;
+    options.narrow_v_ramp = v_ramp;
+    options.narrow_cluster_ramp = cluster_ramp;
+    options.narrow_max_lit = max_lit;
+    EXPECT_FALSE(NarrowVoteValid(options));
+    EXPECT_THROW(FuseCasters({&f.sheet, &f.empty},
+                             {{f.a_geometry, f.sheet.shadow_mask, &f.a_visibility, &f.sheet.moved_to_light},
+                              {f.b_geometry, mask, &v, &f.b_moved}},
+                             f.proxy, kUp, kUp, options),
+                 Error);
+  }
+  EXPECT_TRUE(NarrowVoteValid(FusionOptions()));
 }
 
 TEST(CasterVote, ContinuousVoteNeedsEachViewsVisibility) {

@@ -42,6 +42,7 @@
 #include "core/image.h"
 #include "geometry/normal_filter.h"
 #include "intrinsic/layers.h"
+#include "relight/caster.h"
 
 namespace sunshift {
 
@@ -60,7 +61,9 @@ struct LightingModel {
   double turbidity = 3.5;
   Eigen::Vector3d sky_scale = Eigen::Vector3d::Zero();       // k: sky radiance = k ⊙ PreethamSkyRgb
   NormalFilterOptions proxy_normals;                         // how decompose computed the proxy's normals
-  bool continuous_lit_vote = false;  // the fused caster's lit vote (LitVote::kContinuous), as decompose ran it
+  // The fused caster's lit vote as decompose ran it (FusionOptions::lit_vote and, for kNarrow, its
+  // narrow_* parameters; the rest of the options stay the defaults).
+  FusionOptions fusion;
 };
 
 // How the sun's own radiance follows its elevation.

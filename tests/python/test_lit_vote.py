@@ -43,3 +43,38 @@ def test_lit_vote_is_recorded_and_read_back(cli, decomposed_fixture, tmp_path):
     assert r.returncode != 0 and "casters.fused.lit_vote" in r.stderr and "lighting.json" in r.stderr
     r = cli("-q", "decompose", FIXTURE_SCENE, "-o", tmp_path / "bad", "--lit-vote", "soft")
     assert r.returncode != 0 and "--lit-vote" in r.stderr
+
+
+def test_narrow_vote_is_recorded_with_its_parameters(cli, decomposed_fixture, tmp_path):
+    """`--lit-vote narrow` (session 9): lighting.json records the vote and its parameters, eval
+    loads its own stamp, and the default's layers switched to narrow in lighting.json fuse again
+    (a stale stamp) to the same caster; other parameters in lighting.json fuse another one."""
+    narrow = tmp_path / "narrow"
+    r = cli("-q", "decompose", FIXTURE_SCENE, "-o", narrow, "--lit-vote", "narrow")
+    assert r.returncode == 0, r.stderr
+    fused = json.loads((narrow / "lighting.json").read_text())["casters"]["fused"]
+    assert fused["lit_vote"] == "narrow"
+    assert fused["narrow_vote"] == {"v_ramp": 0.05, "cluster_ramp": 0.25, "max_lit": 3.0}
+    own = _eval(cli, narrow, tmp_path / "n.json")
+    assert own["caster_fusion"]["source"] == "loaded casters/fused.ply"
+    edited = tmp_path / "edited"
+    shutil.copytree(decomposed_fixture, edited)
+    doc = json.loads((edited / "lighting.json").read_text())
+    assert "narrow_vote" not in doc["casters"]["fused"]  # the threshold records none
+    doc["casters"]["fused"]["lit_vote"] = "narrow"
+    (edited / "lighting.json").write_text(json.dumps(doc))
+    refused = _eval(cli, edited, tmp_path / "e.json")
+    assert refused["caster_fusion"]["source"].startswith("fused from the layers")
+    assert {k: v for k, v in refused["caster_fusion"].items() if k != "source"} == \
+        {k: v for k, v in own["caster_fusion"].items() if k != "source"}
+    # A drop level of 0 removes every triangle any lit ray crosses: at least as many as the default.
+    doc["casters"]["fused"]["narrow_vote"] = {"v_ramp": 0.05, "cluster_ramp": 0.25, "max_lit": 0}
+    (edited / "lighting.json").write_text(json.dumps(doc))
+    eager = _eval(cli, edited, tmp_path / "z.json")
+    assert eager["caster_fusion"]["triangles_removed"] >= own["caster_fusion"]["triangles_removed"]
+    assert eager["caster_fusion"]["triangles_removed"] > 0
+    # Bad parameters: an error naming the file and the key, not a crash.
+    doc["casters"]["fused"]["narrow_vote"] = {"v_ramp": -1}
+    (edited / "lighting.json").write_text(json.dumps(doc))
+    r = cli("-q", "eval", FIXTURE_SCENE, edited, "--json", tmp_path / "x.json")
+    assert r.returncode != 0 and "casters.fused.narrow_vote" in r.stderr and "lighting.json" in r.stderr

@@ -101,11 +101,12 @@ struct Fusion {
     a_geometry.normal_world = Image(kA, kA, 3);
   }
 
-  Mesh Run(const Image& b_visibility, LitVote vote, FusionCounts* counts = nullptr) {
+  Mesh Run(const Image& b_visibility, LitVote vote, FusionCounts* counts = nullptr, double narrow_max_lit = -1.0) {
     const Mask b_mask = ShadowMaskOf(b_visibility);
     empty.shadow_mask = b_mask;
     FusionOptions options;
     options.lit_vote = vote;
+    if (narrow_max_lit >= 0.0) options.narrow_max_lit = narrow_max_lit;
     const std::vector<FusionView> views = {{a_geometry, sheet.shadow_mask, &a_visibility, &sheet.moved_to_light},
                                            {b_geometry, b_mask, &b_visibility, &b_moved}};
     return FuseCasters({&sheet, &empty}, views, proxy, kUp, kUp, options, counts);
@@ -333,29 +334,41 @@ TEST(CasterVote, NarrowVoteKeepsTheThresholdsEvidenceAndIsContinuous) {
   const double lost_narrow = std::abs(double(t.triangles_removed) - double(n.triangles_removed));
   EXPECT_GT(lost_continuous, 0.0);
   EXPECT_LT(3.0 * lost_narrow, lost_continuous);  // most of the continuous vote's loss is kept
-  size_t sum_threshold = 0, sum_narrow = 0, max_narrow = 0, trials = 0;
+  // With the drop level at 3.5, the full-weight windows decide as with the threshold (any level in
+  // [3, 4) does), but their integer sums sit 0.5 from it instead of on it.
+  FusionCounts n35;
+  f.Run(v, LitVote::kNarrow, &n35, 3.5);
+  EXPECT_LT(3.0 * std::abs(double(t.triangles_removed) - double(n35.triangles_removed)), lost_continuous);
+  size_t sum_threshold = 0, sum_narrow = 0, sum_narrow35 = 0, max_narrow35 = 0, trials = 0;
   for (int j = 8; j < kB - 8; j += 3)
     for (int i = 8; i < kB - 8; i += 3) {
       if (v.at(i, j) >= 0.8f) continue;
       Image before = v, after = v;
       before.at(i, j) = 0.79f;
       after.at(i, j) = 0.81f;
-      const auto removed = [&](LitVote vote) {
-        const Mesh a = f.Run(before, vote), b = f.Run(after, vote);
+      const auto removed = [&](LitVote vote, double max_lit) {
+        const Mesh a = f.Run(before, vote, nullptr, max_lit), b = f.Run(after, vote, nullptr, max_lit);
         EXPECT_GE(a.triangle_count(), b.triangle_count());
         return a.triangle_count() - b.triangle_count();
       };
-      sum_threshold += removed(LitVote::kThreshold);
-      const size_t k = removed(LitVote::kNarrow);
-      sum_narrow += k;
-      max_narrow = std::max(max_narrow, k);
+      sum_threshold += removed(LitVote::kThreshold, -1.0);
+      sum_narrow += removed(LitVote::kNarrow, 3.0);
+      const size_t k = removed(LitVote::kNarrow, 3.5);
+      sum_narrow35 += k;
+      max_narrow35 = std::max(max_narrow35, k);
       ++trials;
     }
-  std::printf("[ measured ] %zu pixels 0.79 -> 0.81: triangles removed in total: threshold %zu, narrow %zu (max %zu)\n",
-              trials, sum_threshold, sum_narrow, max_narrow);
+  std::printf("[ measured ] %zu pixels 0.79 -> 0.81: triangles removed in total: threshold %zu, narrow (drop at 3) "
+              "%zu, narrow (drop at 3.5) %zu (max %zu)\n",
+              trials, sum_threshold, sum_narrow, sum_narrow35, max_narrow35);
   ASSERT_GT(trials, 50u);
-  EXPECT_GT(sum_threshold, 0u);
-  EXPECT_LT(3 * sum_narrow, sum_threshold);
+  EXPECT_GT(sum_threshold, 20u);
+  // A drop level of 3 leaves every window of exactly 3 whole votes on the edge: the 0.1 of a
+  // pixel just above τ_s flips it as a whole vote would (the same count here).
+  EXPECT_GT(2 * sum_narrow, sum_threshold);
+  // At 3.5, a pixel crossing τ_s moves the decision a little.
+  EXPECT_LT(5 * sum_narrow35, sum_threshold);
+  EXPECT_LE(max_narrow35, 4u);
 }
 
 // A removed cluster under the narrow vote: full evidence unless near the size threshold, and
@@ -382,8 +395,10 @@ TEST(CasterVote, NarrowVoteWeighsOnlyClustersNearTheSizeThreshold) {
   EXPECT_GT(threshold, 0u);
   EXPECT_EQ(fused(LitVote::kContinuous, 12), 0u);  // session 8's loss: 9 × 0.25 ≤ ε
   EXPECT_EQ(fused(LitVote::kNarrow, 12), threshold);  // 9 ≤ 0.75 × 12: full weight
-  EXPECT_EQ(fused(LitVote::kNarrow, 10), threshold);  // 9 × smoothstep(0.4) = 3.17 > ε
-  EXPECT_EQ(fused(LitVote::kNarrow, 9), 0u);        // at the minimum (a 9-px cluster would be kept): 0
+  // 9 × smoothstep(0.4) = 3.17 > ε only in the windows that hold the whole cluster.
+  EXPECT_GT(fused(LitVote::kNarrow, 10), 0u);
+  EXPECT_LT(fused(LitVote::kNarrow, 10), threshold);
+  EXPECT_EQ(fused(LitVote::kNarrow, 9), 0u);  // at the minimum (a 9-px cluster would be kept): 0
 }
 
 TEST(CasterVote, NarrowVoteRefusesBadParameters) {

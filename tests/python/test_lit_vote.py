@@ -67,12 +67,14 @@ def test_narrow_vote_is_recorded_with_its_parameters(cli, decomposed_fixture, tm
     assert refused["caster_fusion"]["source"].startswith("fused from the layers")
     assert {k: v for k, v in refused["caster_fusion"].items() if k != "source"} == \
         {k: v for k, v in own["caster_fusion"].items() if k != "source"}
-    # A drop level of 0 removes every triangle any lit ray crosses: at least as many as the default.
-    doc["casters"]["fused"]["narrow_vote"] = {"v_ramp": 0.05, "cluster_ramp": 0.25, "max_lit": 0}
-    (edited / "lighting.json").write_text(json.dumps(doc))
-    eager = _eval(cli, edited, tmp_path / "z.json")
+    # The parameters are in the stamp's fingerprint: the narrow decompose's own stamp with another
+    # drop level is stale (fused again; a drop level of 0 removes at least as many triangles).
+    narrow_doc = json.loads((narrow / "lighting.json").read_text())
+    narrow_doc["casters"]["fused"]["narrow_vote"]["max_lit"] = 0
+    (narrow / "lighting.json").write_text(json.dumps(narrow_doc))
+    eager = _eval(cli, narrow, tmp_path / "z.json")
+    assert eager["caster_fusion"]["source"].startswith("fused from the layers")
     assert eager["caster_fusion"]["triangles_removed"] >= own["caster_fusion"]["triangles_removed"]
-    assert eager["caster_fusion"]["triangles_removed"] > 0
     # Bad parameters: an error naming the file and the key, not a crash.
     doc["casters"]["fused"]["narrow_vote"] = {"v_ramp": -1}
     (edited / "lighting.json").write_text(json.dumps(doc))

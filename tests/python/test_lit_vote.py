@@ -54,7 +54,7 @@ def test_narrow_vote_is_recorded_with_its_parameters(cli, decomposed_fixture, tm
     assert r.returncode == 0, r.stderr
     fused = json.loads((narrow / "lighting.json").read_text())["casters"]["fused"]
     assert fused["lit_vote"] == "narrow"
-    assert fused["narrow_vote"] == {"v_ramp": 0.05, "cluster_ramp": 0.25, "max_lit": 3.0}
+    assert fused["narrow_vote"] == {"v_ramp": 0.0, "cluster_ramp": 0.25, "max_lit": 3.0}
     own = _eval(cli, narrow, tmp_path / "n.json")
     assert own["caster_fusion"]["source"] == "loaded casters/fused.ply"
     edited = tmp_path / "edited"

@@ -164,7 +164,7 @@ enum class LitVote {
   // their v near 0) count 1 as with kThreshold. Session 8, docs/casters.md "continuous lit-ray vote".
   kContinuous,
   // kContinuous's continuity with the threshold's evidence (session 9, docs/casters.md "narrow
-  // ramps"): the same two ramps, but narrow, so only pixels near a threshold lose weight.
+  // vote"): the same two ramps, but narrow, so only pixels near a threshold lose weight.
   // A pixel where v decides the mask weighs smoothstep((v − τ_s) / narrow_v_ramp) (1 from
   // τ_s + narrow_v_ramp on); a removed cluster of s pixels smoothstep((m − s) / (narrow_cluster_ramp
   // · m)) with m its view's min_cluster_pixels (1 below (1 − narrow_cluster_ramp) · m, 0 at m, where
@@ -179,8 +179,9 @@ struct FusionOptions {
   double ray_offset = 1e-4;   // as CasterOptions::ray_offset
   LitVote lit_vote = LitVote::kThreshold;
   double shadow_visibility = 0.8;  // τ_s of kContinuous and kNarrow, as CasterOptions::shadow_visibility
-  // kNarrow only (see LitVote::kNarrow).
-  double narrow_v_ramp = 0.05;
+  // kNarrow only (see LitVote::kNarrow). v_ramp 0 (the step in v) by measurement: a ramp of 0.05
+  // gave no lower swing at L0 and 0.01–0.02 dB less relit PSNR (docs/casters.md, session 9).
+  double narrow_v_ramp = 0.0;
   double narrow_cluster_ramp = 0.25;
   double narrow_max_lit = 3.0;
 };

@@ -101,12 +101,15 @@ struct Fusion {
     a_geometry.normal_world = Image(kA, kA, 3);
   }
 
-  Mesh Run(const Image& b_visibility, LitVote vote, FusionCounts* counts = nullptr, double narrow_max_lit = -1.0) {
+  // narrow_v_ramp / narrow_max_lit < 0: the defaults.
+  Mesh Run(const Image& b_visibility, LitVote vote, FusionCounts* counts = nullptr, double narrow_max_lit = -1.0,
+           double narrow_v_ramp = -1.0) {
     const Mask b_mask = ShadowMaskOf(b_visibility);
     empty.shadow_mask = b_mask;
     FusionOptions options;
     options.lit_vote = vote;
     if (narrow_max_lit >= 0.0) options.narrow_max_lit = narrow_max_lit;
+    if (narrow_v_ramp >= 0.0) options.narrow_v_ramp = narrow_v_ramp;
     const std::vector<FusionView> views = {{a_geometry, sheet.shadow_mask, &a_visibility, &sheet.moved_to_light},
                                            {b_geometry, b_mask, &b_visibility, &b_moved}};
     return FuseCasters({&sheet, &empty}, views, proxy, kUp, kUp, options, counts);
@@ -279,6 +282,9 @@ TEST(CasterVote, RemovedClusterWeighsByItsSize) {
 TEST(CasterVote, NarrowWeightsAreSmoothstepsOverTheirRampsOnly) {
   FusionOptions narrow;
   narrow.lit_vote = LitVote::kNarrow;
+  EXPECT_EQ(narrow.narrow_v_ramp, 0.0);  // the default: the step in v, as the threshold
+  EXPECT_EQ(LitRayWeight(0.81, narrow), 1.0);
+  EXPECT_EQ(LitRayWeight(0.79, narrow), 0.0);
   narrow.narrow_v_ramp = 0.05;
   EXPECT_EQ(LitRayWeight(0.8, narrow), 0.0);
   EXPECT_NEAR(LitRayWeight(0.825, narrow), 0.5, 1e-12);
@@ -323,10 +329,11 @@ TEST(CasterVote, NarrowVoteKeepsTheThresholdsEvidenceAndIsContinuous) {
     const float r = u(rng);
     v.values()[p] = r < 0.05f ? 1.0f : r < 0.07f ? 0.8f + 0.2f * u(rng) : 0.75f * u(rng);
   }
+  constexpr double kRamp = 0.05;  // a v ramp (the default, 0, is the step: no continuity in v to test)
   FusionCounts t, c, n;
   f.Run(v, LitVote::kThreshold, &t);
   f.Run(v, LitVote::kContinuous, &c);
-  f.Run(v, LitVote::kNarrow, &n);
+  f.Run(v, LitVote::kNarrow, &n, -1.0, kRamp);
   std::printf("[ measured ] triangles removed: threshold %zu, continuous %zu, narrow %zu\n", t.triangles_removed,
               c.triangles_removed, n.triangles_removed);
   ASSERT_GT(t.triangles_removed, 100u);
@@ -337,7 +344,7 @@ TEST(CasterVote, NarrowVoteKeepsTheThresholdsEvidenceAndIsContinuous) {
   // With the drop level at 3.5, the full-weight windows decide as with the threshold (any level in
   // [3, 4) does), but their integer sums sit 0.5 from it instead of on it.
   FusionCounts n35;
-  f.Run(v, LitVote::kNarrow, &n35, 3.5);
+  f.Run(v, LitVote::kNarrow, &n35, 3.5, kRamp);
   EXPECT_LT(3.0 * std::abs(double(t.triangles_removed) - double(n35.triangles_removed)), lost_continuous);
   size_t sum_threshold = 0, sum_narrow = 0, sum_narrow35 = 0, max_narrow35 = 0, trials = 0;
   for (int j = 8; j < kB - 8; j += 3)
@@ -347,7 +354,7 @@ TEST(CasterVote, NarrowVoteKeepsTheThresholdsEvidenceAndIsContinuous) {
       before.at(i, j) = 0.79f;
       after.at(i, j) = 0.81f;
       const auto removed = [&](LitVote vote, double max_lit) {
-        const Mesh a = f.Run(before, vote, nullptr, max_lit), b = f.Run(after, vote, nullptr, max_lit);
+        const Mesh a = f.Run(before, vote, nullptr, max_lit, kRamp), b = f.Run(after, vote, nullptr, max_lit, kRamp);
         EXPECT_GE(a.triangle_count(), b.triangle_count());
         return a.triangle_count() - b.triangle_count();
       };
@@ -369,6 +376,17 @@ TEST(CasterVote, NarrowVoteKeepsTheThresholdsEvidenceAndIsContinuous) {
   // At 3.5, a pixel crossing τ_s moves the decision a little.
   EXPECT_LT(5 * sum_narrow35, sum_threshold);
   EXPECT_LE(max_narrow35, 4u);
+  // The default (no v ramp): a pixel crossing τ_s is a whole vote, as with the threshold.
+  size_t sum_default = 0;
+  for (int j = 8; j < kB - 8; j += 3)
+    for (int i = 8; i < kB - 8; i += 3) {
+      if (v.at(i, j) >= 0.8f) continue;
+      Image before = v, after = v;
+      before.at(i, j) = 0.79f;
+      after.at(i, j) = 0.81f;
+      sum_default += f.Run(before, LitVote::kNarrow).triangle_count() - f.Run(after, LitVote::kNarrow).triangle_count();
+    }
+  EXPECT_EQ(sum_default, sum_threshold);
 }
 
 // A removed cluster under the narrow vote: full evidence unless near the size threshold, and

@@ -1,5 +1,6 @@
 """`decompose --lit-vote`: the fused caster's lit vote is recorded in lighting.json, stamped with the
-fused caster, and relight/eval fuse as lighting.json says (docs/casters.md, session 8)."""
+fused caster, and relight/eval fuse as lighting.json says (docs/casters.md, sessions 8-9; the
+default is the narrow vote since session 9)."""
 import json
 import shutil
 
@@ -14,7 +15,7 @@ def _eval(cli, out, path):
 
 def test_lit_vote_is_recorded_and_read_back(cli, decomposed_fixture, tmp_path):
     lighting = json.loads((decomposed_fixture / "lighting.json").read_text())
-    assert lighting["casters"]["fused"]["lit_vote"] == "threshold"  # the default
+    assert lighting["casters"]["fused"]["lit_vote"] == "narrow"  # the default (session 9)
     continuous = tmp_path / "continuous"
     r = cli("-q", "decompose", FIXTURE_SCENE, "-o", continuous, "--lit-vote", "continuous")
     assert r.returncode == 0, r.stderr
@@ -24,7 +25,7 @@ def test_lit_vote_is_recorded_and_read_back(cli, decomposed_fixture, tmp_path):
     assert own["caster_fusion"]["source"] == "loaded casters/fused.ply"
     # The default's layers with lighting.json switched to continuous: the stamp is stale, eval fuses
     # again from the layers, the same caster the continuous decompose fused (the layers do not
-    # depend on the vote); and switched back, the threshold stamp loads again.
+    # depend on the vote); and switched back, the default's stamp loads again.
     edited = tmp_path / "edited"
     shutil.copytree(decomposed_fixture, edited)
     doc = json.loads((edited / "lighting.json").read_text())
@@ -46,19 +47,32 @@ def test_lit_vote_is_recorded_and_read_back(cli, decomposed_fixture, tmp_path):
 
 
 def test_narrow_vote_is_recorded_with_its_parameters(cli, decomposed_fixture, tmp_path):
-    """`--lit-vote narrow` (session 9): lighting.json records the vote and its parameters, eval
-    loads its own stamp, and the default's layers switched to narrow in lighting.json fuse again
-    (a stale stamp) to the same caster; other parameters in lighting.json fuse another one."""
+    """`--lit-vote narrow` (session 9, the default): lighting.json records the vote and its
+    parameters, eval loads its own stamp, and a threshold decompose's layers switched to narrow in
+    lighting.json fuse again (a stale stamp) to the same caster; other parameters in lighting.json
+    fuse another one. An output without the record (before session 8) fuses with the threshold vote."""
     narrow = tmp_path / "narrow"
-    r = cli("-q", "decompose", FIXTURE_SCENE, "-o", narrow, "--lit-vote", "narrow")
+    shutil.copytree(decomposed_fixture, narrow)
+    threshold = tmp_path / "threshold"
+    r = cli("-q", "decompose", FIXTURE_SCENE, "-o", threshold, "--lit-vote", "threshold")
     assert r.returncode == 0, r.stderr
+    assert json.loads((threshold / "lighting.json").read_text())["casters"]["fused"]["lit_vote"] == "threshold"
+    own_threshold = _eval(cli, threshold, tmp_path / "t.json")
+    assert own_threshold["caster_fusion"]["source"] == "loaded casters/fused.ply"
+    # Without the record, the threshold vote: the threshold decompose's stamp still loads.
+    old = tmp_path / "old"
+    shutil.copytree(threshold, old)
+    old_doc = json.loads((old / "lighting.json").read_text())
+    del old_doc["casters"]["fused"]["lit_vote"]
+    (old / "lighting.json").write_text(json.dumps(old_doc))
+    assert _eval(cli, old, tmp_path / "o.json")["caster_fusion"]["source"] == "loaded casters/fused.ply"
     fused = json.loads((narrow / "lighting.json").read_text())["casters"]["fused"]
     assert fused["lit_vote"] == "narrow"
     assert fused["narrow_vote"] == {"v_ramp": 0.0, "cluster_ramp": 0.25, "max_lit": 3.0}
     own = _eval(cli, narrow, tmp_path / "n.json")
     assert own["caster_fusion"]["source"] == "loaded casters/fused.ply"
     edited = tmp_path / "edited"
-    shutil.copytree(decomposed_fixture, edited)
+    shutil.copytree(threshold, edited)
     doc = json.loads((edited / "lighting.json").read_text())
     assert "narrow_vote" not in doc["casters"]["fused"]  # the threshold records none
     doc["casters"]["fused"]["lit_vote"] = "narrow"

@@ -25,7 +25,7 @@ namespace sunshift {
 // every unknown pixel with a confident v̂ gets the soft constraint soft_weight·λ·(v − v̂)²
 // (Levin et al. 2008 §3: (L + Λ) v = Λ v̂). Pixels without a voter keep today's tri-map.
 struct VoteTrimapOptions {
-  bool enabled = false;
+  bool enabled = true;  // session 9: on with the narrow lit vote (docs/multiview_vote.md "Session 9")
   double margin = 0.1;        // the votes' margin (MultiViewVoteOptions::margin)
   bool demote = true;         // known pixels the voters dispute become unknown
   double soft_weight = 0.01;  // soft λ as a fraction of the hard constraints' λ; 0: no soft term

@@ -260,6 +260,7 @@ TEST(PixelLayersVoteTrimap, ConfidentVotersMoveTheMatteTowardTheirV) {
   for (int y = 0; y < PenumbraCase::kH; ++y)
     for (int x = 26; x < 42; ++x) evidence.at(x, y) = 1.0f - scene.true_v.at(x, y);
   PixelLayersOptions options;
+  options.vote_trimap.enabled = false;  // on by default since session 9
   const PixelLayersResult plain = ComputePixelLayers(scene.view, scene.lighting, labels, {}, scene.irradiance,
                                                      scene.sun, options, &evidence);  // not enabled: ignored
   options.vote_trimap.enabled = true;

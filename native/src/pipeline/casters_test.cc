@@ -207,14 +207,15 @@ TEST(FusedCaster, TheLitVoteChangesTheFingerprintOnlyWhenContinuous) {
   FusionOptions threshold, continuous;
   threshold.lit_vote = LitVote::kThreshold;
   continuous.lit_vote = LitVote::kContinuous;
-  const std::string plain = FusedCasterFingerprint(scene, kSun, kUp, layers);
-  EXPECT_EQ(FusedCasterFingerprint(scene, kSun, kUp, layers, threshold), plain);
+  // The threshold vote's fingerprint is the one stamps had before the vote was an option.
+  const std::string plain = FusedCasterFingerprint(scene, kSun, kUp, layers, threshold);
   EXPECT_NE(FusedCasterFingerprint(scene, kSun, kUp, layers, continuous), plain);
   // The narrow vote: its own fingerprint, and each of its parameters in it; its parameters change
   // neither the threshold's nor the continuous vote's fingerprint.
   FusionOptions narrow;
   narrow.lit_vote = LitVote::kNarrow;
   const std::string n = FusedCasterFingerprint(scene, kSun, kUp, layers, narrow);
+  EXPECT_EQ(FusedCasterFingerprint(scene, kSun, kUp, layers), n);  // the default since session 9
   EXPECT_NE(n, plain);
   EXPECT_NE(n, FusedCasterFingerprint(scene, kSun, kUp, layers, continuous));
   for (double FusionOptions::*field :

@@ -18,12 +18,12 @@ std::string LightingJson(const std::string& casters) {
          (casters.empty() ? "" : ", \"casters\": " + casters) + "}";
 }
 
-TEST(LitVote, LightingJsonRecordsTheVoteAndAbsentMeansTheDefault) {
+TEST(LitVote, LightingJsonRecordsTheVoteAndAbsentMeansThreshold) {
   testing::TempDir dir;
   const LightingModel old = ReadLightingModel(dir.Write("old.json", LightingJson("")));
-  EXPECT_EQ(FusionOptionsOf(old).lit_vote, FusionOptions().lit_vote);
+  EXPECT_EQ(FusionOptionsOf(old).lit_vote, LitVote::kThreshold);  // written before the record: the vote that made it
   const LightingModel no_vote = ReadLightingModel(dir.Write("nv.json", LightingJson(R"({"fused": {"triangles": 3}})")));
-  EXPECT_EQ(FusionOptionsOf(no_vote).lit_vote, FusionOptions().lit_vote);
+  EXPECT_EQ(FusionOptionsOf(no_vote).lit_vote, LitVote::kThreshold);
   const LightingModel t = ReadLightingModel(dir.Write("t.json", LightingJson(R"({"fused": {"lit_vote": "threshold"}})")));
   EXPECT_EQ(FusionOptionsOf(t).lit_vote, LitVote::kThreshold);
   const LightingModel c = ReadLightingModel(dir.Write("c.json", LightingJson(R"({"fused": {"lit_vote": "continuous"}})")));

@@ -111,8 +111,10 @@ LightingModel ReadLightingModel(const std::string& path, std::string* scene_root
                                "(0, 180), range_cutoff_deg in (0, 180], spatial_sigma_scale > 0, tolerance_deg >= 0)"));
   }
   // The fusion's lit vote decompose ran (casters.fused.lit_vote); absent in outputs written before
-  // it existed: the default.
+  // it existed (before session 8): the threshold vote, which made them (the default since session 9
+  // is kNarrow).
   model.fusion = FusionOptions();
+  model.fusion.lit_vote = LitVote::kThreshold;
   const json* fused = doc.contains("casters") && doc["casters"].is_object() && doc["casters"].contains("fused")
                           ? &doc["casters"]["fused"]
                           : nullptr;

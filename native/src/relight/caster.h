@@ -177,7 +177,7 @@ struct FusionOptions {
   int window_radius = 2;      // votes summed over (2r+1)² pixels of the caster's own view
   int max_lit_hits = 3;       // a triangle goes when its window holds more (weighted) lit-ray crossings
   double ray_offset = 1e-4;   // as CasterOptions::ray_offset
-  LitVote lit_vote = LitVote::kThreshold;
+  LitVote lit_vote = LitVote::kNarrow;  // session 9 (docs/casters.md "narrow lit-ray vote"); was kThreshold
   double shadow_visibility = 0.8;  // τ_s of kContinuous and kNarrow, as CasterOptions::shadow_visibility
   // kNarrow only (see LitVote::kNarrow). v_ramp 0 (the step in v) by measurement: a ramp of 0.05
   // gave no lower swing at L0 and 0.01–0.02 dB less relit PSNR (docs/casters.md, session 9).

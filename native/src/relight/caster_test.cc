@@ -276,8 +276,10 @@ TEST(Caster, FusionRemovesWhatAnotherViewSeesLit) {
   EXPECT_EQ(ca.counts.clusters_standing, 2u);
 
   FusionCounts counts;
+  FusionOptions threshold;  // the whole-vote rule; the default narrow vote also needs the views' v
+  threshold.lit_vote = LitVote::kThreshold;
   const Mesh fused = FuseCasters({&ca, &cb}, {{a.lighting, ca.shadow_mask}, {b.lighting, cb.shadow_mask}}, a.tracer,
-                                 kSun, Eigen::Vector3d::UnitZ(), {}, &counts);
+                                 kSun, Eigen::Vector3d::UnitZ(), threshold, &counts);
   EXPECT_EQ(counts.triangles_in, ca.mesh.triangle_count() + cb.mesh.triangle_count());
   EXPECT_GT(counts.triangles_removed, 0u);
   EXPECT_EQ(fused.triangle_count(), counts.triangles_in - counts.triangles_removed);

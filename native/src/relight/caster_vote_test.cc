@@ -166,8 +166,9 @@ TEST(CasterVote, LitRayWeightIsASmoothstepFromTauToOne) {
     EXPECT_GE(LitRayWeight(v, continuous), last);
     last = LitRayWeight(v, continuous);
   }
-  FusionOptions threshold;  // the default
-  EXPECT_EQ(threshold.lit_vote, LitVote::kThreshold);
+  FusionOptions threshold;
+  threshold.lit_vote = LitVote::kThreshold;
+  EXPECT_EQ(FusionOptions().lit_vote, LitVote::kNarrow);  // the default since session 9
   EXPECT_EQ(LitRayWeight(0.81, threshold), 1.0);
 }
 

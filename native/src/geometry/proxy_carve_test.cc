@@ -18,18 +18,9 @@
 namespace sunshift {
 namespace {
 
+using testing::Join;
 using testing::LookAt;
 using testing::Sphere;
-
-// Appends `b` to `a` (vertex indices shifted).
-Mesh Join(const Mesh& a, const Mesh& b) {
-  Mesh out;
-  out.vertices.resize(a.vertices.rows() + b.vertices.rows(), 3);
-  out.vertices << a.vertices, b.vertices;
-  out.triangles.resize(a.triangles.rows() + b.triangles.rows(), 3);
-  out.triangles << a.triangles, (b.triangles.array() + static_cast<int32_t>(a.vertices.rows())).matrix();
-  return out;
-}
 
 Mesh Moved(Mesh m, const Eigen::Vector3f& by) {
   m.vertices.rowwise() += by.transpose();

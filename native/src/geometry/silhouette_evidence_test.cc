@@ -15,16 +15,9 @@
 namespace sunshift {
 namespace {
 
-constexpr int kW = 96, kH = 72;
+using testing::Join;
 
-Mesh Join(const Mesh& a, const Mesh& b) {
-  Mesh out;
-  out.vertices.resize(a.vertices.rows() + b.vertices.rows(), 3);
-  out.vertices << a.vertices, b.vertices;
-  out.triangles.resize(a.triangles.rows() + b.triangles.rows(), 3);
-  out.triangles << a.triangles, (b.triangles.array() + static_cast<int32_t>(a.vertices.rows())).matrix();
-  return out;
-}
+constexpr int kW = 96, kH = 72;
 
 // A 6 x 6 m wall in the plane y = 1, facing -y (the cameras).
 Mesh Wall() {

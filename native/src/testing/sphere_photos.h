@@ -18,6 +18,16 @@ namespace sunshift::testing {
 
 inline constexpr double kSpherePi = 3.14159265358979323846;
 
+// `b` appended to `a` (b's vertex indices shifted): one mesh of both.
+inline Mesh Join(const Mesh& a, const Mesh& b) {
+  Mesh out;
+  out.vertices.resize(a.vertices.rows() + b.vertices.rows(), 3);
+  out.vertices << a.vertices, b.vertices;
+  out.triangles.resize(a.triangles.rows() + b.triangles.rows(), 3);
+  out.triangles << a.triangles, (b.triangles.array() + static_cast<int32_t>(a.vertices.rows())).matrix();
+  return out;
+}
+
 // A welded UV sphere of `radius` about the origin (counter-clockwise seen from outside).
 inline Mesh Sphere(double radius, int rings = 20, int segments = 40) {
   Mesh mesh;

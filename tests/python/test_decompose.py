@@ -142,7 +142,13 @@ def test_second_pass_runs_by_default_with_the_other_views_evidence(cli, native, 
     # Sub-stage times of each pass (docs/solvers.md, session 8): parts of the pass they time.
     first, late = default["timings"]["first_pass"], default["timings"]["late_stages"]
     assert set(first) == set(late) and all(t >= 0 for t in first.values())
-    assert sum(first.values()) <= default["timings"]["first_pass_s"] + 1e-3
+    # The sequential sub-stages are parts of the pass's wall time; stages 6-7 run the views in
+    # parallel and report thread-seconds summed over the views (decompose.cc), at most the pass's
+    # wall time per worker thread.
+    wall = default["timings"]["first_pass_s"]
+    parallel = ("stage6_s", "band_env_s", "refine_s")
+    assert sum(t for k, t in first.items() if k not in parallel) <= wall + 1e-3
+    assert sum(first[k] for k in parallel) <= wall * max(os.cpu_count() or 1, 1) + 1e-3
     assert "second_pass" not in once
     assert oracle["second_pass"]["oracle"] and oracle["second_pass"]["evidence_pixels"] > 0
     for out in ("a", "b", "c"):
